@@ -1,0 +1,17 @@
+"""The one error type for bad input files, shared by every reader and the CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(ValueError):
+    """A file (or command-line value) that cannot be used, with the reason.
+
+    ``str(error)`` is the one line the CLI prints: ``<file>: <problem>``.
+    """
+
+    def __init__(self, source: str | Path | None, problem: str):
+        self.source = None if source is None else str(source)
+        self.problem = problem
+        super().__init__(problem if source is None else f"{source}: {problem}")

@@ -1,0 +1,328 @@
+"""The blendshape model: a neutral face plus a sparse matrix of target deltas.
+
+Conventions (also in the README):
+
+* ``n`` vertices, ``m`` targets.  Positions are float64 ``(n, 3)``.
+* ``D`` is the ``(3n, m)`` delta matrix whose rows are ``x0, y0, z0, x1, y1, ...``: coordinate
+  ``c = 3 * vertex + axis`` (axis 0, 1, 2 for x, y, z) is row ``c``; target ``k`` is column ``k``.
+  A posed face is ``f = f0 + D w``.
+* ``D`` is kept sparse in CSC form (one column per target, what products with ``w`` and the Gram
+  matrix want) and, lazily, in CSR form (row slices for selections).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Mapping, Sequence
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from .tolerances import TOL
+
+AXES = "xyz"
+
+
+def coordinate_index(vertices: np.ndarray | Sequence[int], axis: int) -> np.ndarray:
+    """Row of ``D`` for the given axis (0, 1, 2) of each vertex."""
+    return 3 * np.asarray(vertices, dtype=np.int64) + axis
+
+
+class BlendshapeModel:
+    """A delta blendshape model ``f = f0 + D w``.
+
+    Parameters
+    ----------
+    neutral : (n, 3) float
+        The neutral face ``f0``.
+    deltas : (m, n, 3) float array, or scipy.sparse matrix of shape (3n, m)
+        Target deltas ``d_k = b_k - f0``; sparse rows are ``x0, y0, z0, x1, ...``.
+    names : sequence of m str
+        Target (slider) names, unique and non-empty.
+    faces : (f, 3) int, optional
+        Triangles, 0-based into ``neutral``.
+    ranges : (m, 2) float, or mapping name -> (low, high), optional
+        Slider ranges; default 0..1 for every target, negative values allowed.
+    """
+
+    def __init__(
+        self,
+        neutral,
+        deltas,
+        names: Sequence[str],
+        *,
+        faces=None,
+        ranges=None,
+    ):
+        neutral = np.array(neutral, dtype=np.float64)
+        if neutral.ndim != 2 or neutral.shape[1] != 3:
+            raise ValueError(f"neutral must have shape (n, 3), got {neutral.shape}")
+        if neutral.shape[0] == 0:
+            raise ValueError("neutral has no vertices")
+        if not np.isfinite(neutral).all():
+            raise ValueError("neutral contains NaN or Inf")
+        n = neutral.shape[0]
+
+        names = tuple(names)
+        m = len(names)
+        if m == 0:
+            raise ValueError("the model has zero targets")
+        for name in names:
+            if not isinstance(name, str) or not name.strip():
+                raise ValueError(f"target names must be non-empty strings, got {name!r}")
+        if len(set(names)) != m:
+            dupes = sorted({name for name in names if names.count(name) > 1})
+            raise ValueError(f"duplicate target names: {', '.join(dupes)}")
+
+        matrix = _delta_matrix(deltas, n, m)
+        if not np.isfinite(matrix.data).all():
+            bad = np.unique(matrix.indices[~np.isfinite(matrix.data)] // 3)
+            raise ValueError(f"deltas contain NaN or Inf (vertex {int(bad[0])})")
+
+        self._neutral = neutral
+        self._neutral.setflags(write=False)
+        self._deltas = matrix
+        self._names = names
+        self._index = {name: i for i, name in enumerate(names)}
+        self._faces = None if faces is None else _check_faces(faces, n)
+        self._ranges = _check_ranges(ranges, names)
+
+    @classmethod
+    def from_whole_face(cls, neutral, shapes, names, **kwargs) -> BlendshapeModel:
+        """Build from whole-face targets ``b_k`` (each a complete posed face, ``(m, n, 3)``)."""
+        neutral = np.asarray(neutral, dtype=np.float64)
+        shapes = np.asarray(shapes, dtype=np.float64)
+        if shapes.ndim != 3 or shapes.shape[1:] != neutral.shape:
+            raise ValueError(
+                f"whole-face targets must have shape (m, {neutral.shape[0]}, 3), got {shapes.shape}"
+            )
+        return cls(neutral, shapes - neutral[None], names, **kwargs)
+
+    # -- basic properties -----------------------------------------------------------------------
+
+    @property
+    def neutral(self) -> np.ndarray:
+        """(n, 3) float64, read-only."""
+        return self._neutral
+
+    @property
+    def deltas(self) -> sp.csc_matrix:
+        """(3n, m) sparse delta matrix ``D`` (CSC).  Do not modify."""
+        return self._deltas
+
+    @cached_property
+    def delta_rows(self) -> sp.csr_matrix:
+        """``D`` in CSR form, for row (coordinate) slices."""
+        return self._deltas.tocsr()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def faces(self) -> np.ndarray | None:
+        """(f, 3) int64 triangles, or None."""
+        return self._faces
+
+    @property
+    def ranges(self) -> np.ndarray:
+        """(m, 2) float64 slider ranges (low, high)."""
+        return self._ranges
+
+    @property
+    def n_vertices(self) -> int:
+        return self._neutral.shape[0]
+
+    @property
+    def n_targets(self) -> int:
+        return len(self._names)
+
+    def __repr__(self) -> str:
+        return (
+            f"BlendshapeModel({self.n_vertices} vertices, {self.n_targets} targets, "
+            f"{self._deltas.nnz} non-zero delta coordinates)"
+        )
+
+    # -- derived quantities, computed once ------------------------------------------------------
+
+    @cached_property
+    def gram(self) -> np.ndarray:
+        """(m, m) float64 ``G = D^T D``, from the sparse form, computed once."""
+        D = self._deltas
+        G = (D.T @ D).toarray()
+        # Symmetric by construction; remove rounding asymmetry so eigh sees a symmetric input.
+        return 0.5 * (G + G.T)
+
+    @cached_property
+    def max_abs_delta(self) -> float:
+        data = self._deltas.data
+        return float(np.abs(data).max()) if data.size else 0.0
+
+    @cached_property
+    def active_coordinates(self) -> np.ndarray:
+        """(3n,) bool: coordinates that some target moves by more than ``TOL.active_rtol`` of the
+        model's largest |delta| (PAPER.md, decision 2)."""
+        active = np.zeros(3 * self.n_vertices, dtype=bool)
+        if self.max_abs_delta == 0.0:
+            return active
+        D = self._deltas
+        big = np.abs(D.data) > TOL.active_rtol * self.max_abs_delta
+        active[D.indices[big]] = True
+        return active
+
+    @cached_property
+    def moved_vertices(self) -> np.ndarray:
+        """(m,) int: how many vertices each target moves (any axis, above the active threshold)."""
+        D = self._deltas
+        counts = np.zeros(self.n_targets, dtype=np.int64)
+        threshold = TOL.active_rtol * self.max_abs_delta
+        for k in range(self.n_targets):
+            rows = D.indices[D.indptr[k] : D.indptr[k + 1]]
+            values = D.data[D.indptr[k] : D.indptr[k + 1]]
+            counts[k] = np.unique(rows[np.abs(values) > threshold] // 3).size
+        return counts
+
+    @cached_property
+    def vertex_adjacency(self) -> sp.csr_matrix:
+        """(n, n) boolean CSR adjacency of vertices sharing a triangle edge."""
+        if self._faces is None:
+            raise ValueError("the model has no faces, so vertex adjacency is undefined")
+        f = self._faces
+        i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+        j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+        n = self.n_vertices
+        adjacency = sp.csr_matrix((np.ones(i.size, dtype=bool), (i, j)), shape=(n, n))
+        adjacency.sum_duplicates()
+        return adjacency
+
+    def mirror_map(self, *, axis: int = 0, tolerance: float | None = None) -> np.ndarray:
+        """(n,) int: for each vertex, its mirror image across the symmetry plane, or -1.
+
+        The plane is perpendicular to ``axis`` through the centre of the neutral bounding box.
+        A vertex's mirror is the nearest vertex to its reflection, accepted when closer than
+        ``tolerance`` (default 1e-4 of the bounding-box diagonal).
+        """
+        from scipy.spatial import cKDTree
+
+        points = self._neutral
+        low, high = points.min(axis=0), points.max(axis=0)
+        if tolerance is None:
+            tolerance = 1e-4 * float(np.linalg.norm(high - low))
+        reflected = points.copy()
+        reflected[:, axis] = (low[axis] + high[axis]) - reflected[:, axis]
+        distance, nearest = cKDTree(points).query(reflected, k=1)
+        return np.where(distance <= tolerance, nearest, -1).astype(np.int64)
+
+    # -- evaluation -----------------------------------------------------------------------------
+
+    def blend(self, weights) -> np.ndarray:
+        """Posed positions ``f0 + D w`` as (n, 3) float64."""
+        w = self.check_weights(weights)
+        return self._neutral + (self._deltas @ w).reshape(-1, 3)
+
+    def check_weights(self, weights, *, what: str = "weights") -> np.ndarray:
+        """``weights`` as a float64 (m,) array, or a ValueError naming the problem."""
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (self.n_targets,):
+            raise ValueError(f"{what} must have shape ({self.n_targets},), got {w.shape}")
+        if not np.isfinite(w).all():
+            raise ValueError(f"{what} contain NaN or Inf")
+        return w
+
+    def selected_rows(self, coordinates: np.ndarray) -> np.ndarray:
+        """Dense (k, m) rows of ``D`` for the given coordinate indices (the paper's ``S``)."""
+        coordinates = np.asarray(coordinates, dtype=np.int64)
+        if coordinates.size == 0:
+            return np.zeros((0, self.n_targets))
+        return self.delta_rows[coordinates].toarray()
+
+    def dense_deltas(self) -> np.ndarray:
+        """(m, n, 3) float64 deltas; for small models and tests only."""
+        return self._deltas.toarray().T.reshape(self.n_targets, self.n_vertices, 3)
+
+    # -- names ----------------------------------------------------------------------------------
+
+    def target_index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise ValueError(_unknown_name_message(name, self._names)) from None
+
+    def weight_vector(self, mapping: Mapping[str, float]) -> np.ndarray:
+        """(m,) float64 weights from ``{name: value}``; missing names are 0."""
+        w = np.zeros(self.n_targets)
+        for name, value in mapping.items():
+            w[self.target_index(name)] = value
+        return self.check_weights(w)
+
+    def weight_mapping(self, weights) -> dict[str, float]:
+        """``{name: value}`` for every target."""
+        w = self.check_weights(weights)
+        return {name: float(value) for name, value in zip(self._names, w, strict=True)}
+
+    def indices_of(self, names: Iterable[str]) -> np.ndarray:
+        return np.array([self.target_index(name) for name in names], dtype=np.int64)
+
+
+def _unknown_name_message(name: str, names: Sequence[str]) -> str:
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return f"unknown target name {name!r}{hint}"
+
+
+def _delta_matrix(deltas, n: int, m: int) -> sp.csc_matrix:
+    if sp.issparse(deltas):
+        if deltas.shape != (3 * n, m):
+            raise ValueError(
+                f"sparse deltas must have shape (3n, m) = ({3 * n}, {m}), got {deltas.shape}"
+            )
+        matrix = sp.csc_matrix(deltas, dtype=np.float64, copy=True)
+    else:
+        dense = np.asarray(deltas, dtype=np.float64)
+        if dense.shape != (m, n, 3):
+            raise ValueError(f"deltas must have shape (m, n, 3) = ({m}, {n}, 3), got {dense.shape}")
+        matrix = sp.csc_matrix(dense.reshape(m, 3 * n).T)
+    matrix.sum_duplicates()
+    matrix.eliminate_zeros()
+    matrix.sort_indices()
+    return matrix
+
+
+def _check_faces(faces, n: int) -> np.ndarray:
+    f = np.asarray(faces)
+    if f.size == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces must have shape (f, 3), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        raise ValueError(f"faces must be integers, got {f.dtype}")
+    if f.min() < 0 or f.max() >= n:
+        raise ValueError(
+            f"face vertex index out of range 0..{n - 1}: {int(f.min())}..{int(f.max())}"
+        )
+    return f.astype(np.int64)
+
+
+def _check_ranges(ranges, names: Sequence[str]) -> np.ndarray:
+    m = len(names)
+    out = np.tile([0.0, 1.0], (m, 1))
+    if ranges is None:
+        return out
+    if isinstance(ranges, Mapping):
+        index = {name: i for i, name in enumerate(names)}
+        for name, bounds in ranges.items():
+            if name not in index:
+                raise ValueError(f"ranges: {_unknown_name_message(name, names)}")
+            out[index[name]] = bounds
+    else:
+        given = np.asarray(ranges, dtype=np.float64)
+        if given.shape != (m, 2):
+            raise ValueError(f"ranges must have shape ({m}, 2), got {given.shape}")
+        out[:] = given
+    if not np.isfinite(out).all():
+        raise ValueError("ranges contain NaN or Inf")
+    bad = np.flatnonzero(out[:, 0] >= out[:, 1])
+    if bad.size:
+        raise ValueError(f"range of {names[bad[0]]!r} is empty: {out[bad[0]].tolist()}")
+    return out

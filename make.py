@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""Set everything up and run blendatten or its tests, on a machine with only python3.
+
+    python3 make.py run [ARGS...]    set up, then run `blendatten ARGS...` (the posing tool)
+    python3 make.py test [ARGS...]   set up, then run ruff and the whole test suite (pytest ARGS...)
+
+Set-up: the Debian/Ubuntu packages the GL and window tests need (installed with apt when run as
+root; otherwise the exact command is printed and nothing else happens), a virtual environment in
+.venv, and the project installed there in editable mode with its extras.  Each step is skipped
+when already done.  Standard library only: this runs before anything is installed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+PYTHON = VENV / "bin" / "python"
+# EGL + Mesa's software rasteriser for offscreen rendering, Xvfb for real windows in tests,
+# the X client libraries that imgui-bundle loads, node/npm for the glTF validator.
+SYSTEM_PACKAGES = {
+    "run": ["libegl1", "libgl1", "libgl1-mesa-dri", "libx11-6", "libxext6"],
+    "test": ["libegl1", "libgl1", "libgl1-mesa-dri", "libx11-6", "libxext6", "xvfb"],
+}
+EXTRAS = {"run": "gui", "test": "test"}
+
+
+def say(message: str) -> None:
+    print(f"[make] {message}", flush=True)
+
+
+def missing_debian_packages(packages: list[str]) -> list[str]:
+    if shutil.which("dpkg-query") is None:
+        return []  # not Debian-like: trust the machine
+    missing = []
+    for package in packages:
+        result = subprocess.run(
+            ["dpkg-query", "-W", "-f=${Status}", package], capture_output=True, text=True
+        )
+        if "install ok installed" not in result.stdout:
+            missing.append(package)
+    return missing
+
+
+def venv_works() -> bool:
+    try:
+        import ensurepip  # noqa: F401  (Debian's python3 lacks it without python3-venv)
+        import venv  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def ensure_system_packages(task: str) -> None:
+    packages = list(SYSTEM_PACKAGES[task])
+    if not VENV.exists() and not venv_works():
+        packages.append(f"python3.{sys.version_info.minor}-venv")
+    missing = missing_debian_packages(packages)
+    if not missing:
+        return
+    command = ["apt-get", "install", "-y", "--no-install-recommends", *missing]
+    if os.geteuid() != 0:
+        say("these system packages are missing; install them, then run this again:")
+        print(f"    sudo apt-get update && sudo {' '.join(command)}")
+        sys.exit(1)
+    say(f"installing system packages: {' '.join(missing)}")
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    subprocess.run(["apt-get", "update", "-q"], check=True, env=env)
+    subprocess.run(command, check=True, env=env)
+
+
+def ensure_venv(task: str) -> None:
+    if not PYTHON.exists():
+        say(f"creating {VENV.relative_to(ROOT)}")
+        subprocess.run([sys.executable, "-m", "venv", str(VENV)], check=True)
+    extra = EXTRAS[task]
+    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()[:16]
+    stamp = VENV / f".installed-{extra}"
+    if stamp.exists() and stamp.read_text() == digest:
+        return
+    say(f"installing blendatten[{extra}] into {VENV.relative_to(ROOT)}")
+    pip = [str(PYTHON), "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "install", "--upgrade", "pip"], check=True)
+    subprocess.run([*pip, "install", "-e", f"{ROOT}[{extra}]"], check=True)
+    stamp.write_text(digest)
+
+
+def environment() -> dict[str, str]:
+    # OpenBLAS worker threads spin after each product and starve llvmpipe's threads on small
+    # machines; one thread is also faster for the core's small per-frame products.
+    return dict(os.environ, OPENBLAS_NUM_THREADS="1")
+
+
+def run(args: list[str]) -> int:
+    ensure_system_packages("run")
+    ensure_venv("run")
+    return subprocess.run([str(VENV / "bin" / "blendatten"), *args], env=environment()).returncode
+
+
+def test(args: list[str]) -> int:
+    ensure_system_packages("test")
+    ensure_venv("test")
+    env = environment()
+    say("ruff")
+    lint = subprocess.run([str(PYTHON), "-m", "ruff", "check", str(ROOT)], env=env)
+    if lint.returncode != 0:
+        return lint.returncode
+    say("pytest")
+    return subprocess.run([str(PYTHON), "-m", "pytest", *args], cwd=ROOT, env=env).returncode
+
+
+def main() -> int:
+    tasks = {"run": run, "test": test}
+    if len(sys.argv) < 2 or sys.argv[1] not in tasks:
+        print(__doc__.strip())
+        return 2
+    return tasks[sys.argv[1]](sys.argv[2:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
