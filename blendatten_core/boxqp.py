@@ -39,7 +39,7 @@ class FreeBlockPseudoInverses:
         self._capacity = capacity
         self._cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         scale = float(np.abs(np.diag(H)).max()) if H.size else 0.0
-        self._cutoff = TOL.rank_rtol * max(scale, np.finfo(float).tiny)
+        self._cutoff = TOL.rank_rtol * scale  # 0 for an all-zero block: nothing is kept
 
     def get(self, free: np.ndarray) -> np.ndarray:
         key = np.packbits(free).tobytes()
@@ -83,7 +83,7 @@ def solve_box_qp(
     x[bound_state == AT_UPPER] = upper[bound_state == AT_UPPER]
 
     scale = float(np.abs(q).max()) + float(np.abs(H).max()) * max(1.0, float(np.abs(x).max()))
-    tolerance = TOL.kkt_rtol * max(scale, np.finfo(float).tiny)
+    tolerance = TOL.kkt_rtol * scale
     limit = max_iterations if max_iterations is not None else 10 * size + 20
 
     for iteration in range(1, limit + 1):

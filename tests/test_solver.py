@@ -1,0 +1,350 @@
+"""The attenuation solver against dense references, its limits and its degenerate cases."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from reference import (
+    dense_solve,
+    dense_solve_infinite_alpha,
+    motion_error,
+    objective,
+    random_model,
+)
+
+import blendatten_core.solver as solver_module
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, literal_solve
+
+EXACT = 1e-8
+
+
+@st.composite
+def rigs(draw):
+    """A random rig with, at random, duplicate, dependent, empty and selection-only targets."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n = draw(st.integers(3, 25))
+    m = draw(st.integers(1, 9))
+    deltas = rng.normal(size=(m, n, 3)) * rng.uniform(0.01, 10.0)
+    local = draw(st.booleans())
+    if local:  # each target a local patch, as in real rigs
+        for k in range(m):
+            start = rng.integers(0, n)
+            deltas[k, (np.arange(n) - start) % n > max(1, n // 3)] = 0.0
+    for k in range(1, m):
+        kind = draw(st.sampled_from(["plain", "plain", "duplicate", "dependent", "empty"]))
+        if kind == "duplicate":
+            deltas[k] = deltas[rng.integers(0, k)]
+        elif kind == "dependent":
+            deltas[k] = rng.normal() * deltas[rng.integers(0, k)] + rng.normal() * deltas[0]
+        elif kind == "empty":
+            deltas[k] = 0.0
+    model = BlendshapeModel(rng.normal(size=(n, 3)), deltas, [f"t{k}" for k in range(m)])
+    count = draw(st.integers(1, 3 * n))
+    coordinates = rng.choice(3 * n, size=count, replace=False)
+    soft = draw(st.booleans())
+    weights = rng.uniform(0.05, 1.0, size=count) if soft else None
+    selection = Selection(coordinates, weights)
+    if draw(st.booleans()) and n > 2:  # a target that moves only selected coordinates
+        only = np.zeros(3 * n)
+        only[coordinates] = rng.normal(size=count)
+        deltas = np.concatenate([deltas, only.reshape(1, n, 3)])
+        model = BlendshapeModel(model.neutral, deltas, [f"t{k}" for k in range(m + 1)])
+        m += 1
+    w_slider = rng.normal(size=m)
+    w_ref = rng.normal(size=m) if draw(st.booleans()) else np.zeros(m)
+    return model, selection, w_slider, w_ref
+
+
+log_alpha = st.floats(-6.0, 6.0)
+
+
+@given(rigs(), log_alpha)
+def test_matches_dense_least_squares(rig, log_a):
+    model, selection, w_slider, w_ref = rig
+    alpha = 10.0**log_a
+    solver = AttenuationSolver(model, selection, alpha=alpha)
+    w = solver.solve(w_slider, w_ref)
+    expected = dense_solve(model, selection, alpha, w_slider, w_ref)
+    assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
+
+
+@given(rigs())
+def test_matches_literal_formula_at_default_alpha(rig):
+    model, selection, w_slider, w_ref = rig
+    solver = AttenuationSolver(model, selection)
+    w = solver.solve(w_slider, w_ref)
+    literal = literal_solve(model, selection, solver.alpha, w_slider, w_ref)
+    assert motion_error(model, w, literal, w_slider, w_ref) < EXACT
+
+
+@given(rigs())
+def test_infinite_alpha_holds_the_selection_with_the_least_change(rig):
+    model, selection, w_slider, w_ref = rig
+    hard = Selection(selection.coordinates)
+    w = AttenuationSolver(model, hard, alpha=np.inf).solve(w_slider, w_ref)
+    expected = dense_solve_infinite_alpha(model, hard, w_slider, w_ref)
+    assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
+    S = model.deltas.toarray()[hard.coordinates]
+    scale = np.linalg.norm(model.deltas @ (w_slider - w_ref)) + 1e-300
+    assert np.linalg.norm(S @ (w - w_ref)) / scale < EXACT
+
+
+@given(rigs())
+def test_correction_changes_the_sliders_least(rig):
+    """Among the weights giving the optimal motion, the solver picks the one nearest w_slider:
+    its correction is orthogonal to every weight change that moves nothing."""
+    model, selection, w_slider, w_ref = rig
+    w = AttenuationSolver(model, selection).solve(w_slider, w_ref)
+    import scipy.linalg
+
+    D = model.deltas.toarray()
+    null = scipy.linalg.null_space(D, rcond=1e-9)
+    correction = w - w_slider
+    assert np.abs(null.T @ correction).max(initial=0.0) <= 1e-7 * (1 + np.abs(correction).max())
+
+
+def test_alpha_limits(rng):
+    model = random_model(rng)
+    selection = Selection.from_vertices([0, 3, 4])
+    w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
+    solver = AttenuationSolver(model, selection, alpha=0.0)
+    assert np.array_equal(solver.solve(w_slider, w_ref), w_slider)
+    solver.alpha = 1e-12
+    assert np.allclose(solver.solve(w_slider, w_ref), w_slider, atol=1e-9)
+    solver.alpha = np.inf
+    held = solver.solve(w_slider, w_ref)
+    solver.alpha = 1e12
+    assert motion_error(model, solver.solve(w_slider, w_ref), held, w_slider, w_ref) < 1e-9
+
+
+def test_every_coordinate_selected_means_no_motion(rng):
+    model = random_model(rng, n=10, m=4)
+    selection = Selection(np.arange(30))
+    solver = AttenuationSolver(model, selection)
+    assert solver.default_alpha == 1.0
+    w_slider, w_ref = rng.normal(size=4), rng.normal(size=4)
+    for alpha in (solver.default_alpha, 1e-3, 1e3):
+        solver.alpha = alpha
+        w = solver.solve(w_slider, w_ref)
+        assert np.allclose(model.deltas @ (w - w_ref), 0.0, atol=1e-9)
+
+
+def test_default_alpha_counts_active_coordinates(rng):
+    n = 30
+    deltas = rng.normal(size=(3, n, 3))
+    deltas[:, 20:] = 0.0  # static geometry (neck, body): must not inflate a
+    deltas[:, 19, 2] = 0.0  # one more inactive coordinate
+    model = BlendshapeModel(np.zeros((n, 3)), deltas, ["a", "b", "c"])
+    assert model.active_coordinates.sum() == 20 * 3 - 1
+    solver = AttenuationSolver(model, Selection.from_vertices([0, 1]))
+    assert solver.default_alpha == pytest.approx((59 - 6) / 6)
+    # Inactive coordinates in the selection count for nothing.
+    solver.set_selection(Selection.from_vertices([0, 1, 25]))
+    assert solver.default_alpha == pytest.approx((59 - 6) / 6)
+    # Soft weights count as fractions.
+    solver.set_selection(Selection.from_vertices([0], weight=0.5))
+    assert solver.default_alpha == pytest.approx((59 - 1.5) / 1.5)
+
+
+def test_alpha_follows_the_selection_unless_set(rng):
+    model = random_model(rng, n=20)
+    solver = AttenuationSolver(model, Selection.from_vertices([0]))
+    assert solver.alpha_is_default and solver.alpha == pytest.approx(57 / 3)
+    solver.set_selection(Selection.from_vertices([0, 1]))
+    assert solver.alpha == pytest.approx(54 / 6)
+    solver.alpha = 5.0
+    solver.set_selection(Selection.from_vertices([0, 1, 2]))
+    assert solver.alpha == 5.0 and not solver.alpha_is_default
+    solver.alpha = None
+    assert solver.alpha == pytest.approx(51 / 9)
+    with pytest.raises(ValueError, match="alpha"):
+        solver.alpha = -1.0
+    with pytest.raises(ValueError, match="alpha"):
+        solver.alpha = float("nan")
+
+
+def test_selection_without_active_coordinates_leaves_weights_and_says_so(rng):
+    deltas = rng.normal(size=(2, 6, 3))
+    deltas[:, 5] = 0.0
+    model = BlendshapeModel(np.zeros((6, 3)), deltas, ["a", "b"])
+    w_slider = np.array([0.3, 0.7])
+    for selection in (Selection(), Selection.from_vertices([5])):
+        solver = AttenuationSolver(model, selection)
+        assert np.array_equal(solver.solve(w_slider, np.array([0.1, 0.0])), w_slider)
+        assert "weights unchanged" in solver.status
+    solver.set_selection(Selection.from_vertices([0]))
+    solver.solve(w_slider)
+    assert solver.status == ""
+
+
+def test_model_whose_targets_are_all_empty(rng):
+    model = BlendshapeModel(rng.normal(size=(5, 3)), np.zeros((3, 5, 3)), ["a", "b", "c"])
+    solver = AttenuationSolver(model, Selection.from_vertices([1, 2]))
+    w = np.array([0.2, 0.4, 0.6])
+    assert np.array_equal(solver.solve(w), w)
+    assert "weights unchanged" in solver.status
+
+
+def test_duplicate_targets_are_corrected_equally(rng):
+    deltas = rng.normal(size=(3, 12, 3))
+    deltas = np.concatenate([deltas, deltas[:1]])  # target 3 duplicates target 0
+    model = BlendshapeModel(np.zeros((12, 3)), deltas, list("abcd"))
+    solver = AttenuationSolver(model, Selection.from_vertices([2, 5]))
+    w_slider = np.array([0.5, 0.2, 0.1, 0.5])
+    correction = solver.solve(w_slider) - w_slider
+    assert correction[0] == pytest.approx(correction[3], abs=1e-12)
+    expected = dense_solve(model, solver.selection, solver.alpha, w_slider, np.zeros(4))
+    assert motion_error(model, w_slider + correction, expected, w_slider, np.zeros(4)) < EXACT
+
+
+@given(rigs(), log_alpha, st.data())
+def test_only_free_sliders_are_corrected(rig, log_a, data):
+    model, selection, w_slider, w_ref = rig
+    m = model.n_targets
+    free = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)))
+    alpha = 10.0**log_a
+    solver = AttenuationSolver(model, selection, alpha=alpha, free=np.flatnonzero(free).tolist())
+    w = solver.solve(w_slider, w_ref)
+    assert np.array_equal(w[~free], w_slider[~free])  # locked sliders never change
+    if free.any():
+        expected = dense_solve(model, selection, alpha, w_slider, w_ref, free=free)
+        assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
+
+
+def test_used_sliders_mode(rng):
+    model = random_model(rng, m=8)
+    selection = Selection.from_vertices([1, 2, 9])
+    w_ref = np.zeros(8)
+    w_ref[2] = 0.5
+    w_slider = w_ref.copy()
+    w_slider[[0, 5]] = [0.8, 0.3]
+    solver = AttenuationSolver(model, selection, free="used")
+    w = solver.solve(w_slider, w_ref)
+    used = np.zeros(8, bool)
+    used[[0, 2, 5]] = True
+    assert np.array_equal(w[~used], w_slider[~used])
+    assert not np.allclose(w[used], w_slider[used])
+    expected = dense_solve(model, selection, solver.alpha, w_slider, w_ref, free=used)
+    assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
+    assert solver.free == "used"
+
+
+@given(rigs(), st.floats(-2.0, 4.0), st.booleans())
+def test_bounds_match_scipy_lsq_linear(rig, log_a, restrict):
+    model, selection, w_slider, w_ref = rig
+    m = model.n_targets
+    rng = np.random.default_rng(m)
+    ranges = np.sort(rng.uniform(-1.5, 1.5, size=(m, 2)), axis=1)
+    ranges[:, 1] += 0.05
+    model = BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
+    w_ref = np.clip(w_ref, ranges[:, 0], ranges[:, 1])
+    free = np.ones(m, bool) if not restrict else rng.random(m) < 0.6
+    alpha = 10.0**log_a
+    solver = AttenuationSolver(model, selection, alpha=alpha, bounds=True)
+    solver.free = np.flatnonzero(free).tolist()
+    w = solver.solve(w_slider, w_ref)
+    assert np.array_equal(w[~free], w_slider[~free])
+    if solver.status:  # nothing to hold or nothing free: the sliders pass through
+        assert np.array_equal(w, w_slider)
+        return
+    inside = (w[free] >= ranges[free, 0]) & (w[free] <= ranges[free, 1])
+    assert inside.all()
+    expected = dense_solve(model, selection, alpha, w_slider, w_ref, free=free, bounds=True)
+    ours = objective(model, selection, alpha, w, w_slider, w_ref)
+    best = objective(model, selection, alpha, expected, w_slider, w_ref)
+    assert ours <= best * (1 + 1e-9) + 1e-12
+    assert motion_error(model, w, expected, w_slider, w_ref) < 1e-6  # lsq_linear's own accuracy
+
+
+def test_bounds_warm_start_follows_a_drag(rng):
+    """A slider dragged across its range: every frame equals a cold solve."""
+    model = random_model(rng, m=10)
+    selection = Selection.from_vertices([0, 1, 2, 3])
+    warm = AttenuationSolver(model, selection, bounds=True)
+    w_ref = np.full(10, 0.5)
+    for value in np.linspace(0.0, 1.0, 15):
+        w_slider = w_ref.copy()
+        w_slider[4] = value
+        cold = AttenuationSolver(model, selection, bounds=True).solve(w_slider, w_ref)
+        assert np.allclose(warm.solve(w_slider, w_ref), cold, atol=1e-9)
+
+
+def test_bounds_reject_infinite_alpha(rng):
+    solver = AttenuationSolver(random_model(rng), Selection.from_vertices([0]), alpha=np.inf)
+    with pytest.raises(ValueError, match="inf"):
+        solver.bounds = True
+
+
+@pytest.mark.parametrize("bounds", [False, True])
+@pytest.mark.parametrize("free", ["all", "used"])
+def test_solve_many_equals_solve_per_frame(rng, bounds, free):
+    model = random_model(rng, m=6)
+    selection = Selection.from_vertices([2, 4, 7], "xy")
+    frames = rng.uniform(0, 1, size=(20, 6))
+    frames[:, 5] = 0.0
+    w_ref = np.zeros(6)
+    solver = AttenuationSolver(model, selection, free=free, bounds=bounds)
+    batch = solver.solve_many(frames, w_ref)
+    fixed = list(np.flatnonzero(frames.any(axis=0))) if free == "used" else "all"
+    single = AttenuationSolver(model, selection, free=fixed, bounds=bounds)
+    for frame, row in zip(frames, batch, strict=True):
+        assert np.allclose(single.solve(frame, w_ref), row, atol=1e-10)
+
+
+def test_metrics_match_their_definitions(rng):
+    model = random_model(rng)
+    selection = Selection.from_vertices([0, 1, 2], "yz")
+    solver = AttenuationSolver(model, selection)
+    w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
+    w = solver.solve(w_slider, w_ref)
+    D = model.deltas.toarray()
+    S = D[selection.coordinates]
+    others = np.delete(D, selection.coordinates, axis=0)
+    dw1, dw2 = w_slider - w_ref, w - w_ref
+    metrics = solver.metrics
+    assert metrics.selected_motion_before == pytest.approx(np.linalg.norm(S @ dw1))
+    assert metrics.selected_motion_after == pytest.approx(np.linalg.norm(S @ dw2))
+    expected = np.linalg.norm(others @ (dw2 - dw1)) / np.linalg.norm(others @ dw1)
+    assert metrics.unselected_deviation == pytest.approx(expected, rel=1e-9)
+    assert 0.0 < metrics.selected_motion_removed < 1.0
+
+
+def test_per_frame_work_never_touches_the_rows_of_D(rng, monkeypatch):
+    """After a selection change, slider and a changes use only k x m and m x m quantities."""
+    model = random_model(rng, n=50, m=6)
+    solver = AttenuationSolver(model, Selection.from_vertices([3, 8]))
+    solver.solve(rng.normal(size=6))
+    built = []
+    original = solver_module._Modes.of
+    monkeypatch.setattr(solver_module._Modes, "of", lambda *a: built.append(1) or original(*a))
+
+    class Untouchable:
+        def __getattr__(self, name):
+            raise AssertionError(f"the per-frame path touched D ({name})")
+
+        def __matmul__(self, other):
+            raise AssertionError("the per-frame path multiplied by D")
+
+    monkeypatch.setattr(model, "_deltas", Untouchable())
+    monkeypatch.setitem(model.__dict__, "delta_rows", Untouchable())
+    for alpha in (None, 3.0, 300.0):
+        solver.alpha = alpha
+        for _ in range(3):
+            solver.solve(rng.normal(size=6), rng.normal(size=6))
+    assert built == []  # an a change only re-weights the modes
+
+
+def test_bad_solver_input(rng):
+    model = random_model(rng, m=3)
+    solver = AttenuationSolver(model, Selection.from_vertices([0]))
+    with pytest.raises(ValueError, match="shape"):
+        solver.solve(np.zeros(4))
+    with pytest.raises(ValueError, match="NaN"):
+        solver.solve(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="out of range"):
+        solver.set_selection(Selection.from_vertices([model.n_vertices]))
+    with pytest.raises(ValueError, match="unknown target"):
+        solver.free = ["nope"]
+    with pytest.raises(ValueError, match="free"):
+        solver.free = "some"
