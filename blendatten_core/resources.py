@@ -6,7 +6,7 @@ force-include); in a source checkout or an editable install, at the repository's
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 DEFAULT_FACE = "default_face.npz"
@@ -14,7 +14,7 @@ DEFAULT_FACE = "default_face.npz"
 _PACKAGE = Path(__file__).resolve().parent
 
 
-@lru_cache(maxsize=None)
+@cache
 def resource_dir(kind: str) -> Path:
     """The folder of ``kind`` ("shaders" or "assets")."""
     for candidate in (_PACKAGE / "_resources" / kind, _PACKAGE.parent / kind):

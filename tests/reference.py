@@ -36,10 +36,10 @@ def stacked_system(model, selection, alpha, dw1, free=None):
     D = model.deltas.toarray()
     m = model.n_targets
     free = np.ones(m, dtype=bool) if free is None else free
-    l = selection_weights(model, selection)
+    lw = selection_weights(model, selection)
     E = np.eye(m)[:, free]
-    A = np.vstack([np.sqrt(alpha * l)[:, None] * D @ E, np.sqrt(1 - l)[:, None] * D @ E])
-    b = np.concatenate([-np.sqrt(alpha * l) * (D @ dw1), np.zeros(D.shape[0])])
+    A = np.vstack([np.sqrt(alpha * lw)[:, None] * D @ E, np.sqrt(1 - lw)[:, None] * D @ E])
+    b = np.concatenate([-np.sqrt(alpha * lw) * (D @ dw1), np.zeros(D.shape[0])])
     return A, b, E
 
 
@@ -58,7 +58,7 @@ def dense_solve(model, selection, alpha, w_slider, w_ref, free=None, bounds=Fals
 
 
 def dense_solve_infinite_alpha(model, selection, w_slider, w_ref):
-    """a = inf: the selected coordinates must not move (S dw2 = 0); the rest as close as possible."""
+    """a = inf: the selected coordinates do not move (S dw2 = 0); the rest as close as possible."""
     D = model.deltas.toarray()
     dw1 = w_slider - w_ref
     S = D[selection.coordinates]
@@ -82,6 +82,6 @@ def motion_error(model, w, w_expected, w_slider, w_ref) -> float:
 
 def objective(model, selection, alpha, w, w_slider, w_ref) -> float:
     D = model.deltas.toarray()
-    l = selection_weights(model, selection)
+    lw = selection_weights(model, selection)
     dw1, dw2 = w_slider - w_ref, w - w_ref
-    return float(alpha * (l * (D @ dw2) ** 2).sum() + ((1 - l) * (D @ (dw2 - dw1)) ** 2).sum())
+    return float(alpha * (lw * (D @ dw2) ** 2).sum() + ((1 - lw) * (D @ (dw2 - dw1)) ** 2).sum())

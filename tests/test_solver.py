@@ -310,7 +310,7 @@ def test_metrics_match_their_definitions(rng):
     assert 0.0 < metrics.selected_motion_removed < 1.0
 
 
-def test_per_frame_work_never_touches_the_rows_of_D(rng, monkeypatch):
+def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch):
     """After a selection change, slider and a changes use only k x m and m x m quantities."""
     model = random_model(rng, n=50, m=6)
     solver = AttenuationSolver(model, Selection.from_vertices([3, 8]))
