@@ -37,14 +37,20 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
         raise
 
 
-def _json_number(value: float) -> float | str:
-    # JSON has no infinity; alpha = inf is written as the string "inf".
-    return value if math.isfinite(value) else str(value)
+def _strict_json(obj: Any) -> Any:
+    """JSON has no infinity: non-finite numbers (alpha = inf) are written as strings ("inf")."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {key: _strict_json(value) for key, value in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict_json(value) for value in obj]
+    return obj
 
 
 def write_json(path: str | Path, obj: Any) -> None:
     def dump(file):
-        json.dump(obj, file, indent=2, default=_json_number)
+        json.dump(_strict_json(obj), file, indent=2, allow_nan=False)
         file.write("\n")
 
     write_atomic(path, dump)

@@ -1,0 +1,245 @@
+"""The attenuate command end to end: results, curves, and one-line errors with exit status 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from reference import dense_solve, random_model
+
+from blendatten_core import AttenuationSolver, Selection
+from blendatten_core.cli import main
+from blendatten_core.io import read_npz, write_npz
+
+
+@pytest.fixture
+def files(tmp_path, rng):
+    model = random_model(rng, n=30, m=5, names=["jawOpen", "jawLeft", "browUp", "blink", "smile"])
+    write_npz(tmp_path / "rig.npz", model)
+    selection = Selection.from_vertices([1, 2, 3]).add([7], "y", weight=0.5)
+    (tmp_path / "sel.json").write_text(json.dumps(selection.to_json()))
+    (tmp_path / "w.json").write_text(json.dumps({"weights": {"jawOpen": 0.8, "browUp": 0.4}}))
+    (tmp_path / "ref.json").write_text(json.dumps({"weights": {"blink": 0.6}}))
+    return tmp_path, model, selection
+
+
+def run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "blendatten_core.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+    )
+
+
+def test_attenuate_json_end_to_end(files):
+    tmp, model, selection = files
+    out = tmp / "out.json"
+    result = run(
+        "attenuate", tmp / "rig.npz", "--select", tmp / "sel.json", "--weights", tmp / "w.json",
+        "--ref", tmp / "ref.json", "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "removed" in result.stdout and str(out) in result.stdout
+    written = json.loads(out.read_text())
+    assert set(written["weights"]) == set(model.names)
+    w_slider = model.weight_vector({"jawOpen": 0.8, "browUp": 0.4})  # missing names are 0
+    w_ref = model.weight_vector({"blink": 0.6})
+    expected = dense_solve(model, selection, written["alpha"], w_slider, w_ref)
+    assert np.allclose(model.weight_vector(written["weights"]), expected, atol=1e-9)
+    solver = AttenuationSolver(model, selection)
+    assert written["alpha"] == pytest.approx(solver.default_alpha)
+    metrics = written["metrics"]
+    assert set(metrics) == {
+        "selected_motion_before",
+        "selected_motion_after",
+        "unselected_deviation",
+    }
+    assert metrics["selected_motion_after"] < metrics["selected_motion_before"]
+
+
+def test_attenuate_options(files):
+    tmp, model, selection = files
+    out = tmp / "out.json"
+    args = ["attenuate", str(tmp / "rig.npz"), "--select", str(tmp / "sel.json")]
+    args += ["--weights", str(tmp / "w.json"), "--out", str(out)]
+    assert main([*args, "--alpha", "25", "--free", "jawOpen,smile", "--bounds"]) == 0
+    written = json.loads(out.read_text())
+    assert written["alpha"] == 25.0
+    w = written["weights"]
+    assert w["browUp"] == 0.4 and w["jawLeft"] == 0.0 and w["blink"] == 0.0  # locked
+    assert all(0.0 <= value <= 1.0 for value in w.values())
+    assert main([*args, "--free", "used", "--alpha", "inf"]) == 0
+    written = json.loads(out.read_text())
+    assert written["alpha"] == "inf"
+    assert written["weights"]["jawLeft"] == 0.0 and written["weights"]["blink"] == 0.0
+
+
+def test_attenuate_curve(files):
+    tmp, model, selection = files
+    frames = 400
+    t = np.linspace(0, 1, frames)
+    lines = ["frame,jawOpen,browUp"] + [
+        f"{i},{float(a)!r},{float(b)!r}" for i, a, b in zip(range(frames), t, t[::-1], strict=True)
+    ]
+    (tmp / "curve.csv").write_text("\n".join(lines) + "\n")
+    out = tmp / "out.csv"
+    args = ["attenuate", tmp / "rig.npz", "--select", tmp / "sel.json"]
+    result = run(*args, "--weights", tmp / "curve.csv", "--ref", tmp / "ref.json", "--out", out)
+    assert result.returncode == 0, result.stderr
+    rows = [line.split(",") for line in out.read_text().splitlines()]
+    header = rows[0]
+    assert header[:3] == ["frame", "jawOpen", "browUp"]
+    assert set(header[3:]) <= set(model.names) - {"jawOpen", "browUp"}
+    solver = AttenuationSolver(model, selection)
+    w_ref = model.weight_vector({"blink": 0.6})
+    for row in (rows[1], rows[200], rows[-1]):
+        frame = int(row[0])
+        applied = solver.solve(
+            model.weight_vector({"jawOpen": t[frame], "browUp": t[::-1][frame]}),
+            w_ref,
+        )
+        got = dict(zip(header[1:], map(float, row[1:]), strict=True))
+        for name, value in got.items():
+            assert value == pytest.approx(applied[model.target_index(name)], abs=1e-12)
+        missing = set(model.names) - set(got)
+        assert all(applied[model.target_index(name)] == 0.0 for name in missing)
+
+
+def bad(tmp, model_path=None, select=None, weights=None, out=None, extra=()):
+    args = [
+        "attenuate",
+        str(model_path or tmp / "rig.npz"),
+        "--select",
+        str(select or tmp / "sel.json"),
+    ]
+    args += [
+        "--weights",
+        str(weights or tmp / "w.json"),
+        "--out",
+        str(out or tmp / "out.json"),
+        *extra,
+    ]
+    return run(*args)
+
+
+@pytest.mark.parametrize(
+    ("setup", "message"),
+    [
+        (lambda t: dict(model_path=t / "missing.npz"), "missing.npz: no such file"),
+        (lambda t: dict(model_path=t / "rig.obj"), "unknown model format '.obj'"),
+        (
+            lambda t: dict(model_path=(t / "junk.npz", (t / "junk.npz").write_text("junk"))[0]),
+            "junk.npz: not a readable NPZ",
+        ),
+        (
+            lambda t: dict(select=(t / "s.json", (t / "s.json").write_text("{oops"))[0]),
+            "s.json: malformed JSON",
+        ),
+        (
+            lambda t: dict(
+                select=(t / "s.json", (t / "s.json").write_text('{"selection": [{"vertex": 30}]}'))[
+                    0
+                ]
+            ),
+            "s.json: selection entry 0: vertex 30 is out of range",
+        ),
+        (
+            lambda t: dict(
+                weights=(t / "x.json", (t / "x.json").write_text('{"weights": {"jawOpn": 1}}'))[0]
+            ),
+            "x.json: unknown target name 'jawOpn'; did you mean jawOpen",
+        ),
+        (
+            lambda t: dict(
+                weights=(t / "x.json", (t / "x.json").write_text('{"weights": [1, 2]}'))[0]
+            ),
+            "x.json: expected an object",
+        ),
+        (
+            lambda t: dict(
+                weights=(t / "c.csv", (t / "c.csv").write_text("frame,jawOpen\n0,abc\n"))[0],
+                out=t / "o.csv",
+            ),
+            "c.csv: line 2: a weight is not a number",
+        ),
+        (
+            lambda t: dict(
+                weights=(t / "c.csv", (t / "c.csv").write_text("frame,jaw\n0,1\n"))[0],
+                out=t / "o.csv",
+            ),
+            "c.csv: unknown target name 'jaw'",
+        ),
+        (lambda t: dict(out=t / "nowhere" / "o.json"), "the output folder does not exist"),
+        (lambda t: dict(out=t / "o.csv"), "the output must be a .json file"),
+        (lambda t: dict(extra=("--free", "jawOpen,nose")), "unknown target name 'nose'"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(files, setup, message):
+    tmp, *_ = files
+    before = set(tmp.iterdir())
+    kwargs = setup(tmp)
+    created = set(tmp.iterdir()) - before  # the bad input files themselves
+    result = bad(tmp, **kwargs)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert set(tmp.iterdir()) == before | created  # nothing written, no temporary left
+
+
+def test_bad_npz_contents(tmp_path):
+    np.savez(tmp_path / "a.npz", neutral=np.zeros((3, 3)), names=np.array(["a"]))
+    np.savez(
+        tmp_path / "b.npz",
+        neutral=np.zeros((3, 3)),
+        names=np.array(["a"]),
+        deltas=np.zeros((1, 4, 3)),
+    )
+    np.savez(
+        tmp_path / "c.npz",
+        neutral=np.zeros((3, 3)),
+        names=np.array([], dtype=str),
+        deltas=np.zeros((0, 3, 3)),
+    )
+    np.savez(
+        tmp_path / "d.npz",
+        neutral=np.full((3, 3), np.nan),
+        names=np.array(["a"]),
+        deltas=np.zeros((1, 3, 3)),
+    )
+    from blendatten_core import InputError
+
+    for name, message in [
+        ("a", "missing array 'deltas'"),
+        ("b", "deltas must have shape"),
+        ("c", "zero targets"),
+        ("d", "NaN"),
+    ]:
+        with pytest.raises(InputError, match=message) as error:
+            read_npz(tmp_path / f"{name}.npz")
+        assert str(error.value).startswith(str(tmp_path / f"{name}.npz"))
+
+
+def test_npz_round_trip(tmp_path, rng):
+    model = random_model(rng, sparsity=0.7, faces=True)
+    write_npz(tmp_path / "m.npz", model)
+    back = read_npz(tmp_path / "m.npz")
+    assert back.names == model.names
+    assert np.array_equal(back.neutral, model.neutral)
+    assert np.array_equal(back.faces, model.faces)
+    assert (back.deltas != model.deltas).nnz == 0
+
+
+def test_dense_npz_form_from_the_issue(tmp_path, rng):
+    deltas = rng.normal(size=(2, 4, 3))
+    np.savez(
+        tmp_path / "m.npz",
+        neutral=np.zeros((4, 3)),
+        deltas=deltas,
+        names=np.array(["a", "b"]),
+        faces=np.array([[0, 1, 2]]),
+    )
+    model = read_npz(tmp_path / "m.npz")
+    assert np.array_equal(model.dense_deltas(), deltas) and model.faces.tolist() == [[0, 1, 2]]
