@@ -60,7 +60,7 @@ def test_attenuate_json_end_to_end(files):
 
 
 def test_attenuate_options(files):
-    tmp, model, selection = files
+    tmp = files[0]
     out = tmp / "out.json"
     args = ["attenuate", str(tmp / "rig.npz"), "--select", str(tmp / "sel.json")]
     args += ["--weights", str(tmp / "w.json"), "--out", str(out)]
