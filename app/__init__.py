@@ -1,0 +1,1 @@
+"""blendatten's GL and UI side: shaders, rendering and (later) the posing tool window."""

@@ -1,14 +1,28 @@
 """blendatten's numerical core: blendshape models, selections and selected motion attenuation.
 
-Depends on numpy and scipy only; never imports a GL or UI module.
+Depends on numpy and scipy only; never imports a GL or UI module.  Names are imported lazily, so
+that ``blendatten_core.cli`` can configure OpenBLAS before numpy loads.
 """
 
-from .errors import InputError
-from .model import BlendshapeModel
-from .selection import Selection
-from .solver import AttenuationSolver, SolveMetrics, attenuation_factor, literal_solve
-from .tolerances import TOL, Tolerances
+from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "TOL": "tolerances",
+    "Tolerances": "tolerances",
+    "InputError": "errors",
+    "BlendshapeModel": "model",
+    "Selection": "selection",
+    "AttenuationSolver": "solver",
+    "SolveMetrics": "solver",
+    "attenuation_factor": "solver",
+    "literal_solve": "solver",
+    "examples": None,
+}
 __all__ = [
     "TOL",
     "AttenuationSolver",
@@ -18,6 +32,24 @@ __all__ = [
     "SolveMetrics",
     "Tolerances",
     "attenuation_factor",
+    "examples",
     "literal_solve",
 ]
-__version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'blendatten_core' has no attribute {name!r}")
+    module = _EXPORTS[name]
+    if module is None:
+        return importlib.import_module(f".{name}", __name__)
+    return getattr(importlib.import_module(f".{module}", __name__), name)
+
+
+if TYPE_CHECKING:
+    from . import examples
+    from .errors import InputError
+    from .model import BlendshapeModel
+    from .selection import Selection
+    from .solver import AttenuationSolver, SolveMetrics, attenuation_factor, literal_solve
+    from .tolerances import TOL, Tolerances

@@ -14,9 +14,11 @@ by bound state so that step costs O(m^2).
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from .tolerances import TOL
 
@@ -31,34 +33,50 @@ class BoxQPResult:
     iterations: int
 
 
-class FreeBlockPseudoInverses:
-    """Pseudo-inverses of ``H[free][:, free]`` keyed by the free mask (a small LRU)."""
+class FreeBlockSolver:
+    """Minimum-norm solves with ``H[free][:, free]``, factorised once per free mask (a small LRU).
+
+    A Cholesky factorisation where the block is safely positive definite; an eigendecomposition
+    (pseudo-inverse) where duplicate or dependent targets make it singular.
+    """
 
     def __init__(self, H: np.ndarray, capacity: int = 32):
         self.H = H
         self._capacity = capacity
-        self._cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
-        scale = float(np.abs(np.diag(H)).max()) if H.size else 0.0
-        self._cutoff = TOL.rank_rtol * scale  # 0 for an all-zero block: nothing is kept
+        self._cache: OrderedDict[bytes, Callable[[np.ndarray], np.ndarray]] = OrderedDict()
 
-    def get(self, free: np.ndarray) -> np.ndarray:
+    def solve(self, free: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         key = np.packbits(free).tobytes()
-        inverse = self._cache.get(key)
-        if inverse is None:
-            block = self.H[np.ix_(free, free)]
-            eigenvalues, vectors = np.linalg.eigh(block)
-            keep = eigenvalues > self._cutoff
-            inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
-            self._cache[key] = inverse
+        solve = self._cache.get(key)
+        if solve is None:
+            solve = self._cache[key] = self._factorise(self.H[np.ix_(free, free)])
             if len(self._cache) > self._capacity:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(key)
-        return inverse
+        return solve(rhs)
+
+    @staticmethod
+    def _factorise(block: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        diagonal = np.diag(block)
+        scale = float(diagonal.max()) if diagonal.size else 0.0
+        if scale > 0.0 and diagonal.min() > 0.0:
+            try:
+                factor = scipy.linalg.cho_factor(block, lower=True, check_finite=False)
+            except np.linalg.LinAlgError:
+                factor = None
+            # A tiny pivot relative to its row means (numerically) dependent columns: the
+            # Cholesky solve would be garbage there, so use the pseudo-inverse instead.
+            if factor is not None and (np.diag(factor[0]) ** 2 > TOL.rank_rtol * diagonal).all():
+                return lambda rhs: scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        eigenvalues, vectors = np.linalg.eigh(block)
+        keep = eigenvalues > TOL.rank_rtol * scale  # nothing is kept for an all-zero block
+        inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
+        return lambda rhs: inverse @ rhs
 
 
 def solve_box_qp(
-    inverses: FreeBlockPseudoInverses,
+    blocks: FreeBlockSolver,
     q: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
@@ -67,8 +85,8 @@ def solve_box_qp(
     state: np.ndarray | None = None,
     max_iterations: int | None = None,
 ) -> BoxQPResult:
-    """Solve the box QP for ``H = inverses.H``; ``start``/``state`` warm-start it."""
-    H = inverses.H
+    """Solve the box QP for ``H = blocks.H``; ``start``/``state`` warm-start it."""
+    H = blocks.H
     size = q.size
     if np.any(lower > upper):
         raise ValueError("empty box: a lower bound exceeds its upper bound")
@@ -90,7 +108,7 @@ def solve_box_qp(
         free = bound_state == FREE
         gradient = H @ x - q
         if free.any():
-            step = -(inverses.get(free) @ gradient[free])
+            step = -blocks.solve(free, gradient[free])
             x_free = x[free]
             # Ratio test: the longest step (<= 1) that stays inside the box.
             with np.errstate(divide="ignore", invalid="ignore"):

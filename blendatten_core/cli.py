@@ -6,6 +6,12 @@ line on stderr naming the file and the problem and exit status 2; nothing is wri
 
 from __future__ import annotations
 
+import os
+
+# Before numpy loads: OpenBLAS worker threads spin after each small product and starve other
+# threads (the software rasteriser's among them); the core's products gain nothing from them.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import sys
 from collections.abc import Sequence
@@ -68,6 +74,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv")
     attenuate.set_defaults(handler=_attenuate)
+
+    example = commands.add_parser(
+        "example",
+        help="show interference and its correction on the embedded face (the default command)",
+        description=(
+            "Place the left upper eyelid, move three sliders that disturb it, and compare the "
+            "result without and with attenuation.  With --out, also write the selection and "
+            "weight files to try `blendatten attenuate` on."
+        ),
+    )
+    example.add_argument("model", metavar="MODEL", nargs="?", help="an ARKit-named rig (.npz)")
+    example.add_argument("--out", metavar="DIR", help="write sel.json, w.json and ref.json here")
+    example.set_defaults(handler=_example)
     return parser
 
 
@@ -140,12 +159,75 @@ def _attenuate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _example(args: argparse.Namespace) -> int:
+    from .examples import eyelid_case
+    from .io import write_json
+    from .solver import AttenuationSolver
+
+    model = _load(args.model)
+    try:
+        case = eyelid_case(model)
+    except ValueError as error:
+        raise InputError(args.model, f"the example needs ARKit target names ({error})") from None
+    print(
+        f"{args.model or 'embedded face'}: {model.n_vertices} vertices, "
+        f"{0 if model.faces is None else len(model.faces)} triangles, {model.n_targets} targets"
+    )
+    print(f"case: {case.title}")
+    held = case.selection.vertices
+    solver = AttenuationSolver(model, case.selection)
+    print(
+        f"selected: vertices {', '.join(map(str, held))} (all axes); "
+        f"default a = {solver.default_alpha:.1f}\n"
+    )
+
+    def held_motion_mm(weights: np.ndarray) -> float:
+        motion = (model.deltas @ (weights - case.w_ref)).reshape(-1, 3)[held]
+        return 1000.0 * float(np.linalg.norm(motion, axis=1).max())
+
+    print(f"{'':28}{'held points move':>17}{'selected motion':>17}{'rest of the move':>18}")
+    print(f"{'':28}{'(max, mm)':>17}{'removed':>17}{'deviates by':>18}   corrections")
+    print(f"{'without attenuation':28}{held_motion_mm(case.w_slider):>17.2f}{'0%':>17}{'0%':>18}")
+    for label, free, bounds in [
+        ("attenuated, all sliders", "all", False),
+        ("attenuated, sliders in use", "used", False),
+        ("attenuated, within ranges", "all", True),
+    ]:
+        solver.free, solver.bounds = free, bounds
+        applied = solver.solve(case.w_slider, case.w_ref)
+        metrics = solver.metrics
+        change = applied - case.w_slider
+        biggest = np.argsort(-np.abs(change))[:3]
+        corrections = ", ".join(
+            f"{model.names[i]} {change[i]:+.2f}" for i in biggest if abs(change[i]) >= 0.005
+        )
+        print(
+            f"{label:28}{held_motion_mm(applied):>17.2f}"
+            f"{100 * metrics.selected_motion_removed:>16.0f}%"
+            f"{100 * metrics.unselected_deviation:>17.1f}%   {corrections}"
+        )
+    if args.out:
+        out = Path(args.out)
+        if not out.is_dir():
+            raise InputError(out, "no such folder")
+        write_json(out / "sel.json", case.selection.to_json())
+        nonzero = lambda w: {k: v for k, v in model.weight_mapping(w).items() if v}  # noqa: E731
+        write_json(out / "w.json", {"weights": nonzero(case.w_slider)})
+        write_json(out / "ref.json", {"weights": nonzero(case.w_ref)})
+        print(
+            f"\nwrote {out / 'sel.json'}, w.json and ref.json; try:\n  blendatten attenuate "
+            f"--select {out / 'sel.json'} --weights {out / 'w.json'} --ref {out / 'ref.json'} "
+            f"--out {out / 'out.json'}"
+        )
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.print_help()
-        return 0
+        # Until the posing window exists, the default is the interference example.
+        args = parser.parse_args(["example", *(argv or [])])
     try:
         return args.handler(args)
     except InputError as error:

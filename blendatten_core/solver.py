@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .boxqp import FreeBlockPseudoInverses, solve_box_qp
+from .boxqp import FreeBlockSolver, solve_box_qp
 from .model import BlendshapeModel
 from .selection import Selection
 from .tolerances import TOL
@@ -419,7 +419,7 @@ class AttenuationSolver:
         state = self._box_states.get(key)
         for i, move in enumerate(dw1):
             result = solve_box_qp(
-                problem.inverses,
+                problem.blocks,
                 problem.linear_term(move),
                 lower,
                 upper,
@@ -440,7 +440,7 @@ class _BoxProblem:
     free: np.ndarray
     unselected_gram: np.ndarray  # P
     coupling: np.ndarray  # A[F, locked]
-    inverses: FreeBlockPseudoInverses
+    blocks: FreeBlockSolver
 
     @classmethod
     def of(cls, G: np.ndarray, Q: np.ndarray, alpha: float, free: np.ndarray) -> _BoxProblem:
@@ -451,7 +451,7 @@ class _BoxProblem:
             free=free,
             unselected_gram=P,
             coupling=A[np.ix_(free, locked)],
-            inverses=FreeBlockPseudoInverses(A[np.ix_(free, free)]),
+            blocks=FreeBlockSolver(A[np.ix_(free, free)]),
         )
 
     def linear_term(self, move: np.ndarray) -> np.ndarray:

@@ -22,3 +22,24 @@ def _strict_numerics():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def gl_context():
+    """One EGL context (Mesa llvmpipe with no GPU) for the whole test session."""
+    try:
+        import moderngl
+
+        ctx = moderngl.create_standalone_context(backend="egl")
+    except Exception as error:  # no EGL library or no usable device
+        pytest.skip(f"no EGL context ({error}); install libegl1 libgl1 libgl1-mesa-dri")
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture
+def ctx(gl_context):
+    """The session's context, checked for GL errors before and after each test."""
+    assert gl_context.error == "GL_NO_ERROR"
+    yield gl_context
+    assert gl_context.error == "GL_NO_ERROR"

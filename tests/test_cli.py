@@ -243,3 +243,27 @@ def test_dense_npz_form_from_the_issue(tmp_path, rng):
     )
     model = read_npz(tmp_path / "m.npz")
     assert np.array_equal(model.dense_deltas(), deltas) and model.faces.tolist() == [[0, 1, 2]]
+
+
+def test_example_then_attenuate_its_files(tmp_path):
+    result = run("example", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    without = next(line for line in lines if line.startswith("without attenuation"))
+    attenuated = next(line for line in lines if line.startswith("attenuated, all sliders"))
+    assert float(attenuated.split()[3]) < 0.5 * float(without.split()[2])  # mm of the held points
+    out = tmp_path / "out.json"
+    result = run(
+        "attenuate", "--select", tmp_path / "sel.json", "--weights", tmp_path / "w.json",
+        "--ref", tmp_path / "ref.json", "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    removed = json.loads(out.read_text())["metrics"]
+    assert removed["selected_motion_after"] < 0.25 * removed["selected_motion_before"]
+
+
+def test_example_needs_arkit_names(files):
+    tmp, *_ = files
+    result = run("example", tmp / "rig.npz")
+    assert result.returncode == 2
+    assert "rig.npz: the example needs ARKit target names" in result.stderr

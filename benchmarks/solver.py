@@ -1,0 +1,226 @@
+#!/usr/bin/env python3
+"""Solver benchmark: per-frame solve, selection change and ``a`` change against the literal formula.
+
+    python benchmarks/solver.py [--quick] [--json] [--repeat N]
+
+Synthetic rigs with realistic sparsity: vertices on a square patch of skin, each target a smooth
+bump over a local disc covering 2-10% of the vertices.  Selections are compact clusters of
+vertices with all three axes selected (k coordinates = k/3 vertices), where the targets act.
+
+Columns (medians, one run):
+  model        G = D^T D and its eigendecomposition, once per model (s)
+  selection    set_selection plus the first solve after it (ms)
+  alpha        an ``a`` change plus the solve after it (us)
+  frame        a solve with new slider values (us)
+  bounded      a frame of a slider drag with slider ranges respected, for m <= 300 (us)
+  literal      the paper's formula taken literally: P and Q from the 3n rows, then a solve (ms)
+  ratio        literal / frame
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see README, "Performance"
+
+import argparse
+import functools
+import itertools
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, literal_solve
+
+FULL = {"n": (5_000, 50_000, 200_000), "m": (52, 300, 1000), "k": (18, 300, 3000)}
+QUICK = {"n": (5_000, 50_000), "m": (52, 300), "k": (18, 300)}
+
+
+def synthetic_rig(n: int, m: int, seed: int = 0) -> BlendshapeModel:
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), axis=-1).reshape(-1, 2)[:n]
+    uv = grid / side
+    neutral = np.column_stack([uv, 0.1 * np.sin(3 * uv[:, 0]) * np.cos(2 * uv[:, 1])])
+    data, indices, indptr = [], [], [0]
+    for _ in range(m):
+        fraction = rng.uniform(0.02, 0.10)
+        radius = np.sqrt(fraction / np.pi)
+        centre = rng.uniform(radius, 1 - radius, size=2)
+        distance = np.linalg.norm(uv - centre, axis=1) / radius
+        inside = np.flatnonzero(distance < 1.0)
+        falloff = 0.5 * (1 + np.cos(np.pi * distance[inside]))  # smooth bump, 0 at the rim
+        direction = rng.normal(size=3) * 0.01
+        values = falloff[:, None] * direction[None] * (1 + 0.2 * rng.normal(size=(inside.size, 3)))
+        rows = (3 * inside[:, None] + np.arange(3)).ravel()
+        data.append(values.ravel())
+        indices.append(rows)
+        indptr.append(indptr[-1] + rows.size)
+    D = sp.csc_matrix(
+        (np.concatenate(data), np.concatenate(indices), np.array(indptr)), shape=(3 * n, m)
+    )
+    return BlendshapeModel(neutral, D, [f"target{i}" for i in range(m)])
+
+
+def cluster_selection(model: BlendshapeModel, k: int, seed: int) -> Selection:
+    """k coordinates: the k/3 active vertices nearest to a random active vertex, all axes."""
+    rng = np.random.default_rng(seed)
+    active = np.flatnonzero(model.active_coordinates.reshape(-1, 3).any(axis=1))
+    centre = model.neutral[rng.choice(active)]
+    nearest = active[np.argsort(np.linalg.norm(model.neutral[active] - centre, axis=1))]
+    return Selection.from_vertices(nearest[: k // 3])
+
+
+def timed(function, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+#: The box-constrained solve works on the m x m normal equations; it is meant for m <= 300.
+BOUNDED_MAX_TARGETS = 300
+
+
+def bounded_drag_frame(model: BlendshapeModel, selection: Selection, repeat: int) -> float:
+    """A frame of a slider drag with --bounds: one slider sweeps, the others stay at 0.5."""
+    solver = AttenuationSolver(model, selection, bounds=True)
+    reference = np.full(model.n_targets, 0.3)
+    frames = []
+    for i in range(max(repeat, 3)):
+        w = np.full(model.n_targets, 0.5)
+        w[0] = 0.5 + 0.5 * np.sin(i / 20.0)
+        frames.append(w)
+    solver.solve(frames[0], reference)
+    frames_iter = itertools.cycle(frames)
+    return timed(lambda: solver.solve(next(frames_iter), reference), repeat)
+
+
+def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
+    build = time.perf_counter()
+    model = synthetic_rig(n, m)
+    build = time.perf_counter() - build
+    start = time.perf_counter()
+    solver = AttenuationSolver(model)
+    solver.set_selection(cluster_selection(model, 18, seed=1))
+    solver.solve(np.zeros(m))  # G and its eigendecomposition: once per model
+    per_model = time.perf_counter() - start
+    rows = []
+    for k in ks:
+        selections = itertools.cycle([cluster_selection(model, k, seed=s) for s in range(3)])
+        alphas = itertools.cycle([25.0, 335.0, 3000.0])
+        sliders = rng.uniform(0, 1, size=(max(repeat, 3), m))
+        frames = itertools.cycle(sliders)
+        reference = np.zeros(m)
+        first = sliders[0]
+
+        def change_selection(selections=selections, first=first, reference=reference):
+            solver.set_selection(next(selections))
+            solver.solve(first, reference)
+
+        def change_alpha(alphas=alphas, first=first, reference=reference):
+            solver.alpha = next(alphas)
+            solver.solve(first, reference)
+
+        def frame(frames=frames, reference=reference):
+            solver.solve(next(frames), reference)
+
+        selection_time = timed(change_selection, max(3, repeat // 100))
+        alpha_time = timed(change_alpha, repeat)
+        solver.alpha = None
+        frame_time = timed(frame, repeat)
+        held = solver.selection
+        bounded_time = float("nan")
+        if m <= BOUNDED_MAX_TARGETS:
+            bounded_time = bounded_drag_frame(model, held, repeat)
+        literal_repeat = 3 if n * m <= 50_000 * 300 else 1
+        literal_time = timed(
+            functools.partial(literal_solve, model, held, solver.alpha, first, reference),
+            literal_repeat,
+        )
+        rows.append(
+            {
+                "n": n,
+                "m": m,
+                "k": k,
+                "nnz": int(model.deltas.nnz),
+                "build_s": build,
+                "model_s": per_model,
+                "selection_ms": selection_time * 1e3,
+                "alpha_us": alpha_time * 1e6,
+                "frame_us": frame_time * 1e6,
+                "bounded_us": bounded_time * 1e6,
+                "literal_ms": literal_time * 1e3,
+                "ratio": literal_time / frame_time,
+            }
+        )
+        print_row(rows[-1], file=sys.stderr)
+    return rows
+
+
+HEADER = (
+    f"{'n':>7} {'m':>5} {'k':>5} {'model s':>8} {'selection ms':>13} {'alpha us':>9} "
+    f"{'frame us':>9} {'bounded us':>11} {'literal ms':>11} {'ratio':>9}"
+)
+
+
+def print_row(row: dict, file=sys.stdout) -> None:
+    print(
+        f"{row['n']:>7} {row['m']:>5} {row['k']:>5} {row['model_s']:>8.3f} "
+        f"{row['selection_ms']:>13.2f} {row['alpha_us']:>9.1f} {row['frame_us']:>9.1f} "
+        f"{row['bounded_us']:>11.1f} "
+        f"{row['literal_ms']:>11.1f} {row['ratio']:>9.3g}",
+        file=file,
+    )
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller sizes (a minute)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--repeat", type=int, default=300, help="repetitions of fast steps")
+    args = parser.parse_args()
+    sizes = QUICK if args.quick else FULL
+    rng = np.random.default_rng(7)
+    print(f"# {machine()}", file=sys.stderr)
+    print(HEADER, file=sys.stderr)
+    rows = []
+    for n in sizes["n"]:
+        for m in sizes["m"]:
+            rows += measure(n, m, sizes["k"], args.repeat, rng)
+    if args.json:
+        print(json.dumps({"machine": machine(), "rows": rows}, indent=2))
+    else:
+        print(f"# {machine()}")
+        print(HEADER)
+        for row in rows:
+            print_row(row)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

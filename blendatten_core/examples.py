@@ -1,0 +1,39 @@
+"""Interference cases on the embedded default face, shared by the CLI, the demo and the tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import BlendshapeModel
+from .selection import Selection
+
+
+@dataclass(frozen=True)
+class InterferenceCase:
+    """An earlier adjustment (``w_ref``), the points it placed, and later slider moves."""
+
+    title: str
+    selection: Selection
+    w_ref: np.ndarray
+    w_slider: np.ndarray
+
+
+def most_moved_vertices(model: BlendshapeModel, target: str, count: int) -> np.ndarray:
+    """The ``count`` vertices that ``target`` moves furthest, furthest first."""
+    column = model.deltas[:, model.target_index(target)].toarray().reshape(-1, 3)
+    return np.argsort(np.linalg.norm(column, axis=1), kind="stable")[::-1][:count]
+
+
+def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
+    """PAPER.md's Fig. 1/3 case: the left upper eyelid placed half closed, then the brow, squint
+    and cheek sliders that drag it."""
+    placed = {"eyeBlinkLeft": 0.6}
+    moves = {"browDownLeft": 1.0, "eyeSquintLeft": 1.0, "cheekSquintLeft": 1.0}
+    return InterferenceCase(
+        title="eyelid placed (eyeBlinkLeft 0.6), then browDownLeft, eyeSquintLeft, cheekSquintLeft",
+        selection=Selection.from_vertices(most_moved_vertices(model, "eyeBlinkLeft", 6)),
+        w_ref=model.weight_vector(placed),
+        w_slider=model.weight_vector({**placed, **moves}),
+    )

@@ -1,0 +1,21 @@
+#version 330 core
+// Posed mesh: positions and smooth normals blended on the CPU (float32), per-vertex heat value.
+
+in vec3 in_position;
+in vec3 in_normal;
+in float in_heat;  // motion relative to the reference pose, normalised to 0..1 (heat map only)
+
+uniform mat4 u_view;        // world -> camera
+uniform mat4 u_projection;  // camera -> clip
+
+out vec3 v_position;  // camera space
+out vec3 v_normal;    // camera space
+out float v_heat;
+
+void main() {
+    vec4 position = u_view * vec4(in_position, 1.0);
+    v_position = position.xyz;
+    v_normal = mat3(u_view) * in_normal;  // the view matrix is a rigid motion
+    v_heat = in_heat;
+    gl_Position = u_projection * position;
+}

@@ -1,0 +1,38 @@
+"""Every shader compiles on the pinned software renderer and exposes what the renderer sets."""
+
+import pytest
+
+from app.shaders import PROGRAMS, build_program, shader_files
+
+EXPECTED = {
+    "mesh": {
+        "attributes": {"in_position", "in_normal", "in_heat"},
+        "uniforms": {"u_view", "u_projection", "u_base_colour", "u_flat", "u_heat_map"},
+    },
+    "markers": {
+        "attributes": {"in_position", "in_axes", "in_weight"},
+        "uniforms": {"u_view", "u_projection", "u_point_size", "u_all_axes_colour"},
+    },
+}
+
+
+def test_every_shader_file_belongs_to_a_program():
+    assert set(shader_files()) == {
+        f"{name}.{stage}" for name in PROGRAMS for stage in ("vert", "frag")
+    }
+    assert set(EXPECTED) == set(PROGRAMS)
+
+
+@pytest.mark.parametrize("name", PROGRAMS)
+def test_program_compiles_with_its_interface(ctx, name):
+    import moderngl
+
+    program = build_program(ctx, name)
+    try:
+        members = {key: program[key] for key in program}
+        attributes = {k for k, v in members.items() if isinstance(v, moderngl.Attribute)}
+        uniforms = {k for k, v in members.items() if isinstance(v, moderngl.Uniform)}
+        assert attributes == EXPECTED[name]["attributes"]
+        assert uniforms == EXPECTED[name]["uniforms"]
+    finally:
+        program.release()
