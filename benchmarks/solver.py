@@ -178,7 +178,7 @@ def print_row(row: dict, file=sys.stdout) -> None:
     print(
         f"{row['n']:>7} {row['m']:>5} {row['k']:>5} {row['model_s']:>8.3f} "
         f"{row['selection_ms']:>13.2f} {row['alpha_us']:>9.1f} {row['frame_us']:>9.1f} "
-        f"{row['bounded_us']:>11.1f} "
+        f"{'-' if np.isnan(row['bounded_us']) else format(row['bounded_us'], '.1f'):>11} "
         f"{row['literal_ms']:>11.1f} {row['ratio']:>9.3g}",
         file=file,
     )
