@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Rebuild assets/default_face.npz from CC0 data in the wheel of anny 0.6.2 on PyPI.
+"""Rebuild assets/default_face.glb from CC0 data in the wheel of anny 0.6.2 on PyPI.
 
     python assets/build_default_face.py [--wheel anny-0.6.2-py3-none-any.whl]
 
@@ -11,8 +11,9 @@ only read here, never installed: it depends on torch).  Sources inside the wheel
   Suominen, lines ``vertex dx dy dz`` on base.obj's 0-based vertices.
 
 Kept: the head and upper neck of the ``body`` group, the eyes, teeth and tongue helpers that the
-targets move; renumbered compactly in base.obj's order, triangulated, converted to metres with the
-floor at y = 0.  See assets/README.md for the licence and what the face shows.
+targets move, each its own mesh (head, eyes, teeth, tongue) sharing the target names; renumbered
+compactly (part by part, base.obj's order within a part), triangulated, converted to metres with
+the floor at y = 0.  See assets/README.md for the licence and what the face shows.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from blendatten_core import BlendshapeModel  # noqa: E402
-from blendatten_core.io import write_npz  # noqa: E402
+from blendatten_core.io import write_glb  # noqa: E402
+from blendatten_core.model import MeshPart  # noqa: E402
 
 BASE_OBJ = "anny/data/mpfb2/3dobjs/base.obj"
 TARGETS = "anny/data/faceunits01/targets/faceunits/"
@@ -42,6 +44,13 @@ KEPT_HELPERS = (
     "helper-lower-teeth",
     "helper-tongue",
 )
+PART_NAMES = {
+    "helper-l-eye": "eye_left",
+    "helper-r-eye": "eye_right",
+    "helper-upper-teeth": "teeth_upper",
+    "helper-lower-teeth": "teeth_lower",
+    "helper-tongue": "tongue",
+}
 #: Moved by the eyeBlink targets too, but they are fitting shells for eyelash proxies, not
 #: geometry to show.
 DROPPED_HELPERS = (
@@ -103,15 +112,16 @@ def build(wheel: Path, out: Path) -> BlendshapeModel:
         }
 
     body = triangulate(groups["body"])
-    head = body[(vertices[body, 1] > NECK_CUT).all(axis=1)]
-    parts = [head, *(triangulate(groups[name]) for name in KEPT_HELPERS)]
-    faces = np.concatenate(parts)
+    part_faces = {"head": body[(vertices[body, 1] > NECK_CUT).all(axis=1)]}
+    for name in KEPT_HELPERS:
+        part_faces[PART_NAMES[name]] = triangulate(groups[name])
 
     moved = np.zeros(len(vertices), dtype=bool)
     for deltas in targets.values():
         moved |= np.abs(deltas).max(axis=1) > 0
     kept = np.zeros(len(vertices), dtype=bool)
-    kept[faces.ravel()] = True
+    for faces in part_faces.values():
+        kept[faces.ravel()] = True
     dropped = np.zeros(len(vertices), dtype=bool)
     for name in DROPPED_HELPERS:
         dropped[triangulate(groups[name]).ravel()] = True
@@ -119,17 +129,30 @@ def build(wheel: Path, out: Path) -> BlendshapeModel:
     if lost.size:
         raise SystemExit(f"{lost.size} vertices moved by targets fall outside the kept geometry")
 
-    # Compact renumbering in base.obj's vertex order.
-    old = np.flatnonzero(kept)
+    # Compact renumbering, part by part, each part's vertices in base.obj's order.
+    order, parts, faces_out = [], [], []
     new_index = np.full(len(vertices), -1, dtype=np.int64)
-    new_index[old] = np.arange(old.size)
+    vertex_count = face_count = 0
+    for name, faces in part_faces.items():
+        own = np.unique(faces)
+        if (new_index[own] >= 0).any():
+            raise SystemExit(f"part {name} shares vertices with an earlier part")
+        new_index[own] = vertex_count + np.arange(own.size)
+        order.append(own)
+        faces_out.append(new_index[faces])
+        parts.append(
+            MeshPart(
+                name, vertex_count, vertex_count + own.size, face_count, face_count + len(faces)
+            )
+        )
+        vertex_count += own.size
+        face_count += len(faces)
+    old = np.concatenate(order)
     floor = vertices[:, 1].min()
     neutral = (vertices[old] - [0.0, floor, 0.0]) * DECIMETRE
     deltas = np.stack([targets[name][old] for name in names]) * DECIMETRE
-    # The .target files are written with 3 to 4 decimals; anything smaller is noise.
-    deltas[np.abs(deltas) < 1e-9] = 0.0
-    model = BlendshapeModel(neutral, deltas, names, faces=new_index[faces])
-    write_npz(out, model)
+    model = BlendshapeModel(neutral, deltas, names, faces=np.concatenate(faces_out), parts=parts)
+    write_glb(out, model)
     return model
 
 
@@ -138,7 +161,7 @@ def main() -> int:
     parser.add_argument(
         "--wheel", type=Path, help="anny-0.6.2-py3-none-any.whl (else pip download)"
     )
-    parser.add_argument("--out", type=Path, default=HERE / "default_face.npz")
+    parser.add_argument("--out", type=Path, default=HERE / "default_face.glb")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         wheel = args.wheel

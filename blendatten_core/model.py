@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -27,6 +28,25 @@ AXES = "xyz"
 def coordinate_index(vertices: np.ndarray | Sequence[int], axis: int) -> np.ndarray:
     """Row of ``D`` for the given axis (0, 1, 2) of each vertex."""
     return 3 * np.asarray(vertices, dtype=np.int64) + axis
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """A named run of vertices and triangles, such as one mesh (head, eyes, teeth) of a file.
+
+    Parts tile the model in order: vertices ``vertex_start:vertex_stop`` and triangles
+    ``face_start:face_stop``, whose indices stay inside the part's vertices.
+    """
+
+    name: str
+    vertex_start: int
+    vertex_stop: int
+    face_start: int
+    face_stop: int
+
+    @property
+    def vertex_count(self) -> int:
+        return self.vertex_stop - self.vertex_start
 
 
 class BlendshapeModel:
@@ -44,6 +64,14 @@ class BlendshapeModel:
         Triangles, 0-based into ``neutral``.
     ranges : (m, 2) float, or mapping name -> (low, high), optional
         Slider ranges; default 0..1 for every target, negative values allowed.
+    normals : (n, 3) float, optional
+        The neutral face's vertex normals, where the file has them.
+    normal_deltas : like ``deltas``, optional
+        Normal morph targets (glTF NORMAL targets); without them normals are recomputed per pose.
+    default_weights : (m,) float, optional
+        Weights the file poses the model at (glTF ``mesh.weights``); default all zero.
+    parts : sequence of MeshPart, optional
+        The meshes the model was combined from; default one part named "mesh".
     """
 
     def __init__(
@@ -54,6 +82,10 @@ class BlendshapeModel:
         *,
         faces=None,
         ranges=None,
+        normals=None,
+        normal_deltas=None,
+        default_weights=None,
+        parts: Sequence[MeshPart] | None = None,
     ):
         neutral = np.array(neutral, dtype=np.float64)
         if neutral.ndim != 2 or neutral.shape[1] != 3:
@@ -87,6 +119,21 @@ class BlendshapeModel:
         self._index = {name: i for i, name in enumerate(names)}
         self._faces = None if faces is None else _check_faces(faces, n)
         self._ranges = _check_ranges(ranges, names)
+        self._normals = None
+        if normals is not None:
+            self._normals = np.array(normals, dtype=np.float64)
+            if self._normals.shape != (n, 3) or not np.isfinite(self._normals).all():
+                raise ValueError(f"normals must be finite with shape ({n}, 3)")
+        self._normal_deltas = None
+        if normal_deltas is not None:
+            self._normal_deltas = _delta_matrix(normal_deltas, n, m)
+            if not np.isfinite(self._normal_deltas.data).all():
+                raise ValueError("normal deltas contain NaN or Inf")
+        self._default_weights = np.zeros(m)
+        if default_weights is not None:
+            self._default_weights = self.check_weights(default_weights, what="default weights")
+        face_count = 0 if self._faces is None else len(self._faces)
+        self._parts = _check_parts(parts, n, face_count, self._faces)
 
     @classmethod
     def from_whole_face(cls, neutral, shapes, names, **kwargs) -> BlendshapeModel:
@@ -129,6 +176,25 @@ class BlendshapeModel:
     def ranges(self) -> np.ndarray:
         """(m, 2) float64 slider ranges (low, high)."""
         return self._ranges
+
+    @property
+    def normals(self) -> np.ndarray | None:
+        """(n, 3) float64 neutral normals from the file, or None."""
+        return self._normals
+
+    @property
+    def normal_deltas(self) -> sp.csc_matrix | None:
+        """(3n, m) sparse normal morph targets, or None (normals are then recomputed)."""
+        return self._normal_deltas
+
+    @property
+    def default_weights(self) -> np.ndarray:
+        """(m,) float64 weights the file poses the model at (zeros when it says nothing)."""
+        return self._default_weights
+
+    @property
+    def parts(self) -> tuple[MeshPart, ...]:
+        return self._parts
 
     @property
     def n_vertices(self) -> int:
@@ -302,6 +368,26 @@ def _check_faces(faces, n: int) -> np.ndarray:
             f"face vertex index out of range 0..{n - 1}: {int(f.min())}..{int(f.max())}"
         )
     return f.astype(np.int64)
+
+
+def _check_parts(parts, n: int, face_count: int, faces) -> tuple[MeshPart, ...]:
+    if parts is None:
+        return (MeshPart("mesh", 0, n, 0, face_count),)
+    parts = tuple(parts)
+    vertex, face = 0, 0
+    for part in parts:
+        if (part.vertex_start, part.face_start) != (vertex, face) or (
+            part.vertex_stop < part.vertex_start or part.face_stop < part.face_start
+        ):
+            raise ValueError(f"mesh part {part.name!r} does not follow the previous one")
+        vertex, face = part.vertex_stop, part.face_stop
+        if faces is not None and part.face_stop > part.face_start:
+            own = faces[part.face_start : part.face_stop]
+            if own.min() < part.vertex_start or own.max() >= part.vertex_stop:
+                raise ValueError(f"mesh part {part.name!r} has triangles outside its vertices")
+    if (vertex, face) != (n, face_count):
+        raise ValueError("mesh parts do not cover every vertex and triangle")
+    return parts
 
 
 def _check_ranges(ranges, names: Sequence[str]) -> np.ndarray:

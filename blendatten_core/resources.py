@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import cache, lru_cache
 from pathlib import Path
 
-DEFAULT_FACE = "default_face.npz"
+DEFAULT_FACE = "default_face.glb"
 
 _PACKAGE = Path(__file__).resolve().parent
 

@@ -128,7 +128,7 @@ def bad(tmp, model_path=None, select=None, weights=None, out=None, extra=()):
     ("setup", "message"),
     [
         (lambda t: dict(model_path=t / "missing.npz"), "missing.npz: no such file"),
-        (lambda t: dict(model_path=t / "rig.obj"), "unknown model format '.obj'"),
+        (lambda t: dict(model_path=t / "rig.fbx"), "unknown model format '.fbx'"),
         (
             lambda t: dict(model_path=(t / "junk.npz", (t / "junk.npz").write_text("junk"))[0]),
             "junk.npz: not a readable NPZ",

@@ -14,12 +14,17 @@ from .files import (
     write_frames_csv,
     write_json,
 )
+from .gltf import glb_bytes, read_gltf, write_glb
 from .models import MODEL_SUFFIXES, load_model
 from .npz import read_npz, write_npz
+from .obj import read_obj_targets, write_obj, write_ply
 
 __all__ = [
     "MODEL_SUFFIXES",
+    "glb_bytes",
     "load_model",
+    "read_gltf",
+    "read_obj_targets",
     "read_frames_csv",
     "read_json",
     "read_npz",
@@ -27,6 +32,9 @@ __all__ = [
     "read_weights",
     "write_atomic",
     "write_frames_csv",
+    "write_glb",
     "write_json",
     "write_npz",
+    "write_obj",
+    "write_ply",
 ]
