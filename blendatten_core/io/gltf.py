@@ -64,12 +64,12 @@ COMPRESSION_ADVICE = {
 }
 
 
-class _Malformed(Exception):
+class _MalformedError(Exception):
     """Raised inside the reader; turned into InputError(path, message) at the top."""
 
 
 def _fail(problem: str):
-    raise _Malformed(problem)
+    raise _MalformedError(problem)
 
 
 def _obj(value: Any, what: str) -> dict:
@@ -101,7 +101,7 @@ class _Reader:
         self.glb_buffer = glb_buffer
         self._buffers: dict[int, bytes] = {}
 
-    # -- buffers and accessors ----------------------------------------------------------------
+    # -- buffers and accessors -----------------------------------------------------------
 
     def buffer(self, index: int) -> bytes:
         if index in self._buffers:
@@ -209,7 +209,7 @@ class _Reader:
             _fail(f"{what} contains NaN or Inf")
         return values
 
-    # -- scene traversal -----------------------------------------------------------------------
+    # -- scene traversal -----------------------------------------------------------------
 
     def mesh_instances(self) -> list[tuple[dict, int, np.ndarray, bool]]:
         """(node, mesh index, world matrix, skinned) for every mesh instance, depth-first."""
@@ -313,7 +313,7 @@ def _parse_container(path: Path, data: bytes) -> tuple[dict, bytes | None]:
     if data[:4] == b"glTF":
         if len(data) < 20:
             _fail("truncated GLB header")
-        magic, version, length = struct.unpack_from("<III", data, 0)
+        _, version, length = struct.unpack_from("<III", data, 0)
         if version != 2:
             _fail(f"GLB version {version}; only glTF 2.0 is supported")
         if length > len(data):
@@ -369,7 +369,7 @@ def read_gltf(
         raise InputError(path, error.strerror or str(error)) from None
     try:
         return _read(path, data, progress)
-    except _Malformed as error:
+    except _MalformedError as error:
         raise InputError(path, str(error)) from None
     except ValueError as error:  # from BlendshapeModel: shapes, NaN, names
         raise InputError(path, str(error)) from None
@@ -548,7 +548,7 @@ def _target_ranges(document: dict, names: list[str]):
     return ranges
 
 
-# -- writing ----------------------------------------------------------------------------------------
+# -- writing ---------------------------------------------------------------------------------
 
 
 class _BinaryBuilder:
