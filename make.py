@@ -29,6 +29,9 @@ SYSTEM_PACKAGES = {
     "test": ["libegl1", "libgl1", "libgl1-mesa-dri", "libx11-6", "libxext6", "xvfb"],
 }
 EXTRAS = {"run": "gui", "test": "test"}
+#: The Khronos glTF-Validator (npm), which the tests run on every GLB the project writes.
+VALIDATOR = "gltf-validator@2.0.0-dev.3.10"
+TOOLS = ROOT / ".tools"
 
 
 def say(message: str) -> None:
@@ -59,6 +62,8 @@ def venv_works() -> bool:
 
 def ensure_system_packages(task: str) -> None:
     packages = list(SYSTEM_PACKAGES[task])
+    if task == "test" and shutil.which("npm") is None:
+        packages += ["nodejs", "npm"]
     if not VENV.exists() and not venv_works():
         packages.append(f"python3.{sys.version_info.minor}-venv")
     missing = missing_debian_packages(packages)
@@ -91,6 +96,26 @@ def ensure_venv(task: str) -> None:
     stamp.write_text(digest)
 
 
+def ensure_validator() -> None:
+    if (TOOLS / "node_modules" / "gltf-validator" / "package.json").exists():
+        return
+    say(f"installing {VALIDATOR} into {TOOLS.relative_to(ROOT)}")
+    TOOLS.mkdir(exist_ok=True)
+    subprocess.run(
+        [
+            "npm",
+            "install",
+            "--prefix",
+            str(TOOLS),
+            "--no-audit",
+            "--no-fund",
+            "--silent",
+            VALIDATOR,
+        ],
+        check=True,
+    )
+
+
 def environment() -> dict[str, str]:
     # OpenBLAS worker threads spin after each product and starve llvmpipe's threads on small
     # machines; one thread is also faster for the core's small per-frame products.
@@ -106,6 +131,7 @@ def run(args: list[str]) -> int:
 def test(args: list[str]) -> int:
     ensure_system_packages("test")
     ensure_venv("test")
+    ensure_validator()
     env = environment()
     say("ruff")
     lint = subprocess.run([str(PYTHON), "-m", "ruff", "check", str(ROOT)], env=env)

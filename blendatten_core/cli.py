@@ -14,6 +14,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,22 +35,60 @@ def _alpha(text: str) -> float:
     return value
 
 
+MODEL_HELP = "model file (.glb, .gltf, .npz, or a neutral .obj); default: the embedded face"
+
+
+def _model_options() -> argparse.ArgumentParser:
+    """MODEL and the options of OBJ target sets, shared by every command that reads a model."""
+    options = argparse.ArgumentParser(add_help=False)
+    options.add_argument("model", metavar="MODEL", nargs="?", help=MODEL_HELP)
+    options.add_argument(
+        "--targets",
+        metavar="DIR|GLOB",
+        help="the target OBJs (or MakeHuman .target files) of a neutral OBJ (default: targets/)",
+    )
+    options.add_argument(
+        "--delta", action="store_true", help="the target OBJs hold deltas, not whole posed faces"
+    )
+    return options
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="blendatten",
         description="Pose blendshape faces without interference (selected motion attenuation).",
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    model_options = _model_options()
+
+    info = commands.add_parser(
+        "info", parents=[model_options], help="describe a model: meshes, bounds, targets"
+    )
+    info.add_argument("--json", action="store_true", help="print JSON")
+    info.set_defaults(handler=_info)
+
+    convert = commands.add_parser(
+        "convert", parents=[model_options], help="write a model as GLB (morph targets) or NPZ"
+    )
+    convert.add_argument("out", metavar="OUT.glb|OUT.npz")
+    convert.set_defaults(handler=_convert)
+
+    export = commands.add_parser(
+        "export", parents=[model_options], help="write the mesh posed at given weights"
+    )
+    export.add_argument("--weights", required=True, metavar="W.json", help="the pose")
+    export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb")
+    export.set_defaults(handler=_export)
 
     attenuate = commands.add_parser(
         "attenuate",
+        parents=[model_options],
         help="correct a pose or an animation curve so that selected coordinates stay put",
         description=(
             "Correct the slider move from REF to WEIGHTS so that the selected coordinates move as "
             "little as possible while the rest of the face moves as asked."
         ),
     )
-    attenuate.add_argument("model", metavar="MODEL", nargs="?", help="model file (.npz)")
     attenuate.add_argument("--select", required=True, metavar="SEL.json", help="selection set")
     attenuate.add_argument(
         "--weights",
@@ -77,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
 
     example = commands.add_parser(
         "example",
+        parents=[model_options],
         help="show interference and its correction on the embedded face (the default command)",
         description=(
             "Place the left upper eyelid, move three sliders that disturb it, and compare the "
@@ -84,17 +124,154 @@ def _parser() -> argparse.ArgumentParser:
             "weight files to try `blendatten attenuate` on."
         ),
     )
-    example.add_argument("model", metavar="MODEL", nargs="?", help="an ARKit-named rig (.npz)")
     example.add_argument("--out", metavar="DIR", help="write sel.json, w.json and ref.json here")
     example.set_defaults(handler=_example)
     return parser
 
 
-def _load(model_path: str | None):
+class _Progress:
+    """Reports the progress of loads that take more than a second, on stderr."""
+
+    DELAY = 1.0
+
+    def __init__(self, what: str):
+        self.what = what
+        self.start = time.monotonic()
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if now - self.start < self.DELAY or (
+            now - self.last < (0.25 if self.tty else 1.0) and done < total
+        ):
+            return
+        self.last = now
+        start = "\r" if self.tty else ""
+        end = "\n" if (not self.tty or done >= total) else ""
+        message = f"{start}loading {self.what}: {done}/{total}"
+        print(message, end=end, file=sys.stderr, flush=True)
+
+
+def _load(args: argparse.Namespace):
     from .io import load_model
     from .resources import default_model
 
-    return default_model() if model_path is None else load_model(model_path)
+    if args.model is None:
+        if args.targets or args.delta:
+            raise InputError(None, "--targets and --delta need a MODEL (a neutral .obj)")
+        return default_model()
+    return load_model(
+        args.model, targets=args.targets, delta=args.delta, progress=_Progress(args.model)
+    )
+
+
+def _units_guess(extent: float) -> str:
+    """A guess from the largest extent of a head or a character."""
+    for limit, units in (
+        (0.05, "unknown (very small)"),
+        (5.0, "metres"),
+        (50.0, "decimetres"),
+        (500.0, "centimetres"),
+        (5000.0, "millimetres"),
+    ):
+        if extent < limit:
+            return units
+    return "unknown (very large)"
+
+
+def _info(args: argparse.Namespace) -> int:
+    import json
+
+    model = _load(args)
+    low, high = model.neutral.min(axis=0), model.neutral.max(axis=0)
+    triangles = 0 if model.faces is None else len(model.faces)
+    summary = {
+        "file": args.model or "embedded face",
+        "vertices": model.n_vertices,
+        "triangles": triangles,
+        "meshes": [
+            {
+                "name": part.name,
+                "vertices": part.vertex_count,
+                "triangles": part.face_stop - part.face_start,
+            }
+            for part in model.parts
+        ],
+        "bounds": {"min": low.tolist(), "max": high.tolist()},
+        "units_guess": _units_guess(float((high - low).max())),
+        "targets": [
+            {
+                "name": name,
+                "moved_vertices": int(moved),
+                "range": model.ranges[k].tolist(),
+                "default": float(model.default_weights[k]),
+            }
+            for k, (name, moved) in enumerate(zip(model.names, model.moved_vertices, strict=True))
+        ],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{summary['file']}")
+    print(f"  vertices   {model.n_vertices}")
+    print(f"  triangles  {triangles}")
+    print(
+        f"  meshes     {len(model.parts)}: "
+        + ", ".join(f"{m['name']} ({m['vertices']} vertices)" for m in summary["meshes"])
+    )
+    size = high - low
+    print(f"  bounds     {np.round(low, 4).tolist()} .. {np.round(high, 4).tolist()}")
+    extent = " x ".join(f"{value:.4g}" for value in size)
+    print(f"  size       {extent} ({summary['units_guess']}, a guess)")
+    print(f"  targets    {model.n_targets}")
+    width = max(len(name) for name in model.names)
+    for target in summary["targets"]:
+        extra = ""
+        if target["range"] != [0.0, 1.0]:
+            extra += f"  range {target['range'][0]:g}..{target['range'][1]:g}"
+        if target["default"]:
+            extra += f"  default {target['default']:g}"
+        print(f"    {target['name']:<{width}}  moves {target['moved_vertices']:>6} vertices{extra}")
+    return 0
+
+
+def _convert(args: argparse.Namespace) -> int:
+    from .io import write_glb, write_npz
+
+    writers = {".glb": write_glb, ".npz": write_npz}
+    out = Path(args.out)
+    writer = writers.get(out.suffix.lower())
+    if writer is None:
+        raise InputError(out, "the output must be a .glb or .npz file")
+    _check_output_folder(out)
+    model = _load(args)
+    writer(out, model)
+    print(f"wrote {out}: {model.n_vertices} vertices, {model.n_targets} targets")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .io import read_weights, write_glb, write_obj, write_ply
+
+    out = Path(args.out)
+    suffix = out.suffix.lower()
+    if suffix not in (".obj", ".ply", ".glb"):
+        raise InputError(out, "the output must be an .obj, .ply or .glb file")
+    _check_output_folder(out)
+    model = _load(args)
+    weights = read_weights(args.weights, model)
+    if suffix == ".glb":
+        write_glb(out, model, pose=weights)
+    else:
+        (write_obj if suffix == ".obj" else write_ply)(out, model.blend(weights), model.faces)
+    print(f"wrote {out}: the pose of {args.weights}")
+    return 0
+
+
+def _check_output_folder(out: Path) -> None:
+    if not out.parent.is_dir():
+        raise InputError(out, "the output folder does not exist")
 
 
 def _attenuate(args: argparse.Namespace) -> int:
@@ -107,15 +284,14 @@ def _attenuate(args: argparse.Namespace) -> int:
     )
     from .solver import AttenuationSolver
 
-    model = _load(args.model)
+    model = _load(args)
     selection = read_selection(args.select, model)
     curve = Path(args.weights).suffix.lower() == ".csv"
     out = Path(args.out)
     expected = ".csv" if curve else ".json"
     if out.suffix.lower() != expected:
         raise InputError(out, f"the output must be a {expected} file for a {expected} --weights")
-    if not out.parent.is_dir():
-        raise InputError(out, "the output folder does not exist")
+    _check_output_folder(out)
     w_ref = read_weights(args.ref, model) if args.ref else np.zeros(model.n_targets)
 
     free: str | list[str] = args.free
@@ -164,7 +340,7 @@ def _example(args: argparse.Namespace) -> int:
     from .io import write_json
     from .solver import AttenuationSolver
 
-    model = _load(args.model)
+    model = _load(args)
     try:
         case = eyelid_case(model)
     except ValueError as error:
@@ -235,6 +411,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `blendatten info | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

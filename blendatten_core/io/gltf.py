@@ -368,12 +368,22 @@ def read_gltf(
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
     try:
-        return _read(path, data, progress)
+        # Untrusted numbers (NaN bit patterns, overflowing transforms) are checked after
+        # decoding, not trapped half-way.
+        with np.errstate(all="ignore"):
+            return _read(path, data, progress)
     except _MalformedError as error:
         raise InputError(path, str(error)) from None
     except ValueError as error:  # from BlendshapeModel: shapes, NaN, names
         raise InputError(path, str(error)) from None
-    except (KeyError, IndexError, TypeError, AttributeError, OverflowError) as error:
+    except (
+        KeyError,
+        IndexError,
+        TypeError,
+        AttributeError,
+        OverflowError,
+        FloatingPointError,
+    ) as error:
         raise InputError(path, f"malformed glTF ({type(error).__name__}: {error})") from None
 
 
@@ -386,8 +396,13 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
     _check_extensions(document)
     reader = _Reader(path, document, binary)
 
+    # Slider order: the root's extras.targetNames (which this project writes), then first seen.
+    root_extras = document.get("extras")
+    listed = root_extras.get("targetNames") if isinstance(root_extras, dict) else None
     names: list[str] = []
-    name_index: dict[str, int] = {}
+    if isinstance(listed, list) and all(isinstance(t, str) and t for t in listed):
+        names = list(dict.fromkeys(listed))
+    name_index = {name: k for k, name in enumerate(names)}
     defaults: dict[str, float] = {}
     positions, normals, faces, parts = [], [], [], []
     delta_rows, delta_cols, delta_vals = [], [], []
@@ -537,7 +552,7 @@ def _sparse(rows, cols, vals, shape) -> sp.csc_matrix:
 
 
 def _target_ranges(document: dict, names: list[str]):
-    """Slider ranges this project stores in the root extras (absent: the default 0..1)."""
+    """Slider ranges stored in the root extras by this project's writer (else 0..1)."""
     extras = document.get("extras")
     if not isinstance(extras, dict) or not isinstance(extras.get("targetRanges"), dict):
         return None
@@ -678,13 +693,17 @@ def glb_bytes(model: BlendshapeModel, *, pose=None) -> bytes:
         "accessors": builder.accessors,
         "bufferViews": builder.views,
     }
-    ranges = {
-        name: model.ranges[k].tolist()
-        for k, name in enumerate(model.names)
-        if pose is None and (model.ranges[k] != (0.0, 1.0)).any()
-    }
-    if ranges:
-        document["extras"] = {"targetRanges": ranges}
+    if pose is None:
+        # Every slider in order, empty ones included (no mesh carries those), and ranges.
+        extras: dict[str, Any] = {"targetNames": list(model.names)}
+        ranges = {
+            name: model.ranges[k].tolist()
+            for k, name in enumerate(model.names)
+            if (model.ranges[k] != (0.0, 1.0)).any()
+        }
+        if ranges:
+            extras["targetRanges"] = ranges
+        document["extras"] = extras
     binary = builder.blob()
     if binary:
         document["buffers"] = [{"byteLength": len(binary)}]

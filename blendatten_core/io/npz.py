@@ -1,9 +1,11 @@
 """The NPZ model form.
 
-Arrays: ``neutral (n, 3)``, ``names (m,)`` (a string array), optional ``faces (f, 3)`` and
-``ranges (m, 2)``, and the deltas either dense as ``deltas (m, n, 3)`` or sparse as the CSC
-arrays ``delta_data``, ``delta_indices``, ``delta_indptr`` of the (3n, m) matrix (what
-:func:`write_npz` writes: real targets move a few percent of the vertices).
+Arrays: ``neutral (n, 3)``, ``names (m,)`` (a string array), optional ``faces (f, 3)``,
+``ranges (m, 2)``, ``default_weights (m,)`` and the mesh parts ``part_names (p,)`` with
+``part_bounds (p, 4)`` (vertex start, stop, triangle start, stop).  The deltas are either dense,
+``deltas (m, n, 3)``, or sparse, the CSC arrays ``delta_data``, ``delta_indices``,
+``delta_indptr`` of the (3n, m) matrix (what :func:`write_npz` writes: real targets move a few
+percent of the vertices).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
-from ..model import BlendshapeModel
+from ..model import BlendshapeModel, MeshPart
 from .files import write_atomic
 
 _SPARSE = ("delta_data", "delta_indices", "delta_indptr")
@@ -58,11 +60,26 @@ def read_npz(path: str | Path) -> BlendshapeModel:
     else:
         raise InputError(path, "missing array 'deltas' (or the sparse delta_* arrays)")
     for key, array in arrays.items():
-        if key != "names" and array.dtype.kind not in "biuf":
+        if key not in ("names", "part_names") and array.dtype.kind not in "biuf":
             raise InputError(path, f"array {key!r} must be numeric, got {array.dtype}")
+    parts = None
+    if "part_names" in arrays and "part_bounds" in arrays:
+        bounds = arrays["part_bounds"]
+        if bounds.ndim != 2 or bounds.shape != (len(arrays["part_names"]), 4):
+            raise InputError(path, "part_bounds must have shape (parts, 4)")
+        parts = [
+            MeshPart(str(name), *(int(v) for v in row))
+            for name, row in zip(arrays["part_names"].astype(str), bounds, strict=True)
+        ]
     try:
         return BlendshapeModel(
-            neutral, deltas, names, faces=arrays.get("faces"), ranges=arrays.get("ranges")
+            neutral,
+            deltas,
+            names,
+            faces=arrays.get("faces"),
+            ranges=arrays.get("ranges"),
+            default_weights=arrays.get("default_weights"),
+            parts=parts,
         )
     except ValueError as error:
         raise InputError(path, str(error)) from None
@@ -78,6 +95,11 @@ def write_npz(path: str | Path, model: BlendshapeModel) -> None:
         "delta_data": D.data,
         "delta_indices": D.indices.astype(np.int64),
         "delta_indptr": D.indptr.astype(np.int64),
+        "default_weights": model.default_weights,
+        "part_names": np.array([part.name for part in model.parts]),
+        "part_bounds": np.array(
+            [[p.vertex_start, p.vertex_stop, p.face_start, p.face_stop] for p in model.parts]
+        ),
     }
     if model.faces is not None:
         arrays["faces"] = model.faces
