@@ -59,9 +59,14 @@ DROPPED_HELPERS = (
     "helper-r-eyelashes-1",
     "helper-r-eyelashes-2",
 )
-#: Height (decimetres, base.obj's frame) below which the body is cut: under the jaw line, above
-#: the collar bones.  The lowest vertex any target moves is at 5.78.
+#: The body is cut to the head and a neck stump (decimetres, base.obj's frame): everything above
+#: HEAD_LEVEL, and below it, down to NECK_CUT, what lies within NECK_RADIUS of the neck's axis,
+#: so that the cut runs round the neck and not across the sloping shoulders.  The lowest vertex
+#: any target moves is at 5.78.
 NECK_CUT = 5.62
+HEAD_LEVEL = 6.0
+NECK_AXIS_Z = 0.17
+NECK_RADIUS = 0.62
 DECIMETRE = 0.1
 
 
@@ -112,7 +117,10 @@ def build(wheel: Path, out: Path) -> BlendshapeModel:
         }
 
     body = triangulate(groups["body"])
-    part_faces = {"head": body[(vertices[body, 1] > NECK_CUT).all(axis=1)]}
+    y = vertices[:, 1]
+    near_axis = np.hypot(vertices[:, 0], vertices[:, 2] - NECK_AXIS_Z) < NECK_RADIUS
+    keep = (y > HEAD_LEVEL) | ((y > NECK_CUT) & near_axis)
+    part_faces = {"head": body[keep[body].all(axis=1)]}
     for name in KEPT_HELPERS:
         part_faces[PART_NAMES[name]] = triangulate(groups[name])
 

@@ -35,7 +35,7 @@ def test_info_json_of_the_embedded_face():
     result = run("info", "--json")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
-    assert info["vertices"] == 4922 and info["triangles"] == 9694
+    assert info["vertices"] == 4842 and info["triangles"] == 9544
     assert len(info["targets"]) == 52
     face = default_model()
     assert {t["name"]: t["moved_vertices"] for t in info["targets"]} == dict(

@@ -30,7 +30,7 @@ def eyelid_case(face):
 
 def test_names_counts_and_bounds(face):
     assert sorted(face.names) == sorted(ARKIT)
-    assert face.n_vertices == 4922 and face.faces.shape == (9694, 3)
+    assert face.n_vertices == 4842 and face.faces.shape == (9544, 3)
     low, high = face.neutral.min(axis=0), face.neutral.max(axis=0)
     assert 0.2 < high[1] - low[1] < 0.4  # metres: head and upper neck
     assert abs(low[0] + high[0]) < 1e-6  # symmetric across x = 0

@@ -410,3 +410,36 @@ def test_fuzzed_documents_fail_cleanly(tmp_path_factory, data):
         read_gltf(document_with(folder, change))
     except InputError:
         pass
+
+
+def test_an_independent_reader_sees_the_same_rig(tmp_path):
+    """pygltflib (another implementation) parses what we write: names, counts, sparse targets."""
+    pygltflib = pytest.importorskip("pygltflib")
+    face = load_model(default_face_path())
+    write_glb(tmp_path / "face.glb", face)
+    gltf = pygltflib.GLTF2().load(str(tmp_path / "face.glb"))
+    assert gltf.extras["targetNames"] == list(face.names)
+    head = gltf.meshes[0]
+    assert head.name == "head" and len(head.primitives[0].targets) == len(
+        head.extras["targetNames"]
+    )
+    position = gltf.accessors[head.primitives[0].attributes.POSITION]
+    assert position.count == face.parts[0].vertex_count
+    blob = gltf.binary_blob()
+    jaw = head.extras["targetNames"].index("jawOpen")
+    target = gltf.accessors[head.primitives[0].targets[jaw]["POSITION"]]
+    rows = np.frombuffer(
+        blob,
+        "<u2",
+        target.sparse.count,
+        gltf.bufferViews[target.sparse.indices.bufferView].byteOffset,
+    )
+    values = np.frombuffer(
+        blob,
+        "<f4",
+        3 * target.sparse.count,
+        gltf.bufferViews[target.sparse.values.bufferView].byteOffset,
+    )
+    expected = face.dense_deltas()[face.target_index("jawOpen"), : face.parts[0].vertex_count]
+    assert np.array_equal(values.reshape(-1, 3), expected[rows].astype(np.float32))
+    assert np.count_nonzero(np.abs(expected).max(axis=1)) == target.sparse.count

@@ -77,12 +77,14 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     )
     work = tmp_path / "elsewhere"
     work.mkdir()
-    (work / "sel.json").write_text(json.dumps({"selection": [{"vertex": 2268, "axes": "xyz"}]}))
-    (work / "w.json").write_text(json.dumps({"weights": {"browDownLeft": 1.0}}))
     env = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}
+    blendatten = str(environment / "bin" / "blendatten")
+    example = subprocess.run(
+        [blendatten, "example", "--out", "."], cwd=work, env=env, capture_output=True, text=True
+    )
+    assert example.returncode == 0, example.stderr
     result = subprocess.run(
-        [str(environment / "bin" / "blendatten"), "attenuate", "--select", "sel.json",
-         "--weights", "w.json", "--out", "out.json"],
+        [blendatten, "attenuate", "--select", "sel.json", "--weights", "w.json", "--ref", "ref.json", "--out", "out.json"],
         cwd=work, env=env, capture_output=True, text=True,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
