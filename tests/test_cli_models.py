@@ -160,3 +160,19 @@ def test_bad_target_sets_through_the_cli(obj_rig, tmp_path):
     assert result.returncode == 2 and "no target files" in result.stderr
     result = run("info", "--targets", short)
     assert result.returncode == 2 and "need a MODEL" in result.stderr
+
+
+def test_slow_loads_report_progress(obj_rig, monkeypatch, capsys):
+    from blendatten_core import cli
+
+    monkeypatch.setattr(cli._Progress, "DELAY", 0.0)  # as if the load took more than a second
+    assert cli.main(["info", str(obj_rig), "--targets", str(obj_rig.parent / "shapes")]) == 0
+    err = capsys.readouterr().err
+    assert f"loading {obj_rig}: 1/1" in err
+
+
+def test_fast_loads_stay_quiet(obj_rig, capsys):
+    from blendatten_core import cli
+
+    assert cli.main(["info", str(obj_rig), "--targets", str(obj_rig.parent / "shapes")]) == 0
+    assert capsys.readouterr().err == ""
