@@ -7,7 +7,7 @@ from functools import cache
 from blendatten_core.resources import resource_dir, resource_path
 
 #: Program name -> the shader stems it is built from (``<stem>.vert`` and ``<stem>.frag``).
-PROGRAMS = ("mesh", "markers")
+PROGRAMS = ("mesh", "markers", "wire")
 
 
 @cache

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, SetupError
 
 EXIT_BAD_INPUT = 2
+EXIT_SETUP = 3  # the machine cannot do it (no EGL, missing extras): one line says what to install
 
 
 def _alpha(text: str) -> float:
@@ -80,6 +81,34 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb")
     export.set_defaults(handler=_export)
 
+    render = commands.add_parser(
+        "render",
+        parents=[model_options],
+        help="render one pose offscreen to a PNG (EGL, no display)",
+    )
+    render.add_argument("--weights", required=True, metavar="W.json", help="the pose")
+    render.add_argument("--select", metavar="SEL.json", help="draw these selected coordinates")
+    render.add_argument(
+        "--view", default="front", choices=("front", "left", "right", "three-quarter")
+    )
+    render.add_argument("--size", default="800x800", type=_size, metavar="WxH")
+    render.add_argument(
+        "--heatmap", metavar="REF.json", help="colour by how far each vertex moved from REF"
+    )
+    render.add_argument("--wireframe", action="store_true", help="draw the edges over the mesh")
+    render.add_argument("--flat", action="store_true", help="flat shading")
+    render.add_argument("--out", required=True, metavar="PNG")
+    render.set_defaults(handler=_gl_command("render_command"))
+
+    demo = commands.add_parser(
+        "demo",
+        parents=[model_options],
+        help="reproduce the paper's figures (interference before and after) as PNGs",
+    )
+    demo.add_argument("--out", required=True, metavar="DIR")
+    demo.add_argument("--size", default="400x400", type=_size, metavar="WxH", help="of each panel")
+    demo.set_defaults(handler=_gl_command("demo_command"))
+
     attenuate = commands.add_parser(
         "attenuate",
         parents=[model_options],
@@ -127,6 +156,27 @@ def _parser() -> argparse.ArgumentParser:
     example.add_argument("--out", metavar="DIR", help="write sel.json, w.json and ref.json here")
     example.set_defaults(handler=_example)
     return parser
+
+
+def _size(text: str) -> tuple[int, int]:
+    from app.commands import parse_size
+
+    return parse_size(text)
+
+
+def _gl_command(name: str):
+    """A handler that loads the GL side only when the command runs."""
+
+    def handler(args: argparse.Namespace) -> int:
+        try:
+            import app.commands as commands
+        except ImportError as error:
+            raise SetupError(
+                f"the rendering extras are missing ({error}); pip install 'blendatten[gui]'"
+            ) from None
+        return getattr(commands, name)(args, _load(args))
+
+    return handler
 
 
 class _Progress:
@@ -409,6 +459,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as error:
         print(f"blendatten: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except SetupError as error:
+        print(f"blendatten: error: {error}", file=sys.stderr)
+        return EXIT_SETUP
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # `blendatten info | head`: the reader left; not an error of ours

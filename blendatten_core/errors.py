@@ -15,3 +15,8 @@ class InputError(ValueError):
         self.source = None if source is None else str(source)
         self.problem = problem
         super().__init__(problem if source is None else f"{source}: {problem}")
+
+
+class SetupError(RuntimeError):
+    """The machine lacks something a command needs (an EGL driver, the GUI extras); the message
+    says what to install."""

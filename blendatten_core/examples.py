@@ -37,3 +37,30 @@ def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
         w_ref=model.weight_vector(placed),
         w_slider=model.weight_vector({**placed, **moves}),
     )
+
+
+def mouth_corners_case(model: BlendshapeModel) -> InterferenceCase:
+    """PAPER.md's Fig. 4 case: only the height (y) of the mouth corners held, then a wide smile
+    that lifts and stretches them: attenuated, they widen but keep their height."""
+    corners = np.concatenate(
+        [
+            most_moved_vertices(model, "mouthSmileLeft", 3),
+            most_moved_vertices(model, "mouthSmileRight", 3),
+        ]
+    )
+    return InterferenceCase(
+        title="mouth corners' height held, then mouthSmile and mouthStretch (both sides) at 0.6",
+        selection=Selection.from_vertices(corners, "y"),
+        w_ref=np.zeros(model.n_targets),
+        w_slider=model.weight_vector(
+            {
+                side: 0.6
+                for side in (
+                    "mouthSmileLeft",
+                    "mouthSmileRight",
+                    "mouthStretchLeft",
+                    "mouthStretchRight",
+                )
+            }
+        ),
+    )

@@ -6,18 +6,16 @@ in vec3 v_normal;
 in float v_heat;
 
 uniform vec3 u_base_colour;
-uniform bool u_flat;      // facet normals from screen-space derivatives
-uniform bool u_heat_map;  // colour by v_heat instead of u_base_colour
+uniform bool u_flat;           // facet normals from screen-space derivatives
+uniform bool u_heat_map;       // colour by v_heat instead of u_base_colour
+uniform vec3 u_heat_ramp[3];   // still, half, most motion (app/renderer.py: HEAT_RAMP)
 
 out vec4 out_colour;
 
-// A perceptually ordered blue-to-yellow-to-red ramp (0 = still, 1 = the largest motion).
 vec3 heat_colour(float t) {
     t = clamp(t, 0.0, 1.0);
-    vec3 cold = vec3(0.18, 0.25, 0.60);
-    vec3 warm = vec3(0.95, 0.85, 0.30);
-    vec3 hot = vec3(0.85, 0.15, 0.10);
-    return t < 0.5 ? mix(cold, warm, t * 2.0) : mix(warm, hot, t * 2.0 - 1.0);
+    return t < 0.5 ? mix(u_heat_ramp[0], u_heat_ramp[1], t * 2.0)
+                   : mix(u_heat_ramp[1], u_heat_ramp[2], t * 2.0 - 1.0);
 }
 
 void main() {

@@ -10,6 +10,19 @@ settings.register_profile("blendatten", deadline=None, derandomize=True, print_b
 settings.load_profile("blendatten")
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--regenerate-goldens",
+        action="store_true",
+        help="rewrite tests/goldens/*.png from the current renderer instead of comparing",
+    )
+
+
+@pytest.fixture
+def regenerate_goldens(request) -> bool:
+    return request.config.getoption("--regenerate-goldens")
+
+
 @pytest.fixture(autouse=True)
 def _strict_numerics():
     """Every test runs with floating-point errors raised and a fixed seed."""

@@ -7,11 +7,22 @@ from app.shaders import PROGRAMS, build_program, shader_files
 EXPECTED = {
     "mesh": {
         "attributes": {"in_position", "in_normal", "in_heat"},
-        "uniforms": {"u_view", "u_projection", "u_base_colour", "u_flat", "u_heat_map"},
+        "uniforms": {
+            "u_view",
+            "u_projection",
+            "u_base_colour",
+            "u_flat",
+            "u_heat_map",
+            "u_heat_ramp",
+        },
     },
     "markers": {
         "attributes": {"in_position", "in_axes", "in_weight"},
         "uniforms": {"u_view", "u_projection", "u_point_size", "u_all_axes_colour"},
+    },
+    "wire": {
+        "attributes": {"in_position"},
+        "uniforms": {"u_view", "u_projection", "u_colour"},
     },
 }
 

@@ -1,0 +1,350 @@
+"""The paper's figures, reproduced offscreen on the embedded face (or any ARKit-named rig).
+
+1. Fig. 1/3, ``eyelid``: the eyelid placed, then sliders that drag it; without and with
+   attenuation, and the motion since the placement as a heat map.
+2. Fig. 4, ``mouth``: only the height of the mouth corners held; a wide smile moves them sideways
+   but not up.
+3. Fig. 5, ``alpha``: the eyelid case at a small, the default and a large ``a``.
+4. ``freeze``: the brute force the paper rejects (pinning the selected coordinates, i.e. zeroing
+   their rows of ``D``) beside attenuation: pinned points tear away from their neighbours, while
+   attenuation keeps the surface in the rig's shape space.
+
+:func:`build_figures` computes every panel (numbers only, no GL); :func:`write_demo` renders
+them, writes one PNG per panel, a captioned composite per figure and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
+from blendatten_core.io.files import write_atomic
+
+from .camera import Camera
+from .images import compose, heat_legend, save_png
+from .renderer import (
+    OffscreenTarget,
+    Renderer,
+    RenderOptions,
+    heat_colour,
+    heat_ticks,
+    heat_values,
+)
+
+SMALL_ALPHA, LARGE_ALPHA = 25.0, 3000.0  # the paper's Fig. 5 values
+
+
+@dataclass(frozen=True)
+class Panel:
+    name: str
+    caption: str
+    positions: np.ndarray  # (n, 3) float64
+    weights: np.ndarray | None  # applied weights (None for the frozen pose, not a blend)
+    attenuated: bool
+    alpha: float | None
+    heat: bool = False
+    wireframe: bool = False
+
+
+@dataclass(frozen=True)
+class Figure:
+    name: str
+    title: str
+    selection: Selection
+    reference: np.ndarray  # (n, 3) positions before the later moves
+    request: np.ndarray  # (n, 3) positions the sliders ask for
+    panels: tuple[Panel, ...]
+    focus_radius: float  # metres around the selection that the close-up shows
+    heat_scale: float  # metres of motion shown as the hottest colour
+
+
+def pose_metrics(figure: Figure, positions: np.ndarray) -> dict[str, float]:
+    """The solver's metrics, measured on positions (so the frozen pose gets them too)."""
+    moved = (positions - figure.reference).reshape(-1)
+    requested = (figure.request - figure.reference).reshape(-1)
+    held = figure.selection.coordinates
+    others = np.ones(moved.size, dtype=bool)
+    others[held] = False
+    asked = float(np.linalg.norm(requested[others]))
+    deviation = float(np.linalg.norm((moved - requested)[others]))
+    return {
+        "selected_motion_before": float(np.linalg.norm(requested[held])),
+        "selected_motion_after": float(np.linalg.norm(moved[held])),
+        "unselected_deviation": deviation / asked if asked > 0 else 0.0,
+    }
+
+
+def edge_strain(model: BlendshapeModel, selection: Selection, reference, positions) -> float:
+    """The largest relative change of length of the edges at the selected vertices: how far
+    the pose tears the selection from its neighbours."""
+    adjacency = model.vertex_adjacency.tocoo()
+    at_selection = np.isin(adjacency.row, selection.vertices)
+    i, j = adjacency.row[at_selection], adjacency.col[at_selection]
+    before = np.linalg.norm(reference[i] - reference[j], axis=1)
+    after = np.linalg.norm(positions[i] - positions[j], axis=1)
+    return float(np.max(np.abs(after - before) / before))
+
+
+def largest_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
+    """How far the furthest selected vertex moved (metres)."""
+    vertices = selection.vertices
+    return float(np.linalg.norm(positions[vertices] - reference[vertices], axis=1).max())
+
+
+def _moves_text(model: BlendshapeModel, w_ref, w_slider) -> str:
+    moved = np.flatnonzero(w_slider != w_ref)
+    text = ", ".join(f"{model.names[k]} {w_slider[k]:g}" for k in moved)
+    return "\n".join(textwrap.wrap(text, 44))
+
+
+def _mm(metres: float) -> str:
+    return f"{1000 * metres:.2f} mm"
+
+
+def _pose(model: BlendshapeModel, name: str, caption: str, weights, alpha=None, **style) -> Panel:
+    """A panel showing the blend at ``weights``; attenuated when ``alpha`` is given."""
+    return Panel(name, caption, model.blend(weights), weights, alpha is not None, alpha, **style)
+
+
+def build_figures(model: BlendshapeModel) -> list[Figure]:
+    eyelid = examples.eyelid_case(model)
+    mouth = examples.mouth_corners_case(model)
+
+    # Fig. 1/3: the eyelid.
+    solver = AttenuationSolver(model, eyelid.selection)
+    attenuated, a = solver.solve(eyelid.w_slider, eyelid.w_ref), solver.alpha
+    reference, request = model.blend(eyelid.w_ref), model.blend(eyelid.w_slider)
+    moves = _moves_text(model, eyelid.w_ref, eyelid.w_slider)
+    placed = _moves_text(model, np.zeros(model.n_targets), eyelid.w_ref)
+    scale = float(np.linalg.norm(request - reference, axis=1).max())  # the hottest colour
+    eyelid_figure = Figure(
+        "eyelid",
+        "Fig. 1/3: an earlier adjustment (the eyelid placed), then sliders that disturb it",
+        eyelid.selection,
+        reference,
+        request,
+        (
+            _pose(model, "eyelid_reference", f"earlier adjustment\n{placed}", eyelid.w_ref),
+            _pose(model, "eyelid_without", f"then, without attenuation\n{moves}", eyelid.w_slider),
+            _pose(
+                model,
+                "eyelid_with",
+                f"with attenuation (a = {a:.0f})\nthe same slider moves",
+                attenuated,
+                a,
+            ),
+            _pose(
+                model,
+                "eyelid_without_heat",
+                "motion since the adjustment,\nwithout attenuation",
+                eyelid.w_slider,
+                heat=True,
+            ),
+            _pose(
+                model,
+                "eyelid_with_heat",
+                "motion since the adjustment,\nwith attenuation",
+                attenuated,
+                a,
+                heat=True,
+            ),
+        ),
+        focus_radius=0.025,
+        heat_scale=scale,
+    )
+
+    # Fig. 4: only the height of the mouth corners.
+    solver = AttenuationSolver(model, mouth.selection)
+    smiled = solver.solve(mouth.w_slider, mouth.w_ref)
+    mouth_figure = Figure(
+        "mouth",
+        "Fig. 4: only the height (y) of the mouth corners selected",
+        mouth.selection,
+        model.blend(mouth.w_ref),
+        model.blend(mouth.w_slider),
+        (
+            _pose(model, "mouth_reference", "before\n(corners: y selected)", mouth.w_ref),
+            _pose(
+                model,
+                "mouth_without",
+                f"without attenuation\n{_moves_text(model, mouth.w_ref, mouth.w_slider)}",
+                mouth.w_slider,
+            ),
+            _pose(
+                model,
+                "mouth_with",
+                f"with attenuation (a = {solver.alpha:.0f}):\ncorners widen, keep their height",
+                smiled,
+                solver.alpha,
+            ),
+        ),
+        focus_radius=0.05,
+        heat_scale=0.01,
+    )
+
+    # Fig. 5: the same sliders at three values of a.
+    panels = []
+    for label, alpha in (("small", SMALL_ALPHA), ("default", None), ("large", LARGE_ALPHA)):
+        solver = AttenuationSolver(model, eyelid.selection, alpha=alpha)
+        weights = solver.solve(eyelid.w_slider, eyelid.w_ref)
+        caption = f"{label} a = {solver.alpha:.0f}"
+        panels.append(_pose(model, f"alpha_{label}", caption, weights, solver.alpha, heat=True))
+    alpha_figure = Figure(
+        "alpha",
+        "Fig. 5: the eyelid case at a small, the default and a large a",
+        eyelid.selection,
+        reference,
+        request,
+        tuple(panels),
+        focus_radius=0.05,
+        heat_scale=scale,
+    )
+
+    # Freezing the selected coordinates against attenuating them.
+    frozen = request.copy().reshape(-1)
+    held = eyelid.selection.coordinates
+    frozen[held] = reference.reshape(-1)[held]
+    freeze_figure = Figure(
+        "freeze",
+        "Why not simply freeze the points: pinning them (zeroing their rows of D), or attenuation",
+        eyelid.selection,
+        reference,
+        request,
+        (
+            _pose(
+                model,
+                "freeze_reference",
+                f"earlier adjustment\n{placed}",
+                eyelid.w_ref,
+                wireframe=True,
+            ),
+            Panel(
+                "freeze_frozen",
+                "selected points frozen:\ntorn from their neighbours",
+                frozen.reshape(-1, 3),
+                None,
+                False,
+                None,
+                wireframe=True,
+            ),
+            _pose(
+                model,
+                "freeze_attenuated",
+                f"attenuated (a = {a:.0f}):\nthe surface stays in shape",
+                attenuated,
+                a,
+                wireframe=True,
+            ),
+        ),
+        focus_radius=0.02,
+        heat_scale=scale,
+    )
+    return [eyelid_figure, mouth_figure, alpha_figure, freeze_figure]
+
+
+def close_up(model: BlendshapeModel, figure: Figure, aspect: float) -> Camera:
+    """A front camera on the neighbourhood of the selection."""
+    centre = figure.reference[figure.selection.vertices].mean(axis=0)
+    near = np.linalg.norm(figure.reference - centre, axis=1) < figure.focus_radius
+    points = figure.reference[near]
+    return Camera.framing(
+        points.min(axis=0), points.max(axis=0), view="front", aspect=aspect, margin=0.9
+    )
+
+
+def render_panels(ctx, model: BlendshapeModel, figures: list[Figure], size: tuple[int, int]):
+    """{panel name: (h, w, 3) uint8 image} for every panel."""
+    renderer = Renderer(ctx, model)
+    target = OffscreenTarget(ctx, size)
+    images = {}
+    try:
+        for figure in figures:
+            renderer.set_selection(figure.selection)
+            camera = close_up(model, figure, size[0] / size[1])
+            for panel in figure.panels:
+                heat = (
+                    heat_values(panel.positions, figure.reference, figure.heat_scale)
+                    if panel.heat
+                    else None
+                )
+                renderer.update(panel.positions, heat=heat)
+                target.use()
+                # Smaller markers on heat maps, so that the colour under them shows.
+                options = RenderOptions(
+                    heat_map=panel.heat,
+                    wireframe=panel.wireframe,
+                    marker_size=5.0 if panel.heat else 9.0,
+                )
+                renderer.draw(camera, options)
+                images[panel.name] = target.read()
+    finally:
+        target.release()
+        renderer.release()
+    return images
+
+
+def write_demo(ctx, model: BlendshapeModel, out: Path, *, size=(400, 400)) -> list[Path]:
+    """Render every figure into ``out``; returns the composite figures' paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    figures = build_figures(model)
+    images = render_panels(ctx, model, figures, size)
+    records, composites = [], []
+    for figure in figures:
+        captions = []
+        for panel in figure.panels:
+            path = out / f"{panel.name}.png"
+            save_png(path, images[panel.name])
+            metrics = pose_metrics(figure, panel.positions)
+            strain = edge_strain(model, figure.selection, figure.reference, panel.positions)
+            removed = 0.0
+            if metrics["selected_motion_before"] > 0:
+                removed = 1 - metrics["selected_motion_after"] / metrics["selected_motion_before"]
+            furthest = largest_motion(figure.selection, figure.reference, panel.positions)
+            captions.append(
+                f"{panel.caption}\nheld points move up to {_mm(furthest)}"
+                + (f" ({100 * removed:.0f}% removed)" if panel.attenuated else "")
+                + (
+                    f"\nedges at the points stretch {100 * strain:.0f}%"
+                    if figure.name == "freeze"
+                    else ""
+                )
+            )
+            weights = {}
+            if panel.weights is not None:
+                weights = {k: v for k, v in model.weight_mapping(panel.weights).items() if v != 0}
+            records.append(
+                {
+                    "name": panel.name,
+                    "figure": figure.name,
+                    "image": path.name,
+                    "attenuated": panel.attenuated,
+                    "alpha": panel.alpha,
+                    "weights": weights,
+                    **metrics,
+                    "selection_edge_strain": strain,
+                }
+            )
+        footer = None
+        if any(panel.heat for panel in figure.panels):
+            ticks = [(t, f"{1000 * metres:.2g} mm") for t, metres in heat_ticks(figure.heat_scale)]
+            footer = heat_legend(
+                min(640, len(figure.panels) * size[0]),
+                62,
+                ticks,
+                heat_colour,
+                "motion since the earlier adjustment (log scale)",
+            )
+        composite = compose(
+            figure.title, [images[p.name] for p in figure.panels], captions, footer=footer
+        )
+        path = out / f"figure_{figure.name}.png"
+        save_png(path, composite)
+        composites.append(path)
+    text = json.dumps({"panels": records}, indent=2) + "\n"
+    write_atomic(out / "metrics.json", lambda file: file.write(text))
+    return composites

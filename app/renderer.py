@@ -1,0 +1,297 @@
+"""Window-independent drawing of a posed blendshape model with moderngl.
+
+Given a moderngl context (a glfw window's, or an EGL one from :func:`create_offscreen_context`),
+a :class:`Renderer` draws the model at given positions with lighting, an optional heat map of
+motion relative to a reference pose, a wireframe overlay and the selection as axis-coloured
+markers.  The pose is blended on the CPU (float32, from the sparse deltas) only when the weights
+change; normals are recomputed for each pose (or taken from the model's normal targets), and a
+change costs one vertex-buffer write.  Each draw sets its own GL state (imgui leaves blending and
+scissoring on).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from blendatten_core.errors import SetupError
+from blendatten_core.geometry import vertex_normals
+from blendatten_core.model import BlendshapeModel
+from blendatten_core.selection import Selection
+
+from .camera import Camera
+from .shaders import build_program
+
+SKIN = (0.72, 0.52, 0.42)
+BACKGROUND = (0.16, 0.17, 0.19)
+ALL_AXES_COLOUR = (1.0, 0.85, 0.1)  # x, y, z alone are red, green, blue
+WIRE_COLOUR = (0.05, 0.05, 0.05, 1.0)
+#: The heat map's ramp (linear RGB): still, half the scale, the scale or more.
+HEAT_RAMP = ((0.10, 0.16, 0.50), (0.95, 0.80, 0.25), (0.80, 0.08, 0.05))
+GAMMA = 2.2  # mesh.frag encodes its output for display
+
+
+def heat_colour(t: float) -> tuple[float, float, float]:
+    """The display colour of heat ``t`` in 0..1 on a surface facing the light (as mesh.frag)."""
+    t = min(max(t, 0.0), 1.0)
+    low, high, s = (
+        (HEAT_RAMP[0], HEAT_RAMP[1], 2 * t) if t < 0.5 else (HEAT_RAMP[1], HEAT_RAMP[2], 2 * t - 1)
+    )
+    return tuple(((1 - s) * a + s * b) ** (1 / GAMMA) for a, b in zip(low, high, strict=True))
+
+
+VERTEX_FLOATS = 7  # position (3), normal (3), heat (1)
+
+
+def create_offscreen_context():
+    """A headless OpenGL 3.3+ context through EGL (Mesa's llvmpipe works with no GPU)."""
+    try:
+        import moderngl
+    except ImportError as error:
+        raise SetupError(
+            f"moderngl is not installed ({error}); pip install 'blendatten[gui]'"
+        ) from None
+    try:
+        return moderngl.create_standalone_context(backend="egl", require=330)
+    except Exception as error:  # glcontext raises plain Exceptions with the loader's message
+        raise SetupError(
+            f"cannot create an offscreen OpenGL context through EGL ({error}); on Debian or "
+            "Ubuntu: apt-get install libegl1 libgl1 libgl1-mesa-dri"
+        ) from None
+
+
+class PoseBlender:
+    """``f0 + D w`` in float32, recomputed only when the weights change."""
+
+    def __init__(self, model: BlendshapeModel):
+        self.model = model
+        self._neutral = model.neutral.astype(np.float32)
+        self._rows = model.delta_rows.astype(np.float32)
+        self._normal_rows = None
+        if model.normal_deltas is not None and model.normals is not None:
+            self._normal_rows = model.normal_deltas.tocsr().astype(np.float32)
+            self._neutral_normals = model.normals.astype(np.float32)
+        self._weights: np.ndarray | None = None
+        self._positions: np.ndarray | None = None
+
+    def blend(self, weights) -> np.ndarray:
+        """(n, 3) float32 positions at ``weights``, computed now."""
+        return self._neutral + (self._rows @ np.asarray(weights, dtype=np.float32)).reshape(-1, 3)
+
+    def positions(self, weights) -> np.ndarray:
+        """Like :meth:`blend`, but reuses the last result while the weights stay the same."""
+        weights = np.asarray(weights, dtype=np.float32)
+        if self._weights is None or not np.array_equal(weights, self._weights):
+            self._positions = self.blend(weights)
+            self._weights = weights.copy()
+        return self._positions
+
+    def normals(self, positions: np.ndarray, weights=None) -> np.ndarray:
+        """Normals of a pose: from the normal targets when the model has them (and the pose is
+        a pure blend), else recomputed from the triangles."""
+        if self._normal_rows is not None and weights is not None:
+            normals = self._neutral_normals + (
+                self._normal_rows @ np.asarray(weights, np.float32)
+            ).reshape(-1, 3)
+            length = np.linalg.norm(normals, axis=1, keepdims=True)
+            return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+        return vertex_normals(positions, self.model.faces)
+
+
+def unique_edges(faces: np.ndarray) -> np.ndarray:
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    return np.unique(np.sort(edges, axis=1), axis=0)
+
+
+#: The heat map is logarithmic over this ratio: motion from scale / HEAT_RANGE (the coldest
+#: colour) to scale (the hottest), so that 0.3 mm and 1 mm differ as clearly as 3 and 10 mm.
+HEAT_RANGE = 50.0
+
+
+def heat_values(positions: np.ndarray, reference: np.ndarray, scale: float) -> np.ndarray:
+    """Per-vertex motion relative to a reference pose, mapped to 0..1 on a log scale whose top
+    is ``scale`` (metres)."""
+    motion = np.linalg.norm(np.asarray(positions, np.float64) - reference, axis=1)
+    if scale <= 0:
+        return np.zeros(len(motion), dtype=np.float32)
+    low = scale / HEAT_RANGE
+    t = np.log(np.maximum(motion, low) / low) / np.log(HEAT_RANGE)
+    return np.clip(t, 0.0, 1.0).astype(np.float32)
+
+
+def heat_ticks(scale: float) -> list[tuple[float, float]]:
+    """(position 0..1, motion in metres) for a legend of the log heat map."""
+    low = scale / HEAT_RANGE
+    return [(t, low * HEAT_RANGE**t) for t in (0.0, 0.5, 1.0)]
+
+
+@dataclass
+class RenderOptions:
+    flat: bool = False
+    wireframe: bool = False
+    heat_map: bool = False
+    markers: bool = True
+    marker_size: float = 9.0  # pixels
+    base_colour: tuple[float, float, float] = SKIN
+    background: tuple[float, float, float] = BACKGROUND
+
+
+class Renderer:
+    """Draws one model; call :meth:`update` when the pose changes, :meth:`draw` every frame."""
+
+    def __init__(self, ctx, model: BlendshapeModel):
+        import moderngl
+
+        self.ctx = ctx
+        self.model = model
+        self.blender = PoseBlender(model)
+        self._moderngl = moderngl
+        self.mesh_program = build_program(ctx, "mesh")
+        self.marker_program = build_program(ctx, "markers")
+        self.wire_program = build_program(ctx, "wire")
+        n = model.n_vertices
+        self.vertices = np.zeros((n, VERTEX_FLOATS), dtype=np.float32)
+        self.vbo = ctx.buffer(reserve=self.vertices.nbytes, dynamic=True)
+        faces = model.faces if model.faces is not None else np.zeros((0, 3), np.int64)
+        self.face_count = len(faces)
+        self.ibo = ctx.buffer(faces.astype("i4").tobytes() or b"\0" * 12)
+        edges = unique_edges(faces) if len(faces) else np.zeros((0, 2), np.int64)
+        self.edge_count = len(edges)
+        self.edge_ibo = ctx.buffer(edges.astype("i4").tobytes() or b"\0" * 8)
+        layout = (self.vbo, "3f 3f 1f", "in_position", "in_normal", "in_heat")
+        self.mesh_vao = ctx.vertex_array(self.mesh_program, [layout], self.ibo)
+        self.wire_vao = ctx.vertex_array(
+            self.wire_program, [(self.vbo, "3f 16x", "in_position")], self.edge_ibo
+        )
+        self.marker_vbo = ctx.buffer(reserve=4 * 7 * 16, dynamic=True)
+        self.marker_vao = ctx.vertex_array(
+            self.marker_program,
+            [(self.marker_vbo, "3f 3f 1f", "in_position", "in_axes", "in_weight")],
+        )
+        self.marker_count = 0
+        self._selection = Selection()
+        self._selected_vertices = np.zeros(0, np.int64)
+        self._selected_axes = np.zeros((0, 3), np.float32)
+        self._selected_weights = np.zeros(0, np.float32)
+        self.positions = self.blender.positions(np.zeros(model.n_targets))
+        self.update(self.positions)
+
+    # -- pose ------------------------------------------------------------------------------------
+
+    def update_pose(self, weights, *, reference_weights=None, heat_scale: float = 0.0) -> None:
+        """Blend and upload the pose at ``weights`` (heat relative to ``reference_weights``)."""
+        positions = self.blender.positions(weights)
+        heat = None
+        if reference_weights is not None:
+            heat = heat_values(positions, self.blender.blend(reference_weights), heat_scale)
+        self.update(positions, normals=self.blender.normals(positions, weights), heat=heat)
+
+    def update(self, positions: np.ndarray, *, normals=None, heat=None) -> None:
+        """Upload arbitrary positions (e.g. a frozen-vertices pose): one buffer write."""
+        positions = np.asarray(positions, dtype=np.float32)
+        self.positions = positions
+        self.vertices[:, 0:3] = positions
+        self.vertices[:, 3:6] = (
+            vertex_normals(positions, self.model.faces) if normals is None else normals
+        )
+        self.vertices[:, 6] = 0.0 if heat is None else heat
+        self.vbo.write(self.vertices)
+        self._upload_markers()
+
+    def set_selection(self, selection: Selection) -> None:
+        selection.check(self.model.n_vertices)
+        self._selection = selection
+        vertex, axis = np.divmod(selection.coordinates, 3)
+        self._selected_vertices = np.unique(vertex)
+        axes = np.zeros((len(self._selected_vertices), 3), np.float32)
+        weights = np.zeros(len(self._selected_vertices), np.float32)
+        slot = np.searchsorted(self._selected_vertices, vertex)
+        axes[slot, axis] = 1.0
+        np.maximum.at(weights, slot, selection.weights.astype(np.float32))
+        self._selected_axes, self._selected_weights = axes, weights
+        self._upload_markers()
+
+    def _upload_markers(self) -> None:
+        count = len(self._selected_vertices)
+        self.marker_count = count
+        if not count:
+            return
+        data = np.column_stack(
+            [self.positions[self._selected_vertices], self._selected_axes, self._selected_weights]
+        ).astype(np.float32)
+        if data.nbytes > self.marker_vbo.size:
+            self.marker_vbo.orphan(data.nbytes * 2)
+        self.marker_vbo.write(data)
+
+    # -- drawing ---------------------------------------------------------------------------------
+
+    def draw(
+        self, camera: Camera, options: RenderOptions | None = None, *, clear: bool = True
+    ) -> None:
+        """Draw into the framebuffer that is in use, over its whole viewport."""
+        options = options or RenderOptions()
+        moderngl = self._moderngl
+        ctx = self.ctx
+        ctx.enable_only(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
+        if clear:
+            ctx.clear(*options.background, 1.0, depth=1.0)
+        view = camera.view_matrix().T.astype("f4").tobytes()
+        projection = camera.projection_matrix().T.astype("f4").tobytes()
+        for program in (self.mesh_program, self.wire_program, self.marker_program):
+            program["u_view"].write(view)
+            program["u_projection"].write(projection)
+        mesh = self.mesh_program
+        mesh["u_base_colour"].value = options.base_colour
+        mesh["u_flat"].value = options.flat
+        mesh["u_heat_map"].value = options.heat_map
+        mesh["u_heat_ramp"].value = HEAT_RAMP
+        if self.face_count:
+            self.mesh_vao.render(moderngl.TRIANGLES, vertices=3 * self.face_count)
+        if options.wireframe and self.edge_count:
+            self.wire_program["u_colour"].value = WIRE_COLOUR
+            self.wire_vao.render(moderngl.LINES, vertices=2 * self.edge_count)
+        if options.markers and self.marker_count:
+            self.marker_program["u_point_size"].value = options.marker_size
+            self.marker_program["u_all_axes_colour"].value = ALL_AXES_COLOUR
+            self.marker_vao.render(moderngl.POINTS, vertices=self.marker_count)
+
+    def release(self) -> None:
+        for resource in (self.mesh_vao, self.wire_vao, self.marker_vao, self.vbo, self.ibo,
+                         self.edge_ibo, self.marker_vbo, self.mesh_program, self.wire_program,
+                         self.marker_program):  # fmt: skip
+            resource.release()
+
+
+class OffscreenTarget:
+    """A multisampled framebuffer of a given size, resolved for readback."""
+
+    def __init__(self, ctx, size: tuple[int, int], *, samples: int = 4):
+        self.ctx = ctx
+        self.size = size
+        samples = min(samples, ctx.max_samples)
+        self.multisampled = ctx.framebuffer(
+            color_attachments=[ctx.renderbuffer(size, 4, samples=samples)],
+            depth_attachment=ctx.depth_renderbuffer(size, samples=samples),
+        )
+        self.resolved = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)])
+
+    def use(self) -> None:
+        self.multisampled.use()
+
+    def read(self) -> np.ndarray:
+        """(height, width, 3) uint8, top row first."""
+        self.ctx.copy_framebuffer(self.resolved, self.multisampled)
+        width, height = self.size
+        data = self.resolved.read(components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1].copy()
+
+    def release(self) -> None:
+        # Unbind first: moderngl re-binds the previous framebuffer after creating the next one,
+        # and a deleted one there is a GL_INVALID_OPERATION.
+        self.ctx.detect_framebuffer(0).use()
+        for framebuffer in (self.multisampled, self.resolved):
+            for attachment in (*framebuffer.color_attachments, framebuffer.depth_attachment):
+                if attachment is not None:
+                    attachment.release()
+            framebuffer.release()

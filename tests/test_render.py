@@ -1,0 +1,268 @@
+"""Offscreen rendering on EGL (Mesa llvmpipe): a ladder from exact pixels to golden images."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.camera import Camera
+from app.demo import build_figures, close_up, render_panels, write_demo
+from app.images import load_png, save_png
+from app.renderer import BACKGROUND, OffscreenTarget, Renderer, RenderOptions, heat_values
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
+from blendatten_core.resources import default_model
+
+GOLDENS = Path(__file__).parent / "goldens"
+OUTPUT = Path(__file__).parent / "output"
+GOLDEN_SIZE = (160, 160)
+
+
+def render(ctx, renderer, camera, size, options=None, samples=4):
+    target = OffscreenTarget(ctx, size, samples=samples)
+    try:
+        target.use()
+        renderer.draw(camera, options)
+        return target.read()
+    finally:
+        target.release()
+
+
+def test_a_trivial_render_is_exact(ctx):
+    """A square covering the left half of a 16x16 front view: exact coverage, the exact
+    background colour elsewhere, and bit-identical output from one render to the next."""
+    neutral = np.array([[-2, -2, 0], [0, -2, 0], [0, 2, 0], [-2, 2, 0]], float)
+    model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]])
+    renderer = Renderer(ctx, model)
+    camera = Camera(target=(0.0, 0.0, 0.0), distance=5.0, fov_y=20.0)
+    image = render(ctx, renderer, camera, (16, 16), RenderOptions(flat=True), samples=0)
+    background = np.round(np.array(BACKGROUND) * 255).astype(np.uint8)
+    covered = (image != background).any(axis=2)
+    assert covered[:, :8].all() and not covered[:, 8:].any()
+    assert (image[:, 8:] == background).all()
+    assert np.array_equal(
+        render(ctx, renderer, camera, (16, 16), RenderOptions(flat=True), samples=0), image
+    )
+    renderer.release()
+
+
+def test_heat_map_colours_follow_the_motion(ctx):
+    neutral = np.array([[-1, -1, 0], [1, -1, 0], [0, 1, 0]], float)
+    model = BlendshapeModel(neutral, np.zeros((1, 3, 3)), ["t"], faces=[[0, 1, 2]])
+    renderer = Renderer(ctx, model)
+    camera = Camera(distance=6.0, fov_y=20.0)
+    images = []
+    for moved in (0.0, 1.0):
+        renderer.update(neutral, heat=np.full(3, moved, np.float32))
+        images.append(
+            render(
+                ctx, renderer, camera, (32, 32), RenderOptions(heat_map=True, flat=True), samples=0
+            )
+        )
+    still, hot = (image[16, 16].astype(int) for image in images)
+    assert still[2] > still[0] and hot[0] > hot[2]  # blue when still, red at the top of the scale
+    assert np.allclose(heat_values(neutral + np.array([0.0, 0.0, 0.5]), neutral, 0.5), 1.0)
+    assert np.allclose(heat_values(neutral, neutral, 0.5), 0.0)
+    renderer.release()
+
+
+def test_camera_framing_projection_and_rays():
+    low, high = np.array([-1.0, 0.0, -0.5]), np.array([1.0, 3.0, 0.5])
+    for view in ("front", "left", "right", "three-quarter"):
+        camera = Camera.framing(low, high, view=view, aspect=1.5)
+        corners = np.array(
+            [
+                [x, y, z]
+                for x in (low[0], high[0])
+                for y in (low[1], high[1])
+                for z in (low[2], high[2])
+            ]
+        )
+        pixels = camera.project(corners, 300, 200)
+        assert (pixels >= 0).all() and (pixels[:, 0] <= 300).all() and (pixels[:, 1] <= 200).all()
+        point = np.array([0.3, 1.2, 0.1])
+        ((x, y),) = camera.project(point[None], 300, 200)
+        origin, direction = camera.ray(x, y, 300, 200)
+        to_point = point - origin
+        assert np.linalg.norm(np.cross(direction, to_point)) < 1e-9 * np.linalg.norm(to_point)
+    front = Camera.framing(low, high, view="front")
+    assert front.eye[2] > high[2] and Camera.framing(low, high, view="left").eye[0] > high[0]
+
+
+@pytest.fixture(scope="module")
+def face():
+    return default_model()
+
+
+def test_attenuated_pixels_around_the_selection_stay_put(ctx, face):
+    """A patch of the forehead held after the brow was placed: with attenuation its pixels stay
+    within a tight tolerance of the earlier pose while the jaw still opens; without, they change."""
+    seed = examples.most_moved_vertices(face, "browInnerUp", 1)
+    selection = Selection.from_vertices(seed).grow(face, 3)
+    interior = selection.shrink(face, 2).vertices  # away from the patch's border
+    w_ref = face.weight_vector({"browInnerUp": 0.5})
+    w_slider = face.weight_vector({"browInnerUp": 1.0, "browDownLeft": 1.0, "jawOpen": 0.5})
+    solver = AttenuationSolver(face, selection)
+    attenuated = solver.solve(w_slider, w_ref)
+    assert solver.metrics.unselected_deviation < 0.15  # the rest of the move still happens
+    renderer = Renderer(ctx, face)
+    reference = face.blend(w_ref)
+    camera = Camera(
+        target=tuple(reference[selection.vertices].mean(axis=0)), distance=0.2, fov_y=20.0
+    )
+    size = (240, 240)
+    images = {}
+    for name, weights in (("reference", w_ref), ("without", w_slider), ("with", attenuated)):
+        renderer.update_pose(weights)
+        images[name] = render(ctx, renderer, camera, size, RenderOptions(markers=False)).astype(int)
+    renderer.release()
+    held = camera.project(reference[interior], *size).round().astype(int)
+
+    def change(name):
+        """Mean colour change (0..255) in 5x5 windows where the held points were."""
+        windows = [np.s_[y - 2 : y + 3, x - 2 : x + 3] for x, y in held]
+        return np.mean([np.abs(images[name][w] - images["reference"][w]).mean() for w in windows])
+
+    assert change("with") < 0.5
+    assert change("without") > 2.0
+
+
+def compare_with_golden(
+    name: str, image: np.ndarray, regenerate: bool, *, tolerance=24, fraction=0.01
+):
+    """Pixels may differ by more than ``tolerance`` (0..255) in at most ``fraction`` of them;
+    a diff image is written to tests/output/ whatever the outcome."""
+    golden_path = GOLDENS / f"{name}.png"
+    if regenerate or not golden_path.exists():
+        GOLDENS.mkdir(exist_ok=True)
+        save_png(golden_path, image)
+        if not regenerate:
+            pytest.fail(f"{golden_path} was missing and has been written; check it and commit it")
+        return
+    golden = load_png(golden_path)
+    OUTPUT.mkdir(exist_ok=True)
+    try:
+        assert golden.shape == image.shape, (golden.shape, image.shape)
+        difference = np.abs(golden.astype(int) - image.astype(int)).max(axis=2)
+        bad = float((difference > tolerance).mean())
+        assert bad <= fraction, f"{name}: {100 * bad:.2f}% of the pixels differ from the golden"
+    finally:
+        if golden.shape == image.shape:
+            diff = np.clip(np.abs(golden.astype(int) - image.astype(int)) * 4, 0, 255).astype(
+                np.uint8
+            )
+            save_png(OUTPUT / f"{name}.diff.png", np.concatenate([golden, image, diff], axis=1))
+
+
+@pytest.fixture(scope="module")
+def demo_images(gl_context, face):
+    figures = build_figures(face)
+    return render_panels(gl_context, face, figures, GOLDEN_SIZE)
+
+
+PANEL_TOLERANCES = {
+    "freeze_reference": 0.02,
+    "freeze_frozen": 0.02,
+    "freeze_attenuated": 0.02,
+}  # thin wireframe lines
+
+
+@pytest.mark.parametrize(
+    "panel",
+    ["eyelid_reference", "eyelid_without", "eyelid_with", "eyelid_without_heat", "eyelid_with_heat",
+     "mouth_reference", "mouth_without", "mouth_with", "alpha_small", "alpha_default", "alpha_large",
+     "freeze_reference", "freeze_frozen", "freeze_attenuated"],
+)  # fmt: skip
+def test_demo_panels_match_their_goldens(ctx, demo_images, panel, regenerate_goldens):
+    compare_with_golden(
+        panel, demo_images[panel], regenerate_goldens, fraction=PANEL_TOLERANCES.get(panel, 0.01)
+    )
+
+
+def test_the_golden_check_can_fail(demo_images, tmp_path, monkeypatch):
+    monkeypatch.setattr(__import__(__name__), "OUTPUT", tmp_path)
+    image = demo_images["eyelid_with"].copy()
+    image[:40] = 255 - image[:40]
+    with pytest.raises(AssertionError, match="differ from the golden"):
+        compare_with_golden("eyelid_with", image, False)
+    assert (tmp_path / "eyelid_with.diff.png").exists()
+
+
+def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
+    composites = write_demo(ctx, face, tmp_path, size=(96, 96))
+    assert [p.name for p in composites] == [
+        "figure_eyelid.png",
+        "figure_mouth.png",
+        "figure_alpha.png",
+        "figure_freeze.png",
+    ]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    panels = {panel["name"]: panel for panel in metrics["panels"]}
+    for panel in panels.values():
+        assert (tmp_path / panel["image"]).exists()
+        assert set(panel) >= {
+            "name",
+            "image",
+            "attenuated",
+            "alpha",
+            "weights",
+            "selected_motion_before",
+            "selected_motion_after",
+            "unselected_deviation",
+        }
+    without, with_ = panels["eyelid_without"], panels["eyelid_with"]
+    assert with_["attenuated"] and not without["attenuated"]
+    assert with_["selected_motion_after"] < 0.25 * without["selected_motion_after"]
+    assert with_["unselected_deviation"] < 0.15
+    # Fig. 5: a larger a holds the selection more and bends the rest more.
+    small, default, large = (panels[f"alpha_{k}"] for k in ("small", "default", "large"))
+    assert small["alpha"] < default["alpha"] < large["alpha"]
+    assert (
+        small["selected_motion_after"]
+        > default["selected_motion_after"]
+        > large["selected_motion_after"]
+    )
+    assert (
+        small["unselected_deviation"]
+        < default["unselected_deviation"]
+        < large["unselected_deviation"]
+    )
+    # Fig. 4: the corners keep their height but still widen.
+    mouth = examples.mouth_corners_case(face)
+    corners = mouth.selection.vertices
+    applied = face.blend(face.weight_vector(panels["mouth_with"]["weights"]))
+    moved = applied[corners] - face.neutral[corners]
+    asked = face.blend(mouth.w_slider)[corners] - face.neutral[corners]
+    assert np.abs(moved[:, 1]).max() < 0.1 * np.abs(asked[:, 1]).max()
+    assert np.abs(moved[:, 0]).mean() > 0.7 * np.abs(asked[:, 0]).mean()
+    # Freezing holds the points exactly but tears them from their neighbours.
+    frozen, attenuated = panels["freeze_frozen"], panels["freeze_attenuated"]
+    assert frozen["selected_motion_after"] == 0.0
+    assert frozen["selection_edge_strain"] > 1.5 * attenuated["selection_edge_strain"]
+    from app.images import load_png as read
+
+    assert read(tmp_path / "eyelid_with.png").shape == (96, 96, 3)
+
+
+def test_close_up_frames_the_selection(face):
+    figure = build_figures(face)[0]
+    camera = close_up(face, figure, 1.0)
+    pixels = camera.project(figure.reference[figure.selection.vertices], 100, 100)
+    assert ((pixels > 10) & (pixels < 90)).all()
+
+
+def test_selection_markers_show_their_axes(ctx):
+    neutral = np.array([[-1, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    model = BlendshapeModel(neutral, np.zeros((1, 3, 3)), ["t"], faces=[[0, 1, 2]])
+    renderer = Renderer(ctx, model)
+    renderer.set_selection(Selection.from_vertices([0], "x").add([1], "y").add([2], "xyz"))
+    camera = Camera(distance=8.0, fov_y=20.0)
+    image = render(
+        ctx, renderer, camera, (64, 64), RenderOptions(marker_size=7.0), samples=0
+    ).astype(int)
+    pixels = camera.project(neutral, 64, 64).round().astype(int)
+    x_only, y_only, every = (image[y, x] for x, y in pixels)
+    assert x_only[0] > x_only[1] + 60 and x_only[0] > x_only[2] + 60  # red
+    assert y_only[1] > y_only[0] + 60 and y_only[1] > y_only[2] + 60  # green
+    assert every[0] > 150 and every[1] > 120 and every[2] < 80  # the all-axes colour (amber)
+    renderer.release()
