@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blendatten_core.errors import SetupError
-from blendatten_core.geometry import vertex_normals
+from blendatten_core.geometry import vertex_face_incidence, vertex_normals
 from blendatten_core.model import BlendshapeModel
 from blendatten_core.selection import Selection
 
@@ -74,6 +74,9 @@ class PoseBlender:
             self._neutral_normals = model.normals.astype(np.float32)
         self._weights: np.ndarray | None = None
         self._positions: np.ndarray | None = None
+        self._incidence = None
+        if model.faces is not None and len(model.faces):
+            self._incidence = vertex_face_incidence(model.faces, model.n_vertices)
 
     def blend(self, weights) -> np.ndarray:
         """(n, 3) float32 positions at ``weights``, computed now."""
@@ -96,7 +99,7 @@ class PoseBlender:
             ).reshape(-1, 3)
             length = np.linalg.norm(normals, axis=1, keepdims=True)
             return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-        return vertex_normals(positions, self.model.faces)
+        return vertex_normals(positions, self.model.faces, incidence=self._incidence)
 
 
 def unique_edges(faces: np.ndarray) -> np.ndarray:
@@ -192,9 +195,7 @@ class Renderer:
         positions = np.asarray(positions, dtype=np.float32)
         self.positions = positions
         self.vertices[:, 0:3] = positions
-        self.vertices[:, 3:6] = (
-            vertex_normals(positions, self.model.faces) if normals is None else normals
-        )
+        self.vertices[:, 3:6] = self.blender.normals(positions) if normals is None else normals
         self.vertices[:, 6] = 0.0 if heat is None else heat
         self.vbo.write(self.vertices)
         self._upload_markers()

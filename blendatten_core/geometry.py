@@ -3,28 +3,44 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(f, 3) area-weighted (unnormalised) triangle normals, counter-clockwise front faces."""
-    a, b, c = (positions[faces[:, i]] for i in range(3))
-    return np.cross(b - a, c - a)
+    corners = np.take(positions, faces, axis=0)  # one gather: (f, 3, 3), much faster than three
+    a = corners[:, 0]
+    return np.cross(corners[:, 1] - a, corners[:, 2] - a)
 
 
-def vertex_normals(positions: np.ndarray, faces: np.ndarray | None, *, fallback=(0.0, 1.0, 0.0)):
+def vertex_face_incidence(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    """(n, f) float32 matrix with a 1 where a vertex is a corner of a triangle: summing the
+    triangle normals at each vertex is one sparse product (reuse it for every pose)."""
+    f = len(faces)
+    rows = np.asarray(faces).ravel()
+    columns = np.repeat(np.arange(f), 3)
+    return sp.csr_matrix((np.ones(3 * f, np.float32), (rows, columns)), shape=(n, f))
+
+
+def vertex_normals(
+    positions: np.ndarray,
+    faces: np.ndarray | None,
+    *,
+    incidence: sp.csr_matrix | None = None,
+    fallback=(0.0, 1.0, 0.0),
+):
     """(n, 3) unit smooth normals: the area-weighted sum of adjacent triangle normals.
 
-    Vertices with no triangle (or only degenerate ones) get ``fallback``.
+    ``incidence`` (:func:`vertex_face_incidence`) saves rebuilding it for each pose.  Vertices
+    with no triangle (or only degenerate ones) get ``fallback``.
     """
     positions = np.asarray(positions)
     n = positions.shape[0]
     normals = np.zeros((n, 3), dtype=positions.dtype)
     if faces is not None and len(faces):
-        per_face = face_normals(positions, faces)
-        corners = faces.ravel()
-        for axis in range(3):
-            weights = np.repeat(per_face[:, axis], 3)
-            normals[:, axis] = np.bincount(corners, weights=weights, minlength=n)
+        if incidence is None:
+            incidence = vertex_face_incidence(faces, n)
+        normals = np.asarray(incidence @ face_normals(positions, faces), dtype=positions.dtype)
     length = np.linalg.norm(normals, axis=1)
     tiny = np.finfo(positions.dtype).tiny ** 0.5
     good = length > tiny

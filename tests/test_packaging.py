@@ -72,7 +72,7 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     venv.EnvBuilder(with_pip=True).create(environment)
     python = environment / "bin" / "python"
     subprocess.run(
-        [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", str(wheel)],
+        [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", f"{wheel}[gui]"],
         check=True,
     )
     work = tmp_path / "elsewhere"
@@ -91,11 +91,22 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     out = json.loads((work / "out.json").read_text())
     assert len(out["weights"]) == 52
     assert out["metrics"]["selected_motion_after"] < out["metrics"]["selected_motion_before"]
-    where = "import blendatten_core.resources as r; print(r.resource_dir('assets'))"
+    # The offscreen demo, from the installed shaders and assets.
+    demo = subprocess.run(
+        [blendatten, "demo", "--out", "demo", "--size", "64x64"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert demo.returncode == 0, demo.stderr
+    assert (work / "demo" / "figure_freeze.png").stat().st_size > 1000
+    where = "import blendatten_core.resources as r; print(r.resource_dir('assets'), r.resource_dir('shaders'))"
     located = subprocess.run(
         [str(python), "-c", where], cwd=work, env=env, capture_output=True, text=True, check=True
     )
-    assert str(environment) in located.stdout
+    assets, shaders = located.stdout.split()
+    assert assets.startswith(str(environment)) and shaders.startswith(str(environment))
 
 
 def test_lazy_exports_resolve():

@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""Renderer benchmark: where a frame's time goes, offscreen on whatever EGL provides.
+
+    python benchmarks/render.py [--size 800x800] [--frames 60] [--json]
+
+For the embedded face and a 50k-vertex synthetic rig (a 224 x 224 grid, 52 targets), each frame
+changes the weights and times, with the GL pipeline drained between steps (ctx.finish):
+
+  blend     f0 + D w on the CPU (float32, sparse)
+  normals   smooth vertex normals of the pose (vectorized)
+  upload    the one vertex-buffer write
+  draw      mesh and selection markers into a 4x multisampled framebuffer
+  readback  resolve and read the pixels (offscreen renders and screenshots only)
+
+Medians over the frames.  The GL renderer and version are printed: llvmpipe on machines with no
+GPU, the vendor's driver where one is present.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from solver import synthetic_rig  # noqa: E402
+
+from app.camera import Camera  # noqa: E402
+from app.renderer import OffscreenTarget, Renderer, RenderOptions, create_offscreen_context  # noqa: E402
+from blendatten_core import BlendshapeModel, Selection  # noqa: E402
+from blendatten_core.resources import default_model  # noqa: E402
+
+
+def grid_rig(n: int, m: int) -> BlendshapeModel:
+    """The solver benchmark's synthetic rig, with the triangles of its grid."""
+    rig = synthetic_rig(n, m)
+    side = int(np.ceil(np.sqrt(n)))
+    y, x = np.mgrid[0 : side - 1, 0 : side - 1]
+    a = (y * side + x).ravel()
+    quads = np.column_stack([a, a + 1, a + side + 1, a + side])
+    quads = quads[(quads < n).all(axis=1)]
+    faces = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    return BlendshapeModel(rig.neutral, rig.deltas, rig.names, faces=faces)
+
+
+def measure(ctx, name: str, model: BlendshapeModel, size, frames: int) -> dict:
+    renderer = Renderer(ctx, model)
+    renderer.set_selection(
+        Selection.from_vertices(np.arange(0, model.n_vertices, max(1, model.n_vertices // 20)))
+    )
+    target = OffscreenTarget(ctx, size)
+    low, high = model.neutral.min(axis=0), model.neutral.max(axis=0)
+    camera = Camera.framing(low, high, view="three-quarter", aspect=size[0] / size[1])
+    rng = np.random.default_rng(0)
+    steps = {key: [] for key in ("blend", "normals", "upload", "draw", "readback", "total")}
+    for frame in range(frames + 3):
+        weights = rng.uniform(0, 1, model.n_targets) * (rng.random(model.n_targets) < 0.3)
+        clock = [time.perf_counter()]
+        positions = renderer.blender.blend(weights)
+        clock.append(time.perf_counter())
+        normals = renderer.blender.normals(positions)
+        clock.append(time.perf_counter())
+        renderer.update(positions, normals=normals)
+        ctx.finish()
+        clock.append(time.perf_counter())
+        target.use()
+        renderer.draw(camera, RenderOptions())
+        ctx.finish()
+        clock.append(time.perf_counter())
+        target.read()
+        clock.append(time.perf_counter())
+        if frame >= 3:  # warm-up frames compile shaders and fault pages in
+            for key, start, stop in zip(steps, clock, clock[1:], strict=False):
+                steps[key].append(stop - start)
+            steps["total"].append(clock[-1] - clock[0])
+    target.release()
+    renderer.release()
+    medians = {key: 1000 * statistics.median(values) for key, values in steps.items()}
+    return {"model": name, "vertices": model.n_vertices, "triangles": len(model.faces), **medians}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="800x800")
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    ctx = create_offscreen_context()
+    info = (
+        f"{ctx.info['GL_RENDERER']} (OpenGL {ctx.info['GL_VERSION']}), {os.cpu_count()} cores, "
+        f"{size[0]}x{size[1]}, 4x MSAA"
+    )
+    rows = [
+        measure(ctx, "embedded face", default_model(), size, args.frames),
+        measure(ctx, "synthetic 50k", grid_rig(50_176, 52), size, args.frames),
+    ]
+    if args.json:
+        print(json.dumps({"renderer": info, "rows": rows}, indent=2))
+        return 0
+    print(f"# {info}; medians of {args.frames} frames, ms")
+    print(
+        f"{'model':<16}{'vertices':>9}{'blend':>8}{'normals':>9}{'upload':>8}{'draw':>8}{'readback':>10}{'total':>8}"
+    )
+    for row in rows:
+        print(
+            f"{row['model']:<16}{row['vertices']:>9}{row['blend']:>8.2f}{row['normals']:>9.2f}"
+            f"{row['upload']:>8.2f}{row['draw']:>8.2f}{row['readback']:>10.2f}{row['total']:>8.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
