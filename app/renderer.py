@@ -257,6 +257,33 @@ class Renderer:
             self.marker_program["u_all_axes_colour"].value = ALL_AXES_COLOUR
             self.marker_vao.render(moderngl.POINTS, vertices=self.marker_count)
 
+    def depth_image(self, camera: Camera, size: tuple[int, int]) -> np.ndarray:
+        """(height, width) float32 depth buffer (top row first) of the mesh alone: what box
+        selection tests visibility against."""
+        ctx = self.ctx
+        depth = ctx.depth_texture(size)
+        framebuffer = ctx.framebuffer(depth_attachment=depth)
+        previous = ctx.fbo
+        try:
+            framebuffer.use()
+            ctx.enable_only(self._moderngl.DEPTH_TEST)
+            framebuffer.clear(depth=1.0)
+            self.mesh_program["u_view"].write(camera.view_matrix().T.astype("f4").tobytes())
+            self.mesh_program["u_projection"].write(
+                camera.projection_matrix().T.astype("f4").tobytes()
+            )
+            if self.face_count:
+                self.mesh_vao.render(self._moderngl.TRIANGLES, vertices=3 * self.face_count)
+            data = np.frombuffer(depth.read(alignment=1), dtype=np.float32)
+        finally:
+            if previous is not None:
+                previous.use()
+            else:
+                ctx.detect_framebuffer(0).use()
+            framebuffer.release()
+            depth.release()
+        return data.reshape(size[1], size[0])[::-1].copy()
+
     def release(self) -> None:
         for resource in (self.mesh_vao, self.wire_vao, self.marker_vao, self.vbo, self.ibo,
                          self.edge_ibo, self.marker_vbo, self.mesh_program, self.wire_program,

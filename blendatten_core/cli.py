@@ -146,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     example = commands.add_parser(
         "example",
         parents=[model_options],
-        help="show interference and its correction on the embedded face (the default command)",
+        help="show interference and its correction on the embedded face, in numbers",
         description=(
             "Place the left upper eyelid, move three sliders that disturb it, and compare the "
             "result without and with attenuation.  With --out, also write the selection and "
@@ -448,12 +448,56 @@ def _example(args: argparse.Namespace) -> int:
     return 0
 
 
+def _window_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="blendatten",
+        parents=[_model_options()],
+        description=(
+            "Open the posing tool (with no MODEL, on the embedded face).  Other commands: "
+            "blendatten {info,convert,export,render,demo,attenuate,example} --help"
+        ),
+    )
+    parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
+    parser.add_argument("--screenshot", metavar="PNG", help="with --frames: save the last frame")
+    parser.add_argument("--size", default="1280x800", type=_size, metavar="WxH", help="window size")
+    parser.set_defaults(handler=_window)
+    return parser
+
+
+def _window(args: argparse.Namespace) -> int:
+    try:
+        from app.gui.app import run_window
+    except ImportError as error:
+        raise SetupError(
+            f"the GUI extras are missing ({error}); pip install 'blendatten[gui]'"
+        ) from None
+    if args.screenshot and args.frames is None:
+        raise InputError(None, "--screenshot needs --frames N")
+    if args.screenshot and Path(args.screenshot).suffix.lower() != ".png":
+        raise InputError(args.screenshot, "the screenshot must be a .png file")
+    error = ""
+    try:
+        model = _load(args)
+        title = args.model or "embedded face"
+    except InputError as problem:
+        # The window still opens, on the embedded face, and shows what went wrong.
+        from .resources import default_model
+
+        model, title, error = default_model(), "embedded face", str(problem)
+    screenshot = Path(args.screenshot) if args.screenshot else None
+    return run_window(
+        model, title=title, error=error, frames=args.frames, screenshot=screenshot, size=args.size
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        # Until the posing window exists, the default is the interference example.
-        args = parser.parse_args(["example", *(argv or [])])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    commands = {"info", "convert", "export", "render", "demo", "attenuate", "example"}
+    if argv[:1] and (argv[0] in commands or argv[0] in ("-h", "--help")):
+        args = parser.parse_args(argv)
+    else:
+        args = _window_parser().parse_args(argv)
     try:
         return args.handler(args)
     except InputError as error:

@@ -1,0 +1,364 @@
+"""The posing window: a glfw window (or, for tests, an EGL context) running one frame loop.
+
+Frame order: poll events, feed imgui, build the panels (edits replace the state), handle the
+keyboard shortcuts and the viewport's mouse when imgui does not want them, solve and re-blend
+only if the state changed, draw the scene (which sets its own GL state), draw imgui, swap.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from blendatten_core import BlendshapeModel, Selection
+
+from ..camera import Camera
+from ..images import save_png
+from ..renderer import Renderer, RenderOptions, heat_values
+from . import panels
+from . import state as edits
+from .shortcuts import SHORTCUTS
+from .state import Posing
+from .viewport import Viewport
+
+TITLE = "blendatten"
+
+
+class PosingApp:
+    """Everything the window shows and does, independent of how the window is made."""
+
+    def __init__(
+        self, ctx, model: BlendshapeModel, *, size=(1280, 800), title: str = "embedded face"
+    ):
+        self.ctx = ctx
+        self.posing = Posing(model)
+        self.renderer = Renderer(ctx, model)
+        self.viewport = Viewport()
+        self.size = size
+        self.title = title
+        self.groups = panels.slider_groups(model.names)
+        self.filter_text = ""
+        self.options = RenderOptions()
+        self.show_help = False
+        self.message = ""
+        self.error = ""
+        self.last_picked: int | None = None
+        self.blend_seconds = 0.0
+        self._shown: tuple | None = None
+        self.camera = self._framing(model.neutral, "front")
+
+    # -- edits and actions ------------------------------------------------------------------------
+
+    def edit(self, function, *args, merge: str | None = None, **kwargs) -> None:
+        """Replace the state by ``function(state, ...)``.  ``merge`` names a continuous gesture
+        (a slider drag) whose frames form one step."""
+        self.posing.state = function(self.posing.state, *args, **kwargs)
+
+    def action_toggle_attenuation(self) -> None:
+        applied = self.posing.applied()
+        if self.posing.state.engaged:
+            self.edit(edits.release, applied)
+            self.message = "released: the corrected weights are now the sliders"
+        elif not self.posing.state.selection:
+            self.message = "select the points to hold before engaging"
+        else:
+            self.edit(edits.engage, applied)
+            self.message = "engaged: slider moves are corrected to hold the selection"
+
+    def _framing(self, points: np.ndarray, view: str) -> Camera:
+        return Camera.framing(points.min(axis=0), points.max(axis=0), view=view, aspect=self.aspect)
+
+    @property
+    def aspect(self) -> float:
+        return self.size[0] / max(self.size[1], 1)
+
+    def action_frame_selection(self) -> None:
+        vertices = self.posing.state.selection.vertices
+        if vertices.size == 0:
+            return self.action_frame_all()
+        points = self.renderer.positions[vertices].astype(np.float64)
+        centre = points.mean(axis=0)
+        radius = max(float(np.linalg.norm(points - centre, axis=1).max()), 0.01)
+        framed = self._framing(np.array([centre - radius, centre + radius]), "front")
+        self.camera = replace(framed, yaw=self.camera.yaw, pitch=self.camera.pitch)
+        return None
+
+    def action_frame_all(self) -> None:
+        framed = self._framing(self.renderer.positions.astype(np.float64), "front")
+        self.camera = replace(framed, yaw=self.camera.yaw, pitch=self.camera.pitch)
+
+    def _view(self, view: str) -> None:
+        self.camera = self.camera.with_view(view)
+
+    def action_view_front(self) -> None:
+        self._view("front")
+
+    def action_view_left(self) -> None:
+        self._view("left")
+
+    def action_view_right(self) -> None:
+        self._view("right")
+
+    def action_view_three_quarter(self) -> None:
+        self._view("three-quarter")
+
+    def action_toggle_wireframe(self) -> None:
+        self.options = replace(self.options, wireframe=not self.options.wireframe)
+
+    def action_toggle_heat_map(self) -> None:
+        self.options = replace(self.options, heat_map=not self.options.heat_map)
+        self._shown = None  # heat values are uploaded with the pose
+
+    def _toggle_axis(self, axis: str) -> None:
+        self.edit(edits.toggle_new_axis, axis)
+
+    def action_toggle_axis_x(self) -> None:
+        self._toggle_axis("x")
+
+    def action_toggle_axis_y(self) -> None:
+        self._toggle_axis("y")
+
+    def action_toggle_axis_z(self) -> None:
+        self._toggle_axis("z")
+
+    def action_toggle_brush(self) -> None:
+        self.viewport.brush = not self.viewport.brush
+
+    def _selection_edit(self, change) -> None:
+        try:
+            self.edit(edits.set_selection, change(self.posing.state.selection))
+        except ValueError as error:  # e.g. a model without triangles cannot grow
+            self.message = str(error)
+
+    def action_grow_selection(self) -> None:
+        self._selection_edit(lambda s: s.grow(self.posing.model))
+
+    def action_shrink_selection(self) -> None:
+        self._selection_edit(lambda s: s.shrink(self.posing.model))
+
+    def action_mirror_selection(self) -> None:
+        mirrored, unmatched = self.posing.state.selection.mirror(self.posing.model)
+        self.edit(edits.set_selection, mirrored)
+        self.message = (
+            f"{unmatched.size} selected vertices have no mirror image"
+            if unmatched.size
+            else "mirrored"
+        )
+
+    def action_invert_selection(self) -> None:
+        self._selection_edit(
+            lambda s: s.invert(self.posing.model.n_vertices, self.posing.state.new_axes)
+        )
+
+    def action_clear_selection(self) -> None:
+        self.edit(edits.set_selection, Selection())
+
+    def action_toggle_help(self) -> None:
+        self.show_help = not self.show_help
+
+    # -- the frame ------------------------------------------------------------------------------
+
+    def build_ui(self, imgui) -> None:
+        """Panels, shortcuts and viewport input for one frame (between new_frame and render)."""
+        io = imgui.get_io()
+        self.size = (io.display_size.x, io.display_size.y)
+        self.camera = replace(self.camera, aspect=self.aspect)
+        panels.sliders_panel(self, imgui)
+        panels.attenuation_panel(self, imgui)
+        panels.selection_panel(self, imgui)
+        panels.status_bar(self, imgui)
+        panels.help_window(self, imgui)
+        self._error_popup(imgui)
+        if not io.want_capture_keyboard:
+            self._shortcuts(imgui, io)
+        if not io.want_capture_mouse or self.viewport.box is not None:
+            self.camera = self.viewport.navigate(io, self.camera, self.size)
+            picked = self.viewport.select(
+                io, imgui, self.camera, self.size, self.renderer.positions, self.posing.model.faces,
+                self.posing.state.selection, self.posing.state.new_axes, self.renderer.depth_image,
+            )  # fmt: skip
+            if picked is not None:
+                before = set(self.posing.state.selection.vertices.tolist())
+                self.edit(edits.set_selection, picked)
+                added = sorted(set(picked.vertices.tolist()) - before)
+                self.last_picked = added[-1] if added else self.last_picked
+        panels.box_overlay(self, imgui)
+
+    def _shortcuts(self, imgui, io) -> None:
+        for shortcut in SHORTCUTS:
+            if (io.key_ctrl, io.key_shift, io.key_alt) != (
+                shortcut.ctrl,
+                shortcut.shift,
+                shortcut.alt,
+            ):
+                continue
+            if imgui.is_key_pressed(getattr(imgui.Key, shortcut.key), False):
+                getattr(self, f"action_{shortcut.action}")()
+
+    def _error_popup(self, imgui) -> None:
+        if not self.error:
+            return
+        imgui.open_popup("Could not open the model")
+        if imgui.begin_popup_modal(
+            "Could not open the model", None, imgui.WindowFlags_.always_auto_resize
+        )[0]:
+            imgui.text(self.error)
+            if imgui.button("OK"):
+                self.error = ""
+                imgui.close_current_popup()
+            imgui.end_popup()
+
+    def update_scene(self) -> None:
+        """Solve and re-blend only when the applied weights (or what the view shows) changed."""
+        posing = self.posing
+        applied = posing.applied()
+        state = posing.state
+        key = (applied, state.reference if self.options.heat_map else None, state.selection)
+        if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
+            return
+        start = time.perf_counter()
+        reference = state.reference if state.reference is not None else np.zeros_like(applied)
+        if self.options.heat_map:
+            positions = self.renderer.blender.positions(applied)
+            start_pose = self.renderer.blender.blend(reference)
+            scale = float(np.linalg.norm(positions - start_pose, axis=1).max())
+            heat = heat_values(positions, start_pose, scale)
+            self.renderer.update(
+                positions, normals=self.renderer.blender.normals(positions, applied), heat=heat
+            )
+        else:
+            self.renderer.update_pose(applied)
+        if self._shown is None or state.selection is not self._shown[2]:
+            self.renderer.set_selection(state.selection)
+        self.blend_seconds = time.perf_counter() - start
+        self._shown = key
+
+    def draw_scene(self, framebuffer, framebuffer_size) -> None:
+        framebuffer.use()
+        framebuffer.viewport = (0, 0, *framebuffer_size)
+        self.renderer.draw(self.camera, self.options)
+
+    def screenshot(self, framebuffer, framebuffer_size) -> np.ndarray:
+        width, height = framebuffer_size
+        data = framebuffer.read(viewport=(0, 0, width, height), components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1].copy()
+
+
+# -- hosts ----------------------------------------------------------------------------------------
+
+
+def _imgui_context(imgui):
+    context = imgui.create_context()
+    io = imgui.get_io()
+    io.config_flags |= imgui.ConfigFlags_.docking_enable
+    io.set_ini_filename(None)  # layouts are saved with sessions (part 2), not in the working folder
+    return context
+
+
+def run_window(model: BlendshapeModel, *, title: str, error: str = "", frames: int | None = None,
+               screenshot: Path | None = None, size=(1280, 800)) -> int:  # fmt: skip
+    """Open the posing window and run until it closes (or for ``frames`` frames)."""
+    from imgui_bundle import imgui  # before glfw: pyGLFW then uses imgui-bundle's libglfw
+
+    import glfw
+    import moderngl
+
+    from blendatten_core.errors import SetupError
+
+    if not glfw.init():
+        raise SetupError("cannot start GLFW: no display? (run under a desktop session or Xvfb)")
+    try:
+        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+        glfw.window_hint(glfw.SAMPLES, 4)
+        window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
+        if not window:
+            raise SetupError("cannot open an OpenGL 3.3 window (is a GL driver installed?)")
+        glfw.make_context_current(window)
+        glfw.swap_interval(1)
+        ctx = moderngl.create_context(require=330)
+        _imgui_context(imgui)
+        scale = max(glfw.get_window_content_scale(window)[0], 1.0)
+        imgui.get_style().font_scale_dpi = scale  # crisp text on HiDPI screens
+        imgui.get_style().scale_all_sizes(scale)
+        address = ctypes.cast(window, ctypes.c_void_p).value
+        imgui.backends.glfw_init_for_opengl(address, True)
+        imgui.backends.opengl3_init("#version 330")
+        app = PosingApp(ctx, model, size=size, title=title)
+        app.error = error
+        count = 0
+        while not glfw.window_should_close(window):
+            glfw.poll_events()
+            imgui.backends.opengl3_new_frame()
+            imgui.backends.glfw_new_frame()
+            imgui.new_frame()
+            app.build_ui(imgui)
+            app.update_scene()
+            framebuffer_size = glfw.get_framebuffer_size(window)
+            app.draw_scene(ctx.screen, framebuffer_size)
+            imgui.render()
+            imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+            count += 1
+            if frames is not None and count >= frames:
+                if screenshot is not None:
+                    save_png(screenshot, app.screenshot(ctx.screen, framebuffer_size))
+                break
+            glfw.swap_buffers(window)
+        imgui.backends.opengl3_shutdown()
+        imgui.backends.glfw_shutdown()
+        imgui.destroy_context()
+        glfw.destroy_window(window)
+        return 0
+    finally:
+        glfw.terminate()
+
+
+class HeadlessHost:
+    """The app on an EGL context with no window: imgui drawn by its OpenGL3 backend into an
+    offscreen framebuffer, input fed by the caller.  Used by the tests."""
+
+    def __init__(self, model: BlendshapeModel, size=(1280, 800)):
+        from imgui_bundle import imgui
+
+        from ..renderer import create_offscreen_context
+
+        self.imgui = imgui
+        self.size = size
+        self.ctx = create_offscreen_context()
+        self.framebuffer = self.ctx.simple_framebuffer(size, components=4)
+        self.context = _imgui_context(imgui)
+        io = imgui.get_io()
+        io.display_size = size
+        io.delta_time = 1 / 60
+        imgui.backends.opengl3_init("#version 330")
+        self.app = PosingApp(self.ctx, model, size=size)
+
+    def frame(self) -> None:
+        imgui = self.imgui
+        imgui.set_current_context(self.context)
+        imgui.backends.opengl3_new_frame()
+        imgui.get_io().display_size = self.size
+        imgui.new_frame()
+        self.app.build_ui(imgui)
+        self.app.update_scene()
+        self.app.draw_scene(self.framebuffer, self.size)
+        imgui.render()
+        self.framebuffer.use()
+        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+
+    def image(self) -> np.ndarray:
+        return self.app.screenshot(self.framebuffer, self.size)
+
+    def close(self) -> None:
+        imgui = self.imgui
+        imgui.set_current_context(self.context)
+        imgui.backends.opengl3_shutdown()
+        imgui.destroy_context(self.context)
+        self.app.renderer.release()
+        self.ctx.release()

@@ -1,0 +1,244 @@
+"""The imgui panels: sliders, attenuation, selection tools, status bar, help.
+
+Each panel reads the app's state and returns edits by calling ``app.edit(function, ...)``; none
+keeps state of its own beyond what imgui keeps (scroll, open headers).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from blendatten_core.model import AXES
+
+from . import state as edits
+from .shortcuts import MOUSE_HELP, SHORTCUTS
+
+#: ARKit-style name prefixes and the region they belong to, in panel order.
+REGIONS = (("brow", "Brow"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nose"),
+           ("mouth", "Mouth"), ("jaw", "Jaw"), ("tongue", "Tongue"))  # fmt: skip
+ALPHA_RANGE = (1e-2, 1e6)
+PANEL_WIDTH = 340.0
+CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
+
+
+def slider_groups(names) -> list[tuple[str, list[int]]]:
+    """Targets grouped by facial region for ARKit-style names (else one alphabetical group)."""
+    groups: dict[str, list[int]] = {title: [] for _, title in REGIONS}
+    other = []
+    for index, name in enumerate(names):
+        for prefix, title in REGIONS:
+            if name.startswith(prefix):
+                groups[title].append(index)
+                break
+        else:
+            other.append(index)
+    regional = [
+        (title, sorted(members, key=lambda i: names[i]))
+        for title, members in groups.items()
+        if members
+    ]
+    if len(other) == len(names):
+        return [("Sliders", sorted(other, key=lambda i: names[i]))]
+    if other:
+        regional.append(("Other", sorted(other, key=lambda i: names[i])))
+    return regional
+
+
+def sliders_panel(app, imgui) -> None:
+    model, state = app.posing.model, app.posing.state
+    applied = app.posing.applied()
+    imgui.set_next_window_pos((8, 8), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, app.size[1] - 48), imgui.Cond_.first_use_ever)
+    imgui.begin("Sliders")
+    _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
+    needle = app.filter_text.strip().lower()
+    for title, members in app.groups:
+        shown = [i for i in members if needle in model.names[i].lower()]
+        if not shown:
+            continue
+        if not imgui.collapsing_header(
+            f"{title} ({len(shown)})", imgui.TreeNodeFlags_.default_open
+        ):
+            continue
+        for index in shown:
+            name = model.names[index]
+            low, high = (float(v) for v in model.ranges[index])
+            imgui.push_id(index)
+            locked = index in state.locked
+            if imgui.small_button("L" if locked else "-"):
+                app.edit(edits.toggle_lock, index)
+            if imgui.is_item_hovered():
+                imgui.set_tooltip(
+                    "locked: attenuation never corrects this slider" if locked else "lock"
+                )
+            imgui.same_line()
+            imgui.set_next_item_width(PANEL_WIDTH - 170)
+            changed, value = imgui.slider_float(
+                name, float(state.sliders[index]), low, high, "%.3f"
+            )
+            if changed:
+                app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
+            if imgui.is_item_hovered() and not changed:
+                imgui.set_tooltip("Ctrl+click to type a value")
+            if state.engaged and applied[index] != state.sliders[index]:
+                imgui.same_line()
+                imgui.text_colored(CHANGED_COLOUR, f"{applied[index]:+.3f}")
+                if imgui.is_item_hovered():
+                    imgui.set_tooltip("applied (corrected) value")
+            imgui.same_line()
+            if imgui.small_button("R"):
+                app.edit(edits.reset_slider, model, index)
+            if imgui.is_item_hovered():
+                imgui.set_tooltip("reset")
+            imgui.pop_id()
+    imgui.end()
+
+
+def attenuation_panel(app, imgui) -> None:
+    posing, state = app.posing, app.posing.state
+    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 8), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 330), imgui.Cond_.first_use_ever)
+    imgui.begin("Attenuation")
+    engaged = state.engaged
+    if imgui.checkbox("Engaged (E)", engaged)[0]:
+        app.action_toggle_attenuation()
+    if not state.selection:
+        imgui.text_disabled("select the points to hold first")
+    default = posing.default_alpha
+    changed, alpha = imgui.slider_float(
+        "a", float(posing.alpha), *ALPHA_RANGE, "%.4g", imgui.SliderFlags_.logarithmic
+    )
+    if changed:
+        app.edit(edits.set_alpha, alpha, merge="alpha")
+    imgui.same_line()
+    if imgui.small_button("default"):
+        app.edit(edits.set_alpha, None)
+    imgui.text_disabled(
+        f"default (unselected/selected): {default:.4g}"
+        + ("" if state.alpha is None else "  (set by hand)")
+    )
+    imgui.separator()
+    imgui.text("Sliders the correction may use")
+    for mode, label in (("all", "all"), ("used", "those in use")):
+        if imgui.radio_button(label, state.free_mode == mode):
+            app.edit(edits.set_options, free_mode=mode)
+        imgui.same_line()
+    imgui.new_line()
+    if imgui.checkbox("keep within slider ranges", state.bounds)[0]:
+        app.edit(edits.set_options, bounds=not state.bounds)
+    imgui.text_disabled(f"locked sliders: {len(state.locked)} (L beside a slider)")
+    imgui.separator()
+    metrics = posing.metrics
+    if engaged and metrics is not None:
+        imgui.text(f"selected motion removed: {100 * metrics.selected_motion_removed:.1f}%")
+        imgui.text(f"rest of the move deviates: {100 * metrics.unselected_deviation:.1f}%")
+    elif engaged and posing.solver.status:
+        imgui.text_wrapped(posing.solver.status)
+    else:
+        imgui.text_disabled("engage to hold the selection")
+    imgui.end()
+
+
+def selection_panel(app, imgui) -> None:
+    posing, state = app.posing, app.posing.state
+    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 346), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 300), imgui.Cond_.first_use_ever)
+    imgui.begin("Selection")
+    selection = state.selection
+    imgui.text(
+        f"{selection.vertices.size} vertices, {len(selection)} coordinates"
+        + (", soft" if selection.is_soft else "")
+    )
+    imgui.text("axes for new selections:")
+    for axis in AXES:
+        imgui.same_line()
+        if imgui.checkbox(f"{axis.upper()}##new", axis in state.new_axes)[0]:
+            app.edit(edits.toggle_new_axis, axis)
+    if imgui.checkbox("brush (B)", app.viewport.brush)[0]:
+        app.action_toggle_brush()
+    if app.viewport.brush:
+        changed, radius_mm = imgui.slider_float(
+            "radius (mm)", 1000 * app.viewport.brush_radius, 1.0, 50.0, "%.1f"
+        )
+        if changed:
+            app.viewport.brush_radius = radius_mm / 1000
+        _, app.viewport.brush_strength = imgui.slider_float(
+            "strength", app.viewport.brush_strength, 0.05, 1.0, "%.2f"
+        )
+    for label, action in (("grow", "grow_selection"), ("shrink", "shrink_selection"), ("mirror", "mirror_selection"),
+                          ("invert", "invert_selection"), ("clear", "clear_selection")):  # fmt: skip
+        if imgui.button(label):
+            getattr(app, f"action_{action}")()
+        imgui.same_line()
+    imgui.new_line()
+    if app.message:
+        imgui.text_wrapped(app.message)
+    vertex = app.last_picked
+    if vertex is not None and vertex in set(selection.vertices.tolist()):
+        imgui.separator()
+        axes = selection.axes_of(vertex)
+        imgui.text(f"vertex {vertex}: held axes")
+        for axis in AXES:
+            imgui.same_line()
+            if imgui.checkbox(f"{axis.upper()}##vertex", axis in axes)[0]:
+                new = "".join(a for a in AXES if (a in axes) != (a == axis))
+                weight = float(
+                    selection.weights[np.searchsorted(selection.coordinates, 3 * vertex)]
+                )
+                app.edit(edits.set_vertex_axes, vertex, new, weight)
+    imgui.end()
+
+
+def status_bar(app, imgui) -> None:
+    posing = app.posing
+    model = posing.model
+    height = imgui.get_frame_height() + 8
+    imgui.set_next_window_pos((0, app.size[1] - height))
+    imgui.set_next_window_size((app.size[0], height))
+    flags = (imgui.WindowFlags_.no_decoration | imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_saved_settings
+             | imgui.WindowFlags_.no_focus_on_appearing | imgui.WindowFlags_.no_nav)  # fmt: skip
+    imgui.begin("##status", None, flags)
+    fps = imgui.get_io().framerate
+    selection = posing.state.selection
+    imgui.text(
+        f"{fps:5.1f} fps   solve {1000 * posing.solve_seconds:.2f} ms   blend {1000 * app.blend_seconds:.2f} ms   "
+        f"{model.n_vertices} vertices   {model.n_targets} targets   selected {selection.vertices.size} vertices "
+        f"({len(selection)} coordinates)   {'ATTENUATION ON' if posing.state.engaged else ''}"
+    )
+    imgui.end()
+
+
+def help_window(app, imgui) -> None:
+    if not app.show_help:
+        return
+    imgui.set_next_window_pos((app.size[0] / 2 - 260, 60), imgui.Cond_.appearing)
+    imgui.set_next_window_size((520, 0), imgui.Cond_.appearing)
+    opened, app.show_help = imgui.begin("Shortcuts (F1)", app.show_help)
+    if opened and imgui.begin_table("keys", 2, imgui.TableFlags_.row_bg):
+        for shortcut in SHORTCUTS:
+            imgui.table_next_row()
+            imgui.table_next_column()
+            imgui.text(shortcut.label)
+            imgui.table_next_column()
+            imgui.text_wrapped(shortcut.description)
+        for gesture, description in MOUSE_HELP:
+            imgui.table_next_row()
+            imgui.table_next_column()
+            imgui.text(gesture)
+            imgui.table_next_column()
+            imgui.text_wrapped(description)
+        imgui.end_table()
+    imgui.end()
+
+
+def box_overlay(app, imgui) -> None:
+    box = app.viewport.box
+    if box is None or math.dist(box.start, box.end) < 4:
+        return
+    draw = imgui.get_foreground_draw_list()
+    colour = imgui.get_color_u32((0.3, 0.6, 1.0, 1.0))
+    fill = imgui.get_color_u32((0.3, 0.6, 1.0, 0.15))
+    draw.add_rect_filled(box.start, box.end, fill)
+    draw.add_rect(box.start, box.end, colour)

@@ -1,0 +1,62 @@
+"""Every keyboard shortcut, in one table: the window binds from it and the help lists it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Shortcut:
+    key: str  # an imgui.Key member name: "e", "_1", "f1", ...
+    action: str  # a PosingApp method (without the "action_" prefix)
+    description: str
+    ctrl: bool = False
+    shift: bool = False
+    alt: bool = False
+
+    @property
+    def label(self) -> str:
+        key = self.key.lstrip("_").upper()
+        return "+".join(
+            [
+                *(["Ctrl"] if self.ctrl else []),
+                *(["Shift"] if self.shift else []),
+                *(["Alt"] if self.alt else []),
+                key,
+            ]
+        )
+
+
+SHORTCUTS = (
+    Shortcut("e", "toggle_attenuation", "engage / release attenuation (release keeps the pose)"),
+    Shortcut("f", "frame_selection", "frame the selection (everything when nothing is selected)"),
+    Shortcut("a", "frame_all", "frame the whole model"),
+    Shortcut("_1", "view_front", "front view"),
+    Shortcut("_3", "view_right", "right side view"),
+    Shortcut("_3", "view_left", "left side view", ctrl=True),
+    Shortcut("_2", "view_three_quarter", "three-quarter view"),
+    Shortcut("_4", "toggle_wireframe", "wireframe overlay"),
+    Shortcut("h", "toggle_heat_map", "heat map of the motion since attenuation was engaged"),
+    Shortcut("x", "toggle_axis_x", "hold x of newly selected vertices"),
+    Shortcut("y", "toggle_axis_y", "hold y of newly selected vertices"),
+    Shortcut("z", "toggle_axis_z", "hold z of newly selected vertices"),
+    Shortcut("b", "toggle_brush", "brush tool: paint a soft selection (Ctrl erases)"),
+    Shortcut("g", "grow_selection", "grow the selection by one ring"),
+    Shortcut("g", "shrink_selection", "shrink the selection by one ring", shift=True),
+    Shortcut("m", "mirror_selection", "mirror the selection across the symmetry plane"),
+    Shortcut("i", "invert_selection", "invert the selection", ctrl=True),
+    Shortcut("a", "clear_selection", "clear the selection", alt=True),
+    Shortcut("f1", "toggle_help", "this list of shortcuts"),
+)
+
+#: Mouse bindings, listed in the help (not keys, so not in the table above).
+MOUSE_HELP = (
+    (
+        "click",
+        "select the nearest vertex of the triangle under the cursor (Shift adds, Ctrl removes)",
+    ),
+    ("drag", "box select the visible vertices (Shift adds, Ctrl removes)"),
+    ("middle drag, Alt+left drag", "orbit"),
+    ("Shift+middle drag, Alt+middle drag", "pan"),
+    ("wheel, Alt+right drag", "zoom"),
+)

@@ -1,0 +1,174 @@
+"""What the animator edits, as one immutable value, and the live solve that follows it.
+
+:class:`PoseState` holds everything an undo step would restore (sliders, the reference pose of
+an engaged attenuation, the selection, ``a``, the solver's options).  Every edit is a function
+from one state to the next, so the window, scripts and tests change the document the same way,
+and undo (keeping earlier states) needs no per-edit code.  :class:`Posing` keeps the solver in
+step with the state and recomputes the applied weights only when something they depend on
+changed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection
+from blendatten_core.solver import SolveMetrics
+
+FREE_MODES = ("all", "used")
+
+
+@dataclass(frozen=True)
+class PoseState:
+    sliders: np.ndarray  # (m,) what the animator set
+    reference: np.ndarray | None = None  # applied weights when attenuation was engaged
+    selection: Selection = field(default_factory=Selection)
+    alpha: float | None = None  # None: the unselected/selected ratio, following the selection
+    free_mode: str = "all"  # which sliders the correction may use: all, or those in use
+    locked: frozenset[int] = frozenset()  # never corrected
+    bounds: bool = False  # keep corrected weights inside the slider ranges
+    new_axes: str = "xyz"  # axes that newly selected vertices get
+
+    @property
+    def engaged(self) -> bool:
+        return self.reference is not None
+
+
+def initial_state(model: BlendshapeModel) -> PoseState:
+    sliders = np.clip(model.default_weights, model.ranges[:, 0], model.ranges[:, 1])
+    return PoseState(sliders=sliders)
+
+
+# -- edits: state -> state -------------------------------------------------------------------------
+
+
+def set_slider(state: PoseState, model: BlendshapeModel, index: int, value: float) -> PoseState:
+    low, high = model.ranges[index]
+    sliders = state.sliders.copy()
+    sliders[index] = min(max(float(value), low), high)
+    return replace(state, sliders=sliders)
+
+
+def reset_slider(state: PoseState, model: BlendshapeModel, index: int) -> PoseState:
+    return set_slider(state, model, index, model.default_weights[index])
+
+
+def engage(state: PoseState, applied: np.ndarray) -> PoseState:
+    """Hold the selection from now on: later moves are measured from the applied pose."""
+    if state.engaged:
+        return state
+    return replace(state, reference=np.array(applied, dtype=np.float64))
+
+
+def release(state: PoseState, applied: np.ndarray) -> PoseState:
+    """Stop attenuating; the applied weights become the sliders, so the face does not jump."""
+    if not state.engaged:
+        return state
+    return replace(state, sliders=np.array(applied, dtype=np.float64), reference=None)
+
+
+def set_selection(state: PoseState, selection: Selection) -> PoseState:
+    return replace(state, selection=selection)
+
+
+def set_alpha(state: PoseState, alpha: float | None) -> PoseState:
+    return replace(state, alpha=None if alpha is None else max(float(alpha), 0.0))
+
+
+def toggle_new_axis(state: PoseState, axis: str) -> PoseState:
+    axes = set(state.new_axes) ^ {axis}
+    if not axes:  # at least one axis stays on
+        return state
+    return replace(state, new_axes="".join(a for a in "xyz" if a in axes))
+
+
+def set_vertex_axes(state: PoseState, vertex: int, axes: str, weight: float = 1.0) -> PoseState:
+    """Edit which axes of one selected vertex are held (empty: unselect it)."""
+    selection = state.selection.remove([vertex], "xyz")
+    if axes:
+        selection = selection.add([vertex], axes, weight)
+    return replace(state, selection=selection)
+
+
+def set_options(state: PoseState, **options) -> PoseState:
+    unknown = set(options) - {"free_mode", "locked", "bounds"}
+    if unknown:
+        raise ValueError(f"unknown solver options: {sorted(unknown)}")
+    if options.get("free_mode", state.free_mode) not in FREE_MODES:
+        raise ValueError(f"free_mode must be one of {FREE_MODES}")
+    return replace(state, **options)
+
+
+def toggle_lock(state: PoseState, index: int) -> PoseState:
+    return replace(state, locked=state.locked ^ {index})
+
+
+# -- the live solve -----------------------------------------------------------------------------
+
+
+class Posing:
+    """The model, the current state, and the applied weights that follow from it."""
+
+    def __init__(self, model: BlendshapeModel, state: PoseState | None = None):
+        self.model = model
+        self.solver = AttenuationSolver(model)
+        self.state = initial_state(model) if state is None else state
+        self.solve_seconds = 0.0
+        self._solved_for: PoseState | None = None
+        self._applied = self.state.sliders
+        self._metrics: SolveMetrics | None = None
+
+    def applied(self) -> np.ndarray:
+        """The weights the face shows: the sliders, corrected while attenuation is engaged."""
+        state = self.state
+        if state is self._solved_for:
+            return self._applied
+        start = time.perf_counter()
+        self._metrics = None
+        if not state.engaged:
+            self._applied = state.sliders
+        else:
+            self._sync_solver(state)
+            self._applied = self.solver.solve(state.sliders, state.reference)
+        self.solve_seconds = time.perf_counter() - start
+        self._solved_for = state
+        return self._applied
+
+    def _sync_solver(self, state: PoseState) -> None:
+        solver = self.solver
+        if solver.selection is not state.selection:
+            solver.set_selection(state.selection)
+        if state.alpha != (None if solver.alpha_is_default else solver.alpha):
+            solver.alpha = state.alpha
+        if solver.bounds != state.bounds:
+            solver.bounds = state.bounds and np.isfinite(solver.alpha)
+        m = self.model.n_targets
+        free = np.ones(m, dtype=bool)
+        if state.free_mode == "used":
+            free = (state.sliders != 0) | (state.reference != 0)
+        if state.locked:
+            free[list(state.locked)] = False
+        solver.free = "all" if free.all() else np.flatnonzero(free).tolist()
+
+    @property
+    def metrics(self) -> SolveMetrics | None:
+        """The last solve's metrics while engaged (computed on demand), else None."""
+        self.applied()
+        if not self.state.engaged or self.solver.status:
+            return None
+        if self._metrics is None:
+            self._metrics = self.solver.metrics
+        return self._metrics
+
+    @property
+    def default_alpha(self) -> float:
+        if self.solver.selection is not self.state.selection:
+            self.solver.set_selection(self.state.selection)
+        return self.solver.default_alpha
+
+    @property
+    def alpha(self) -> float:
+        return self.default_alpha if self.state.alpha is None else self.state.alpha
