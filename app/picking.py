@@ -16,7 +16,7 @@ class Hit:
 
 
 def ray_triangle_distances(origin, direction, positions, faces) -> np.ndarray:
-    """(f,) distance along the ray to each triangle (Moeller-Trumbore, both sides), inf if missed."""
+    """(f,) distance along the ray to each triangle (Moeller-Trumbore, two-sided); inf: missed."""
     corners = np.take(np.asarray(positions, np.float64), faces, axis=0)
     a = corners[:, 0]
     edge1, edge2 = corners[:, 1] - a, corners[:, 2] - a

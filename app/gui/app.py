@@ -259,64 +259,94 @@ def _imgui_context(imgui):
     return context
 
 
-def run_window(model: BlendshapeModel, *, title: str, error: str = "", frames: int | None = None,
-               screenshot: Path | None = None, size=(1280, 800)) -> int:  # fmt: skip
-    """Open the posing window and run until it closes (or for ``frames`` frames)."""
-    from imgui_bundle import imgui  # before glfw: pyGLFW then uses imgui-bundle's libglfw
+class WindowHost:
+    """The app in a glfw window (OpenGL 3.3 core) with imgui's glfw and OpenGL3 backends."""
 
-    import glfw
-    import moderngl
+    def __init__(self, model: BlendshapeModel, *, title: str = "embedded face", size=(1280, 800)):
+        import glfw
+        import moderngl
+        from imgui_bundle import imgui  # before glfw: pyGLFW then uses imgui-bundle's libglfw
 
-    from blendatten_core.errors import SetupError
+        from blendatten_core.errors import SetupError
 
-    if not glfw.init():
-        raise SetupError("cannot start GLFW: no display? (run under a desktop session or Xvfb)")
-    try:
+        self.imgui, self.glfw = imgui, glfw
+        if not glfw.init():
+            raise SetupError("cannot start GLFW: no display? (run under a desktop session or Xvfb)")
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
         glfw.window_hint(glfw.SAMPLES, 4)
-        window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
-        if not window:
+        self.window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
+        if not self.window:
+            glfw.terminate()
             raise SetupError("cannot open an OpenGL 3.3 window (is a GL driver installed?)")
-        glfw.make_context_current(window)
+        glfw.make_context_current(self.window)
         glfw.swap_interval(1)
-        ctx = moderngl.create_context(require=330)
-        _imgui_context(imgui)
-        scale = max(glfw.get_window_content_scale(window)[0], 1.0)
+        self.ctx = moderngl.create_context(require=330)
+        self.context = _imgui_context(imgui)
+        scale = max(glfw.get_window_content_scale(self.window)[0], 1.0)
         imgui.get_style().font_scale_dpi = scale  # crisp text on HiDPI screens
         imgui.get_style().scale_all_sizes(scale)
-        address = ctypes.cast(window, ctypes.c_void_p).value
+        address = ctypes.cast(self.window, ctypes.c_void_p).value
         imgui.backends.glfw_init_for_opengl(address, True)
         imgui.backends.opengl3_init("#version 330")
-        app = PosingApp(ctx, model, size=size, title=title)
-        app.error = error
-        count = 0
-        while not glfw.window_should_close(window):
-            glfw.poll_events()
-            imgui.backends.opengl3_new_frame()
-            imgui.backends.glfw_new_frame()
-            imgui.new_frame()
-            app.build_ui(imgui)
-            app.update_scene()
-            framebuffer_size = glfw.get_framebuffer_size(window)
-            app.draw_scene(ctx.screen, framebuffer_size)
-            imgui.render()
-            imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
-            count += 1
-            if frames is not None and count >= frames:
-                if screenshot is not None:
-                    save_png(screenshot, app.screenshot(ctx.screen, framebuffer_size))
-                break
-            glfw.swap_buffers(window)
+        self.app = PosingApp(self.ctx, model, size=size, title=title)
+
+    @property
+    def open(self) -> bool:
+        return not self.glfw.window_should_close(self.window)
+
+    def frame(self, inject=None, *, swap: bool = True) -> None:
+        """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
+        imgui, glfw = self.imgui, self.glfw
+        glfw.poll_events()
+        imgui.backends.opengl3_new_frame()
+        imgui.backends.glfw_new_frame()
+        if inject is not None:
+            inject(imgui.get_io())
+        imgui.new_frame()
+        self.app.build_ui(imgui)
+        self.app.update_scene()
+        self.framebuffer_size = glfw.get_framebuffer_size(self.window)
+        self.app.draw_scene(self.ctx.screen, self.framebuffer_size)
+        imgui.render()
+        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+        if swap:
+            glfw.swap_buffers(self.window)
+
+    def image(self) -> np.ndarray:
+        """The pixels of the frame just drawn (call after ``frame(swap=False)``)."""
+        return self.app.screenshot(self.ctx.screen, self.framebuffer_size)
+
+    def close(self) -> None:
+        imgui, glfw = self.imgui, self.glfw
         imgui.backends.opengl3_shutdown()
         imgui.backends.glfw_shutdown()
-        imgui.destroy_context()
-        glfw.destroy_window(window)
-        return 0
-    finally:
+        imgui.destroy_context(self.context)
+        self.app.renderer.release()
+        glfw.destroy_window(self.window)
         glfw.terminate()
+
+
+def run_window(model: BlendshapeModel, *, title: str, error: str = "", frames: int | None = None,
+               screenshot: Path | None = None, size=(1280, 800)) -> int:  # fmt: skip
+    """Open the posing window and run until it closes (or for ``frames`` frames)."""
+    host = WindowHost(model, title=title, size=size)
+    host.app.error = error
+    try:
+        count = 0
+        while host.open:
+            last = frames is not None and count + 1 >= frames
+            host.frame(swap=not last)
+            count += 1
+            if last:
+                if screenshot is not None:
+                    save_png(screenshot, host.image())
+                break
+    finally:
+        host.close()
+    return 0
 
 
 class HeadlessHost:
@@ -339,11 +369,15 @@ class HeadlessHost:
         imgui.backends.opengl3_init("#version 330")
         self.app = PosingApp(self.ctx, model, size=size)
 
-    def frame(self) -> None:
+    def frame(self, inject=None) -> None:
+        """One frame; ``inject(io)`` queues the synthetic input for it."""
         imgui = self.imgui
         imgui.set_current_context(self.context)
         imgui.backends.opengl3_new_frame()
-        imgui.get_io().display_size = self.size
+        io = imgui.get_io()
+        io.display_size = self.size
+        if inject is not None:
+            inject(io)
         imgui.new_frame()
         self.app.build_ui(imgui)
         self.app.update_scene()

@@ -74,7 +74,7 @@ def sliders_panel(app, imgui) -> None:
                     "locked: attenuation never corrects this slider" if locked else "lock"
                 )
             imgui.same_line()
-            imgui.set_next_item_width(PANEL_WIDTH - 170)
+            imgui.set_next_item_width(PANEL_WIDTH - 200)
             changed, value = imgui.slider_float(
                 name, float(state.sliders[index]), low, high, "%.3f"
             )
@@ -142,7 +142,7 @@ def attenuation_panel(app, imgui) -> None:
 
 
 def selection_panel(app, imgui) -> None:
-    posing, state = app.posing, app.posing.state
+    state = app.posing.state
     imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 346), imgui.Cond_.first_use_ever)
     imgui.set_next_window_size((PANEL_WIDTH, 300), imgui.Cond_.first_use_ever)
     imgui.begin("Selection")
@@ -167,10 +167,9 @@ def selection_panel(app, imgui) -> None:
         _, app.viewport.brush_strength = imgui.slider_float(
             "strength", app.viewport.brush_strength, 0.05, 1.0, "%.2f"
         )
-    for label, action in (("grow", "grow_selection"), ("shrink", "shrink_selection"), ("mirror", "mirror_selection"),
-                          ("invert", "invert_selection"), ("clear", "clear_selection")):  # fmt: skip
-        if imgui.button(label):
-            getattr(app, f"action_{action}")()
+    for operation in ("grow", "shrink", "mirror", "invert", "clear"):
+        if imgui.button(operation):
+            getattr(app, f"action_{operation}_selection")()
         imgui.same_line()
     imgui.new_line()
     if app.message:
@@ -197,16 +196,19 @@ def status_bar(app, imgui) -> None:
     height = imgui.get_frame_height() + 8
     imgui.set_next_window_pos((0, app.size[1] - height))
     imgui.set_next_window_size((app.size[0], height))
-    flags = (imgui.WindowFlags_.no_decoration | imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_saved_settings
-             | imgui.WindowFlags_.no_focus_on_appearing | imgui.WindowFlags_.no_nav)  # fmt: skip
+    flags = imgui.WindowFlags_
+    flags = (
+        flags.no_decoration | flags.no_move | flags.no_saved_settings
+        | flags.no_focus_on_appearing | flags.no_nav
+    )  # fmt: skip
     imgui.begin("##status", None, flags)
     fps = imgui.get_io().framerate
     selection = posing.state.selection
-    imgui.text(
-        f"{fps:5.1f} fps   solve {1000 * posing.solve_seconds:.2f} ms   blend {1000 * app.blend_seconds:.2f} ms   "
-        f"{model.n_vertices} vertices   {model.n_targets} targets   selected {selection.vertices.size} vertices "
-        f"({len(selection)} coordinates)   {'ATTENUATION ON' if posing.state.engaged else ''}"
-    )
+    timing = f"solve {1000 * posing.solve_seconds:.2f} ms   blend {1000 * app.blend_seconds:.2f} ms"
+    counts = f"{model.n_vertices} vertices   {model.n_targets} targets"
+    held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
+    engaged = "   ATTENUATION ON" if posing.state.engaged else ""
+    imgui.text(f"{fps:5.1f} fps   {timing}   {counts}   {held}{engaged}")
     imgui.end()
 
 
