@@ -50,6 +50,14 @@ class PosingApp:
         self.blend_seconds = 0.0
         self._shown: tuple | None = None
         self.camera = self._framing(model.neutral, "front")
+        #: Screen rectangles of named widgets from the last frame (for scripts and tests).
+        self.item_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
+
+    def remember_item(self, name: str, imgui, *, width: float | None = None) -> None:
+        """Keep the last item's screen rectangle (its first ``width`` pixels, if given)."""
+        low, high = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+        right = high.x if width is None else low.x + width
+        self.item_rects[name] = ((low.x, low.y), (right, high.y))
 
     # -- edits and actions ------------------------------------------------------------------------
 

@@ -20,6 +20,7 @@ REGIONS = (("brow", "Brow"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nos
            ("mouth", "Mouth"), ("jaw", "Jaw"), ("tongue", "Tongue"))  # fmt: skip
 ALPHA_RANGE = (1e-2, 1e6)
 PANEL_WIDTH = 340.0
+SLIDER_WIDTH = PANEL_WIDTH - 200
 CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
@@ -53,6 +54,7 @@ def sliders_panel(app, imgui) -> None:
     imgui.set_next_window_size((PANEL_WIDTH, app.size[1] - 48), imgui.Cond_.first_use_ever)
     imgui.begin("Sliders")
     _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
+    app.remember_item("filter", imgui)
     needle = app.filter_text.strip().lower()
     for title, members in app.groups:
         shown = [i for i in members if needle in model.names[i].lower()]
@@ -74,10 +76,11 @@ def sliders_panel(app, imgui) -> None:
                     "locked: attenuation never corrects this slider" if locked else "lock"
                 )
             imgui.same_line()
-            imgui.set_next_item_width(PANEL_WIDTH - 200)
+            imgui.set_next_item_width(SLIDER_WIDTH)
             changed, value = imgui.slider_float(
                 name, float(state.sliders[index]), low, high, "%.3f"
             )
+            app.remember_item(f"slider:{name}", imgui, width=SLIDER_WIDTH)  # the frame, not the label
             if changed:
                 app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
             if imgui.is_item_hovered() and not changed:
@@ -104,6 +107,7 @@ def attenuation_panel(app, imgui) -> None:
     engaged = state.engaged
     if imgui.checkbox("Engaged (E)", engaged)[0]:
         app.action_toggle_attenuation()
+    app.remember_item("engaged", imgui)
     if not state.selection:
         imgui.text_disabled("select the points to hold first")
     default = posing.default_alpha

@@ -1,0 +1,79 @@
+"""Synthetic input for the posing tool: mouse and keys queued into imgui, frame by frame."""
+
+from __future__ import annotations
+
+import numpy as np
+from imgui_bundle import imgui
+
+
+class Driver:
+    def __init__(self, host):
+        self.host = host
+        self.app = host.app
+
+    def frames(self, count: int = 1, inject=None) -> None:
+        for _ in range(count):
+            self.host.frame(inject)
+            inject = None
+
+    def move(self, x: float, y: float) -> None:
+        self.frames(1, lambda io: io.add_mouse_pos_event(x, y))
+
+    def press(self, button: int = 0) -> None:
+        self.frames(1, lambda io: io.add_mouse_button_event(button, True))
+
+    def release(self, button: int = 0) -> None:
+        self.frames(1, lambda io: io.add_mouse_button_event(button, False))
+
+    def click(self, x: float, y: float, *, shift=False, ctrl=False) -> None:
+        self.modifiers(shift=shift, ctrl=ctrl)
+        self.move(x, y)
+        self.move(x, y)
+        self.press()
+        self.release()
+        self.modifiers()
+
+    def drag(self, start, end, *, steps: int = 6, button: int = 0) -> None:
+        self.move(*start)
+        self.move(*start)
+        self.press(button)
+        for t in np.linspace(0, 1, steps)[1:]:
+            self.move(start[0] + t * (end[0] - start[0]), start[1] + t * (end[1] - start[1]))
+        self.release(button)
+
+    def modifiers(self, *, shift=False, ctrl=False, alt=False) -> None:
+        def inject(io):
+            io.add_key_event(imgui.Key.mod_shift, shift)
+            io.add_key_event(imgui.Key.mod_ctrl, ctrl)
+            io.add_key_event(imgui.Key.mod_alt, alt)
+
+        self.frames(1, inject)
+
+    def key(self, name: str, *, shift=False, ctrl=False, alt=False) -> None:
+        key = getattr(imgui.Key, name)
+        self.modifiers(shift=shift, ctrl=ctrl, alt=alt)
+        self.frames(1, lambda io: io.add_key_event(key, True))
+        self.frames(1, lambda io: io.add_key_event(key, False))
+        self.modifiers()
+
+    def type_text(self, text: str) -> None:
+        for character in text:
+            self.frames(1, lambda io, c=character: io.add_input_character(ord(c)))
+
+    def centre_of(self, item: str) -> tuple[float, float]:
+        (x0, y0), (x1, y1) = self.app.item_rects[item]
+        return (x0 + x1) / 2, (y0 + y1) / 2
+
+    def set_slider(self, name: str, value: float) -> None:
+        """Drag the slider's grab to the position of ``value``."""
+        model = self.app.posing.model
+        (x0, y0), (x1, y1) = self.app.item_rects[f"slider:{name}"]
+        low, high = model.ranges[model.target_index(name)]
+        current = self.app.posing.state.sliders[model.target_index(name)]
+        pad = 6.0  # imgui's grab sits inside the frame padding
+
+        def at(v):
+            return x0 + pad + (x1 - x0 - 2 * pad) * (v - low) / (high - low)
+
+        y = (y0 + y1) / 2
+        self.drag((at(current), y), (at(value), y))

@@ -1,0 +1,190 @@
+"""Scenarios that drive the posing tool with synthetic input, for either host.
+
+Run in the test process with the EGL host, and, for a real glfw window under Xvfb, in a
+subprocess of its own (``python tests/gui_scenarios.py NAME``): an EGL and a GLX context do not
+share one process well.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from app.gui import state as edits
+from blendatten_core import Selection, examples
+
+SIZE = (1280, 800)
+
+
+def independent_pick(origin, direction, positions, faces):
+    """The nearest hit triangle by plane intersection and barycentric coordinates, one triangle
+    at a time (another algorithm than the app's), and its corner nearest the hit."""
+    best, best_t = None, np.inf
+    for index, (a, b, c) in enumerate(positions[faces]):
+        normal = np.cross(b - a, c - a)
+        denominator = normal @ direction
+        if abs(denominator) < 1e-18:
+            continue
+        t = normal @ (a - origin) / denominator
+        if t <= 0 or t >= best_t:
+            continue
+        point = origin + t * direction
+        matrix = np.column_stack([b - a, c - a])
+        (u, v), *_ = np.linalg.lstsq(matrix, point - a, rcond=None)
+        if u >= -1e-12 and v >= -1e-12 and u + v <= 1 + 1e-12:
+            best, best_t = index, t
+    point = origin + best_t * direction
+    corners = faces[best]
+    return int(corners[np.argmin(np.linalg.norm(positions[corners] - point, axis=1))])
+
+
+def the_papers_workflow(driver, face):
+    """Move a slider, select the disturbed points by clicking, engage, move another slider:
+    the selection holds while the rest moves; release bakes the pose."""
+    app = driver.app
+    case = examples.eyelid_case(face)
+    before = driver.host.image()
+    # 1. Place the eyelid with the slider.
+    driver.set_slider("eyeBlinkLeft", 0.6)
+    blink = face.target_index("eyeBlinkLeft")
+    assert app.posing.state.sliders[blink] == pytest.approx(0.6, abs=0.02)
+    # 2. Select the points to hold: click on them in the viewport, Shift adds.
+    driver.key("f")  # nothing selected: frame all
+    chosen = []
+    for k, vertex in enumerate(case.selection.vertices[:3]):
+        positions = app.renderer.positions.astype(np.float64)
+        x, y = app.camera.project(positions[[vertex]], *app.size)[0]
+        origin, direction = app.camera.ray(x, y, *app.size)
+        expected = independent_pick(origin, direction, positions, face.faces)
+        driver.click(x, y, shift=k > 0)
+        assert app.last_picked == expected
+        chosen.append(expected)
+    assert set(app.posing.state.selection.vertices.tolist()) == set(chosen)
+    # 3. Hold only y of the next vertex: toggle X and Z off, Shift-click it.
+    driver.key("x")
+    driver.key("z")
+    assert app.posing.state.new_axes == "y"
+    driver.key("x")
+    driver.key("z")
+    assert app.posing.state.new_axes == "xyz"
+    # 4. Engage (the E key), then move the sliders that disturb the eyelid.
+    driver.key("e")
+    assert app.posing.state.engaged
+    held_before = app.renderer.positions[chosen].astype(np.float64)
+    for name in ("browDownLeft", "eyeSquintLeft"):
+        driver.set_slider(name, 1.0)
+    state = app.posing.state
+    applied = app.posing.applied()
+    assert state.sliders[face.target_index("browDownLeft")] == pytest.approx(1.0, abs=0.02)
+    held_after = face.blend(applied)[chosen]
+    asked = face.blend(state.sliders)[chosen]
+    moved = np.linalg.norm(held_after - held_before, axis=1).max()
+    requested = np.linalg.norm(asked - held_before, axis=1).max()
+    assert moved < 0.3 * requested  # the selection stays (within tolerance)...
+    rest = np.setdiff1d(np.arange(face.n_vertices), case.selection.grow(face, 2).vertices)
+    assert (
+        np.linalg.norm(face.blend(applied)[rest] - face.blend(state.reference)[rest], axis=1).max()
+        > 0.002
+    )  # ...the rest moves
+    metrics = app.posing.metrics
+    assert metrics is not None and metrics.selected_motion_removed > 0.5
+    # 5. Release: the sliders now hold the applied weights, the face does not jump.
+    driver.key("e")
+    assert not app.posing.state.engaged
+    assert np.array_equal(app.posing.state.sliders, applied)
+    assert np.array_equal(app.posing.applied(), applied)
+    driver.frames(1)
+    after = driver.host.image()
+    assert (
+        after.shape == (*SIZE[::-1], 3)
+        and np.abs(after.astype(int) - before.astype(int)).mean() > 0.5
+    )
+
+
+def box_select_takes_only_visible_vertices(driver, face):
+    app = driver.app
+    driver.key("_3")  # side view: the far side of the head is hidden
+    driver.frames(2)
+    width, height = app.size
+    driver.drag((width * 0.35, height * 0.2), (width * 0.65, height * 0.8))
+    selected = app.posing.state.selection.vertices
+    assert selected.size > 50
+    # Seen from the right (-x), the selected vertices lie on the right half of the head.
+    assert np.mean(face.neutral[selected, 0] < 0) > 0.9
+
+
+def every_shortcut_does_something(driver, face):
+    from app.gui.shortcuts import SHORTCUTS
+
+    app = driver.app
+
+    def fingerprint():
+        state = app.posing.state
+        return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.options,
+                app.camera, app.show_help, app.viewport.brush)  # fmt: skip
+
+    seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
+    for shortcut in SHORTCUTS:
+        # Give every action something to act on: a selection that grows, shrinks and mirrors,
+        # all axes on, and a camera that no named view or framing leaves as it is.
+        app.edit(edits.set_selection, Selection.from_vertices(seed).grow(face, 2))
+        app.posing.state = replace(app.posing.state, new_axes="xyz")
+        app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
+        driver.frames(1)
+        before = fingerprint()
+        driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
+        assert fingerprint() != before, shortcut.label
+
+
+def slider_ctrl_click_types_a_value(driver, face):
+    """Filter the sliders by name, then Ctrl+click one and type its value."""
+    from imgui_bundle import imgui
+
+    app = driver.app
+    driver.click(*driver.centre_of("filter"))
+    driver.type_text("jawOp")
+    assert app.filter_text == "jawOp"
+    driver.frames(2)
+    driver.click(*driver.centre_of("slider:jawOpen"), ctrl=True)
+    driver.key("a", ctrl=True)  # select what the field holds
+    driver.type_text("0.25")
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
+    assert app.posing.state.sliders[face.target_index("jawOpen")] == pytest.approx(0.25, abs=1e-6)
+
+
+SCENARIOS = {
+    "workflow": the_papers_workflow,
+    "box": box_select_takes_only_visible_vertices,
+    "shortcuts": every_shortcut_does_something,
+    "typing": slider_ctrl_click_types_a_value,
+}
+
+
+def run(name: str, host) -> None:
+    from gui_driver import Driver
+
+    from blendatten_core.resources import default_model
+
+    driver = Driver(host)
+    driver.frames(3)
+    SCENARIOS[name](driver, default_model())
+
+
+if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py NAME
+    from app.gui.app import WindowHost
+    from blendatten_core.resources import default_model
+
+    host = WindowHost(default_model(), size=SIZE)
+    try:
+        run(sys.argv[1], host)
+    finally:
+        host.close()
+    print("scenario passed")

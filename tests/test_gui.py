@@ -1,0 +1,93 @@
+"""The posing tool driven by synthetic input: on an EGL context (fast, in this process) and in a
+real glfw window under Xvfb (in a subprocess).  The paper's workflow, picking against an
+independent ray cast, box selection, every shortcut, typed values, screenshots."""
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from gui_scenarios import SCENARIOS, SIZE, run
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="session")
+def xvfb_display():
+    """A virtual X display for real windows (Debian's xvfb, which the test command installs)."""
+    if shutil.which("Xvfb") is None:
+        if os.environ.get("CI"):
+            pytest.fail("Xvfb is not installed (python3 make.py test installs it)")
+        pytest.skip("Xvfb is not installed (apt-get install xvfb)")
+    display = f":{90 + os.getpid() % 100}"
+    server = subprocess.Popen(["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    socket = f"/tmp/.X11-unix/X{display[1:]}"
+    for _ in range(100):
+        if os.path.exists(socket):
+            break
+        time.sleep(0.05)
+    yield display
+    server.terminate()
+    server.wait(timeout=10)
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_on_egl(scenario):
+    from app.gui.app import HeadlessHost
+    from blendatten_core.resources import default_model
+
+    host = HeadlessHost(default_model(), size=SIZE)
+    try:
+        run(scenario, host)
+    finally:
+        host.close()
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_in_a_window(scenario, xvfb_display):
+    env = {**os.environ, "DISPLAY": xvfb_display}
+    result = subprocess.run([sys.executable, str(HERE / "gui_scenarios.py"), scenario],
+                            capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "scenario passed" in result.stdout
+
+
+def test_window_command_screenshot(xvfb_display, tmp_path):
+    out = tmp_path / "shot.png"
+    env = {**os.environ, "DISPLAY": xvfb_display}
+    result = subprocess.run([sys.executable, "-m", "blendatten_core.cli", "--frames", "3", "--screenshot", str(out)],
+                            capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    from app.images import load_png
+
+    image = load_png(out)
+    assert image.shape == (800, 1280, 3) and image.std() > 10
+
+
+def test_a_model_that_fails_to_load_opens_the_window_with_the_error(xvfb_display, tmp_path):
+    bad = tmp_path / "broken.glb"
+    bad.write_bytes(b"glTF junk")
+    out = tmp_path / "shot.png"
+    env = {**os.environ, "DISPLAY": xvfb_display}
+    result = subprocess.run([sys.executable, "-m", "blendatten_core.cli", str(bad), "--frames", "3", "--screenshot", str(out)],
+                            capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert out.exists()
+
+
+def test_no_display_is_one_clear_line(tmp_path):
+    env = {key: value for key, value in os.environ.items() if key != "DISPLAY"}
+    env["WAYLAND_DISPLAY"] = ""
+    result = subprocess.run(
+        [sys.executable, "-m", "blendatten_core.cli", "--frames", "1"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert result.returncode == 3
+    assert "no display" in result.stderr.strip().splitlines()[-1]
