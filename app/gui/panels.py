@@ -80,7 +80,7 @@ def sliders_panel(app, imgui) -> None:
             changed, value = imgui.slider_float(
                 name, float(state.sliders[index]), low, high, "%.3f"
             )
-            app.remember_item(f"slider:{name}", imgui, width=SLIDER_WIDTH)  # the frame, not the label
+            app.remember_item(f"slider:{name}", imgui, width=SLIDER_WIDTH)  # the frame only
             if changed:
                 app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
             if imgui.is_item_hovered() and not changed:
