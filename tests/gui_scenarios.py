@@ -137,6 +137,9 @@ def every_shortcut_does_something(driver, face):
         app.edit(edits.set_selection, Selection.from_vertices(seed).grow(face, 2))
         app.posing.state = replace(app.posing.state, new_axes="xyz")
         app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
+        if shortcut.action == "redo":  # something to redo
+            app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
+            app.action_undo()
         driver.frames(1)
         before = fingerprint()
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
@@ -160,11 +163,57 @@ def slider_ctrl_click_types_a_value(driver, face):
     assert app.posing.state.sliders[face.target_index("jawOpen")] == pytest.approx(0.25, abs=1e-6)
 
 
+def brush_paints_a_soft_selection(driver, face):
+    """The brush (B) paints falling-off weights; Ctrl erases; one stroke is one undo step."""
+    app = driver.app
+    driver.key("b")
+    assert app.viewport.brush
+    app.viewport.brush_radius = 0.02
+    centre = app.renderer.positions[
+        examples.most_moved_vertices(face, "cheekSquintLeft", 1)
+    ].astype(float)
+    x, y = app.camera.project(centre, *app.size)[0]
+    driver.drag((x - 10, y), (x + 10, y))
+    selection = app.posing.state.selection
+    assert selection.vertices.size > 5 and selection.is_soft
+    assert selection.weights.max() > 0.9 and selection.weights.min() < 0.5
+    driver.key("z", ctrl=True)
+    assert not app.posing.state.selection  # the whole stroke undone at once
+    driver.key("z", ctrl=True, shift=True)
+    assert app.posing.state.selection == selection
+    driver.modifiers(ctrl=True)
+    driver.drag((x - 3, y), (x + 3, y))
+    driver.modifiers()
+    assert app.posing.state.selection.vertices.size < selection.vertices.size
+
+
+def per_vertex_axes_and_undo(driver, face):
+    """Pick a vertex, hold only its y; the slider drag undoes in one step; release redoes."""
+    app = driver.app
+    vertex = int(examples.most_moved_vertices(face, "jawOpen", 1)[0])
+    x, y = app.camera.project(app.renderer.positions[[vertex]].astype(float), *app.size)[0]
+    driver.click(x, y)
+    picked = app.last_picked
+    assert app.posing.state.selection.axes_of(picked) == "xyz"
+    for axis in ("x", "z"):
+        driver.click(*driver.centre_of(f"vertex axis {axis}"))
+    assert app.posing.state.selection.axes_of(picked) == "y"
+    before = app.posing.state
+    driver.set_slider("browInnerUp", 0.8)
+    assert app.posing.state.sliders[face.target_index("browInnerUp")] > 0.7
+    driver.key("z", ctrl=True)
+    assert app.posing.state is before  # the drag's many frames are one step
+    driver.key("y", ctrl=True)
+    assert app.posing.state.sliders[face.target_index("browInnerUp")] > 0.7
+
+
 SCENARIOS = {
     "workflow": the_papers_workflow,
     "box": box_select_takes_only_visible_vertices,
     "shortcuts": every_shortcut_does_something,
     "typing": slider_ctrl_click_types_a_value,
+    "brush": brush_paints_a_soft_selection,
+    "axes": per_vertex_axes_and_undo,
 }
 
 

@@ -22,7 +22,7 @@ from ..renderer import Renderer, RenderOptions, heat_values
 from . import panels
 from . import state as edits
 from .shortcuts import SHORTCUTS
-from .state import Posing
+from .state import History, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
@@ -36,6 +36,7 @@ class PosingApp:
     ):
         self.ctx = ctx
         self.posing = Posing(model)
+        self.history = History()
         self.renderer = Renderer(ctx, model)
         self.viewport = Viewport()
         self.size = size
@@ -62,9 +63,20 @@ class PosingApp:
     # -- edits and actions ------------------------------------------------------------------------
 
     def edit(self, function, *args, merge: str | None = None, **kwargs) -> None:
-        """Replace the state by ``function(state, ...)``.  ``merge`` names a continuous gesture
-        (a slider drag) whose frames form one step."""
-        self.posing.state = function(self.posing.state, *args, **kwargs)
+        """Replace the state by ``function(state, ...)``, as one undo step.  ``merge`` names a
+        continuous gesture (a slider drag, a brush stroke) whose frames form one step."""
+        previous = self.posing.state
+        new = function(previous, *args, **kwargs)
+        if new is previous:
+            return
+        self.history.record(previous, merge)
+        self.posing.state = new
+
+    def action_undo(self) -> None:
+        self.posing.state = self.history.undo(self.posing.state)
+
+    def action_redo(self) -> None:
+        self.posing.state = self.history.redo(self.posing.state)
 
     def action_toggle_attenuation(self) -> None:
         applied = self.posing.applied()
@@ -191,9 +203,13 @@ class PosingApp:
             )  # fmt: skip
             if picked is not None:
                 before = set(self.posing.state.selection.vertices.tolist())
-                self.edit(edits.set_selection, picked)
+                self.edit(
+                    edits.set_selection, picked, merge="brush" if self.viewport.brush else None
+                )
                 added = sorted(set(picked.vertices.tolist()) - before)
                 self.last_picked = added[-1] if added else self.last_picked
+        if not io.mouse_down[0]:
+            self.history.end_gesture()  # a drag or a brush stroke is over
         panels.box_overlay(self, imgui)
 
     def _shortcuts(self, imgui, io) -> None:

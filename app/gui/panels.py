@@ -191,6 +191,7 @@ def selection_panel(app, imgui) -> None:
                     selection.weights[np.searchsorted(selection.coordinates, 3 * vertex)]
                 )
                 app.edit(edits.set_vertex_axes, vertex, new, weight)
+            app.remember_item(f"vertex axis {axis}", imgui)
     imgui.end()
 
 

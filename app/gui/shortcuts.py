@@ -28,6 +28,9 @@ class Shortcut:
 
 
 SHORTCUTS = (
+    Shortcut("z", "undo", "undo", ctrl=True),
+    Shortcut("z", "redo", "redo", ctrl=True, shift=True),
+    Shortcut("y", "redo", "redo", ctrl=True),
     Shortcut("e", "toggle_attenuation", "engage / release attenuation (release keeps the pose)"),
     Shortcut("f", "frame_selection", "frame the selection (everything when nothing is selected)"),
     Shortcut("a", "frame_all", "frame the whole model"),

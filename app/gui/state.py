@@ -172,3 +172,48 @@ class Posing:
     @property
     def alpha(self) -> float:
         return self.default_alpha if self.state.alpha is None else self.state.alpha
+
+
+class History:
+    """Undo and redo over whole states.  Frames of one continuous gesture (a slider drag, a brush
+    stroke) share a ``merge`` name and make one step, until :meth:`end_gesture`."""
+
+    def __init__(self, limit: int = 500):
+        self._undo: list[PoseState] = []
+        self._redo: list[PoseState] = []
+        self._gesture: str | None = None
+        self._limit = limit
+
+    def record(self, previous: PoseState, merge: str | None = None) -> None:
+        """Note the state an edit replaces."""
+        if merge is not None and merge == self._gesture:
+            return  # the gesture's first frame already saved the state before it
+        self._gesture = merge
+        self._undo.append(previous)
+        del self._undo[: -self._limit]
+        self._redo.clear()
+
+    def end_gesture(self) -> None:
+        self._gesture = None
+
+    def undo(self, current: PoseState) -> PoseState:
+        if not self._undo:
+            return current
+        self._gesture = None
+        self._redo.append(current)
+        return self._undo.pop()
+
+    def redo(self, current: PoseState) -> PoseState:
+        if not self._redo:
+            return current
+        self._gesture = None
+        self._undo.append(current)
+        return self._redo.pop()
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        return bool(self._redo)
