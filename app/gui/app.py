@@ -187,9 +187,12 @@ class PosingApp:
         io = imgui.get_io()
         self.size = (io.display_size.x, io.display_size.y)
         self.camera = replace(self.camera, aspect=self.aspect)
+        # Panels dock to the window's edges; the middle stays the 3D view.
+        imgui.dock_space_over_viewport(flags=imgui.DockNodeFlags_.passthru_central_node)
         panels.sliders_panel(self, imgui)
         panels.attenuation_panel(self, imgui)
         panels.selection_panel(self, imgui)
+        panels.view_panel(self, imgui)
         panels.status_bar(self, imgui)
         panels.help_window(self, imgui)
         self._error_popup(imgui)

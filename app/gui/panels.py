@@ -19,8 +19,8 @@ from .shortcuts import MOUSE_HELP, SHORTCUTS
 REGIONS = (("brow", "Brow"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nose"),
            ("mouth", "Mouth"), ("jaw", "Jaw"), ("tongue", "Tongue"))  # fmt: skip
 ALPHA_RANGE = (1e-2, 1e6)
-PANEL_WIDTH = 340.0
-SLIDER_WIDTH = PANEL_WIDTH - 200
+PANEL_WIDTH = 360.0
+SLIDER_WIDTH = 120.0
 CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
@@ -51,7 +51,7 @@ def sliders_panel(app, imgui) -> None:
     model, state = app.posing.model, app.posing.state
     applied = app.posing.applied()
     imgui.set_next_window_pos((8, 8), imgui.Cond_.first_use_ever)
-    imgui.set_next_window_size((PANEL_WIDTH, app.size[1] - 48), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH + 20, app.size[1] - 48), imgui.Cond_.first_use_ever)
     imgui.begin("Sliders")
     _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
     app.remember_item("filter", imgui)
@@ -78,23 +78,29 @@ def sliders_panel(app, imgui) -> None:
             imgui.same_line()
             imgui.set_next_item_width(SLIDER_WIDTH)
             changed, value = imgui.slider_float(
-                name, float(state.sliders[index]), low, high, "%.3f"
+                f"##{name}", float(state.sliders[index]), low, high, "%.3f"
             )
-            app.remember_item(f"slider:{name}", imgui, width=SLIDER_WIDTH)  # the frame only
+            app.remember_item(f"slider:{name}", imgui)
             if changed:
                 app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
             if imgui.is_item_hovered() and not changed:
-                imgui.set_tooltip("Ctrl+click to type a value")
-            if state.engaged and applied[index] != state.sliders[index]:
-                imgui.same_line()
-                imgui.text_colored(CHANGED_COLOUR, f"{applied[index]:+.3f}")
+                imgui.set_tooltip("drag, or Ctrl+click to type a value")
+            # The applied (corrected) value, where attenuation changes it visibly.
+            imgui.same_line()
+            correction = applied[index] - state.sliders[index]
+            if state.engaged and abs(correction) >= 5e-4:
+                imgui.text_colored(CHANGED_COLOUR, f"{applied[index]:6.3f}")
                 if imgui.is_item_hovered():
-                    imgui.set_tooltip("applied (corrected) value")
+                    imgui.set_tooltip(f"applied: {applied[index]:.4f} ({correction:+.4f})")
+            else:
+                imgui.text_disabled("      ")
             imgui.same_line()
             if imgui.small_button("R"):
                 app.edit(edits.reset_slider, model, index)
             if imgui.is_item_hovered():
-                imgui.set_tooltip("reset")
+                imgui.set_tooltip(f"reset to {model.default_weights[index]:g}")
+            imgui.same_line()
+            imgui.text(name)
             imgui.pop_id()
     imgui.end()
 
@@ -192,6 +198,34 @@ def selection_panel(app, imgui) -> None:
                 )
                 app.edit(edits.set_vertex_axes, vertex, new, weight)
             app.remember_item(f"vertex axis {axis}", imgui)
+    imgui.end()
+
+
+def view_panel(app, imgui) -> None:
+    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 654), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 100), imgui.Cond_.first_use_ever)
+    imgui.begin("View")
+    views = (
+        ("Front (1)", "front"),
+        ("Left", "left"),
+        ("Right (3)", "right"),
+        ("3/4 (2)", "three_quarter"),
+    )
+    for label, view in views:
+        if imgui.small_button(label):
+            getattr(app, f"action_view_{view}")()
+        imgui.same_line()
+    imgui.new_line()
+    if imgui.small_button("Frame all (A)"):
+        app.action_frame_all()
+    imgui.same_line()
+    if imgui.small_button("Frame selection (F)"):
+        app.action_frame_selection()
+    if imgui.checkbox("wireframe (4)", app.options.wireframe)[0]:
+        app.action_toggle_wireframe()
+    imgui.same_line()
+    if imgui.checkbox("heat map (H)", app.options.heat_map)[0]:
+        app.action_toggle_heat_map()
     imgui.end()
 
 
