@@ -1,0 +1,189 @@
+"""The posing tool's document: edits, the live solve, undo; and picking (no GL, no imgui)."""
+
+import numpy as np
+import pytest
+
+from app.camera import Camera
+from app.gui import state as edits
+from app.gui.panels import slider_groups
+from app.gui.shortcuts import SHORTCUTS
+from app.gui.state import History, Posing
+from app.picking import brush_weights, in_rectangle, pick, visible_vertices
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
+from blendatten_core.resources import default_model
+
+
+@pytest.fixture(scope="module")
+def face():
+    return default_model()
+
+
+def test_engage_holds_and_release_bakes(face):
+    case = examples.eyelid_case(face)
+    posing = Posing(face)
+    posing.state = edits.set_selection(posing.state, case.selection)
+    posing.state = edits.replace(posing.state, sliders=case.w_ref.copy())
+    posing.state = edits.engage(posing.state, posing.applied())
+    assert posing.state.engaged and np.array_equal(posing.state.reference, case.w_ref)
+    for name in ("browDownLeft", "eyeSquintLeft", "cheekSquintLeft"):
+        posing.state = edits.set_slider(posing.state, face, face.target_index(name), 1.0)
+    applied = posing.applied()
+    expected = AttenuationSolver(face, case.selection).solve(case.w_slider, case.w_ref)
+    assert np.allclose(applied, expected)
+    assert posing.metrics.selected_motion_removed > 0.75
+    posing.state = edits.release(posing.state, applied)
+    assert not posing.state.engaged and np.array_equal(posing.applied(), applied)
+
+
+def test_alpha_follows_the_selection_until_set(face):
+    posing = Posing(face)
+    posing.state = edits.set_selection(posing.state, Selection.from_vertices([10, 11]))
+    first = posing.alpha
+    posing.state = edits.set_selection(posing.state, Selection.from_vertices([10, 11, 12, 13]))
+    assert posing.alpha < first  # more selected: a smaller ratio
+    posing.state = edits.set_alpha(posing.state, 25.0)
+    posing.state = edits.set_selection(posing.state, Selection.from_vertices([10]))
+    assert posing.alpha == 25.0
+    posing.state = edits.set_alpha(posing.state, None)
+    assert posing.alpha == posing.default_alpha
+
+
+def test_changing_a_or_the_selection_while_engaged_resolves_from_the_same_reference(face):
+    case = examples.eyelid_case(face)
+    posing = Posing(
+        face,
+        edits.replace(
+            edits.initial_state(face), sliders=case.w_ref.copy(), selection=case.selection
+        ),
+    )
+    posing.state = edits.engage(posing.state, posing.applied())
+    posing.state = edits.replace(posing.state, sliders=case.w_slider.copy())
+    removed = []
+    for alpha in (25.0, None, 3000.0):
+        posing.state = edits.set_alpha(posing.state, alpha)
+        posing.applied()
+        removed.append(posing.metrics.selected_motion_removed)
+        assert np.array_equal(posing.state.reference, case.w_ref)
+    assert removed[0] < removed[1] < removed[2]  # Fig. 5, live
+
+
+def test_locks_and_used_sliders(face):
+    case = examples.eyelid_case(face)
+    state = edits.replace(
+        edits.initial_state(face), sliders=case.w_ref.copy(), selection=case.selection
+    )
+    posing = Posing(face, state)
+    posing.state = edits.engage(posing.state, posing.applied())
+    posing.state = edits.replace(posing.state, sliders=case.w_slider.copy())
+    brow = face.target_index("browDownLeft")
+    posing.state = edits.toggle_lock(posing.state, brow)
+    assert posing.applied()[brow] == 1.0  # locked: never corrected
+    posing.state = edits.set_options(posing.state, free_mode="used")
+    used = (case.w_slider != 0) | (case.w_ref != 0)
+    changed = posing.applied() != case.w_slider
+    assert not changed[~used].any() and not changed[brow]
+    posing.state = edits.set_options(posing.state, free_mode="all", bounds=True)
+    applied = posing.applied()
+    assert (applied >= face.ranges[:, 0]).all() and (applied <= face.ranges[:, 1]).all()
+    with pytest.raises(ValueError):
+        edits.set_options(posing.state, free_mode="some")
+
+
+def test_slider_edits_clamp_to_the_range_and_reset_to_the_default(face):
+    state = edits.initial_state(face)
+    jaw = face.target_index("jawOpen")
+    state = edits.set_slider(state, face, jaw, 7.0)
+    assert state.sliders[jaw] == 1.0
+    assert edits.reset_slider(state, face, jaw).sliders[jaw] == face.default_weights[jaw]
+
+
+def test_axes_toggles_keep_one_axis_and_vertex_axes_edit(face):
+    state = edits.initial_state(face)
+    state = edits.toggle_new_axis(edits.toggle_new_axis(state, "x"), "z")
+    assert state.new_axes == "y"
+    assert edits.toggle_new_axis(state, "y").new_axes == "y"
+    state = edits.set_selection(state, Selection.from_vertices([5], weight=0.5))
+    state = edits.set_vertex_axes(state, 5, "xz", 0.5)
+    assert state.selection.axes_of(5) == "xz" and state.selection.weights.tolist() == [0.5, 0.5]
+    assert not edits.set_vertex_axes(state, 5, "").selection
+
+
+def test_history_merges_a_gesture_into_one_step(face):
+    history = History()
+    states = [edits.initial_state(face)]
+    for value in (0.1, 0.2, 0.3):  # one drag
+        history.record(states[-1], merge="slider 0")
+        states.append(edits.set_slider(states[-1], face, 0, value))
+    history.end_gesture()
+    history.record(states[-1], merge="slider 0")  # a second drag of the same slider
+    states.append(edits.set_slider(states[-1], face, 0, 0.9))
+    back = history.undo(states[-1])
+    assert back is states[3]
+    assert history.undo(back) is states[0]
+    assert history.redo(states[0]) is states[3]
+    assert not History().can_undo and History().undo(states[0]) is states[0]
+
+
+def test_slider_groups():
+    groups = dict(
+        slider_groups(
+            ["jawOpen", "browDownLeft", "eyeBlinkLeft", "extra", "mouthClose", "tongueOut"]
+        )
+    )
+    assert list(groups) == ["Brow", "Eyes", "Mouth", "Jaw", "Tongue", "Other"]
+    assert slider_groups(["b", "a"]) == [("Sliders", [1, 0])]
+
+
+def test_shortcut_table_is_unambiguous():
+    from app.gui.app import PosingApp
+
+    combos = [(s.key, s.ctrl, s.shift, s.alt) for s in SHORTCUTS]
+    assert len(combos) == len(set(combos))
+    for shortcut in SHORTCUTS:
+        assert callable(getattr(PosingApp, f"action_{shortcut.action}"))
+
+
+# -- picking ----------------------------------------------------------------------------------
+
+
+def test_pick_on_the_posed_mesh_not_the_neutral():
+    neutral = np.array([[-1, -1, 0], [1, -1, 0], [0, 1, 0]], float)
+    deltas = np.zeros((1, 3, 3))
+    deltas[0, :, 0] = 5.0  # the target moves the triangle 5 to the right
+    model = BlendshapeModel(neutral, deltas, ["shift"], faces=[[0, 1, 2]])
+    posed = model.blend([1.0])
+    origin, direction = np.array([5.0, -0.9, 10.0]), np.array([0.0, 0.0, -1.0])
+    hit = pick(origin, direction, posed, model.faces)
+    assert hit is not None and hit.vertex == 0 and hit.distance == pytest.approx(10.0)
+    assert pick(origin, direction, model.neutral, model.faces) is None
+
+
+def test_pick_takes_the_first_surface_and_its_nearest_corner():
+    front = np.array([[0, 0, 1], [1, 0, 1], [0, 1, 1]], float)
+    back = front - [0, 0, 2]
+    positions = np.concatenate([front, back])
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    hit = pick(np.array([0.6, 0.3, 5.0]), np.array([0.0, 0.0, -1.0]), positions, faces)
+    assert hit.triangle == 0 and hit.vertex == 1
+
+
+def test_box_visibility_and_brush():
+    pixels = np.array([[1.0, 1.0], [5.0, 5.0], [9.0, 9.0]])
+    assert in_rectangle(pixels, (0, 0), (6, 6)).tolist() == [True, True, False]
+    depth_image = np.full((10, 10), 0.5)
+    assert visible_vertices(
+        pixels, np.array([0.5, 0.7, 0.49]), depth_image, tolerance=1e-3
+    ).tolist() == [True, False, True]
+    positions = np.array([[0, 0, 0], [0.5, 0, 0], [0.99, 0, 0], [2, 0, 0]], float)
+    vertices, weights = brush_weights(positions, np.zeros(3), 1.0)
+    assert vertices.tolist() == [0, 1] and weights[0] == 1.0 and 0.4 < weights[1] < 0.6
+
+
+def test_camera_rays_hit_what_the_projection_shows(face):
+    camera = Camera.framing(
+        face.neutral.min(axis=0), face.neutral.max(axis=0), view="three-quarter", aspect=1.6
+    )
+    tip = int(np.argmax(face.neutral[:, 2]))  # the nose tip is visible from there
+    x, y = camera.project(face.neutral[[tip]], 1280, 800)[0]
+    hit = pick(*camera.ray(x, y, 1280, 800), face.neutral, face.faces)
+    assert np.linalg.norm(hit.point - face.neutral[tip]) < 2e-3
