@@ -460,6 +460,12 @@ def _window_parser() -> argparse.ArgumentParser:
     parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
     parser.add_argument("--screenshot", metavar="PNG", help="with --frames: save the last frame")
     parser.add_argument("--size", default="1280x800", type=_size, metavar="WxH", help="window size")
+    parser.add_argument(
+        "--msaa",
+        type=int,
+        choices=(0, 2, 4, 8),
+        help="multisampling of the 3D view (default: 4 on a GPU, 0 on a software renderer)",
+    )
     parser.set_defaults(handler=_window)
     return parser
 
@@ -486,8 +492,9 @@ def _window(args: argparse.Namespace) -> int:
         model, title, error = default_model(), "embedded face", str(problem)
     screenshot = Path(args.screenshot) if args.screenshot else None
     return run_window(
-        model, title=title, error=error, frames=args.frames, screenshot=screenshot, size=args.size
-    )
+        model, title=title, error=error, frames=args.frames, screenshot=screenshot, size=args.size,
+        samples=args.msaa,
+    )  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:

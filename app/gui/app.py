@@ -18,7 +18,7 @@ from blendatten_core import BlendshapeModel, Selection
 
 from ..camera import Camera
 from ..images import save_png
-from ..renderer import Renderer, RenderOptions, heat_values
+from ..renderer import OffscreenTarget, Renderer, RenderOptions, heat_values
 from . import panels
 from . import state as edits
 from .shortcuts import SHORTCUTS
@@ -26,15 +26,24 @@ from .state import History, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 
 
 class PosingApp:
     """Everything the window shows and does, independent of how the window is made."""
 
     def __init__(
-        self, ctx, model: BlendshapeModel, *, size=(1280, 800), title: str = "embedded face"
+        self,
+        ctx,
+        model: BlendshapeModel,
+        *,
+        size=(1280, 800),
+        title: str = "embedded face",
+        samples: int = 0,
     ):
         self.ctx = ctx
+        self.samples = samples  # multisampling of the 3D view (0: none)
+        self._multisampled: OffscreenTarget | None = None
         self.posing = Posing(model)
         self.history = History()
         self.renderer = Renderer(ctx, model)
@@ -265,9 +274,27 @@ class PosingApp:
         self._shown = key
 
     def draw_scene(self, framebuffer, framebuffer_size) -> None:
-        framebuffer.use()
-        framebuffer.viewport = (0, 0, *framebuffer_size)
+        """The 3D view into ``framebuffer``, through a multisampled one when ``samples``."""
+        size = tuple(int(v) for v in framebuffer_size)
+        if self.samples:
+            if self._multisampled is None or self._multisampled.size != size:
+                if self._multisampled is not None:
+                    self._multisampled.release()
+                self._multisampled = OffscreenTarget(self.ctx, size, samples=self.samples)
+            target = self._multisampled.multisampled
+        else:
+            target = framebuffer
+        target.use()
+        target.viewport = (0, 0, *size)
         self.renderer.draw(self.camera, self.options)
+        if self.samples:
+            self.ctx.copy_framebuffer(framebuffer, target)  # resolves the samples
+        framebuffer.use()
+
+    def release(self) -> None:
+        if self._multisampled is not None:
+            self._multisampled.release()
+        self.renderer.release()
 
     def screenshot(self, framebuffer, framebuffer_size) -> np.ndarray:
         width, height = framebuffer_size
@@ -289,10 +316,15 @@ def _imgui_context(imgui):
 class WindowHost:
     """The app in a glfw window (OpenGL 3.3 core) with imgui's glfw and OpenGL3 backends."""
 
-    def __init__(self, model: BlendshapeModel, *, title: str = "embedded face", size=(1280, 800)):
-        import glfw
+    def __init__(self, model: BlendshapeModel, *, title: str = "embedded face", size=(1280, 800),
+                 samples: int | None = None):  # fmt: skip
+        import importlib
+
         import moderngl
-        from imgui_bundle import imgui  # before glfw: pyGLFW then uses imgui-bundle's libglfw
+        from imgui_bundle import imgui
+
+        # Only after imgui_bundle: pyGLFW then uses imgui-bundle's libglfw (one GLFW instance).
+        glfw = importlib.import_module("glfw")
 
         from blendatten_core.errors import SetupError
 
@@ -303,7 +335,6 @@ class WindowHost:
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        glfw.window_hint(glfw.SAMPLES, 4)
         self.window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
         if not self.window:
             glfw.terminate()
@@ -318,7 +349,10 @@ class WindowHost:
         address = ctypes.cast(self.window, ctypes.c_void_p).value
         imgui.backends.glfw_init_for_opengl(address, True)
         imgui.backends.opengl3_init("#version 330")
-        self.app = PosingApp(self.ctx, model, size=size, title=title)
+        # Multisample on real GPUs; on a software rasteriser it would cost twice the frame.
+        software = any(name in self.ctx.info["GL_RENDERER"].lower() for name in SOFTWARE_RENDERERS)
+        samples = (0 if software else 4) if samples is None else samples
+        self.app = PosingApp(self.ctx, model, size=size, title=title, samples=samples)
 
     @property
     def open(self) -> bool:
@@ -348,18 +382,26 @@ class WindowHost:
 
     def close(self) -> None:
         imgui, glfw = self.imgui, self.glfw
+        self.app.release()
         imgui.backends.opengl3_shutdown()
         imgui.backends.glfw_shutdown()
         imgui.destroy_context(self.context)
-        self.app.renderer.release()
         glfw.destroy_window(self.window)
         glfw.terminate()
 
 
-def run_window(model: BlendshapeModel, *, title: str, error: str = "", frames: int | None = None,
-               screenshot: Path | None = None, size=(1280, 800)) -> int:  # fmt: skip
+def run_window(
+    model: BlendshapeModel,
+    *,
+    title: str,
+    error: str = "",
+    frames: int | None = None,
+    screenshot: Path | None = None,
+    size=(1280, 800),
+    samples: int | None = None,
+) -> int:
     """Open the posing window and run until it closes (or for ``frames`` frames)."""
-    host = WindowHost(model, title=title, size=size)
+    host = WindowHost(model, title=title, size=size, samples=samples)
     host.app.error = error
     try:
         count = 0
@@ -421,5 +463,5 @@ class HeadlessHost:
         imgui.set_current_context(self.context)
         imgui.backends.opengl3_shutdown()
         imgui.destroy_context(self.context)
-        self.app.renderer.release()
+        self.app.release()
         self.ctx.release()
