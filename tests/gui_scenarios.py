@@ -74,6 +74,17 @@ def the_papers_workflow(driver, face):
     driver.key("x")
     driver.key("z")
     assert app.posing.state.new_axes == "xyz"
+    # The screenshot shows the held points as amber markers (all three axes) where they are.
+    driver.frames(1)
+    image = driver.host.image().astype(int)
+    for vertex in chosen:
+        px, py = (
+            app.camera.project(app.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+            .round()
+            .astype(int)
+        )
+        r, g, b = image[py - 1 : py + 2, px - 1 : px + 2].reshape(-1, 3).max(axis=0)
+        assert r > 180 and g > 140 and b < 90, (vertex, (r, g, b))
     # 4. Engage (the E key), then move the sliders that disturb the eyelid.
     driver.key("e")
     assert app.posing.state.engaged
