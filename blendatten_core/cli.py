@@ -457,6 +457,7 @@ def _window_parser() -> argparse.ArgumentParser:
             "blendatten {info,convert,export,render,demo,attenuate,example} --help"
         ),
     )
+    parser.add_argument("--session", metavar="FILE", help="reopen a saved session")
     parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
     parser.add_argument("--screenshot", metavar="PNG", help="with --frames: save the last frame")
     parser.add_argument("--size", default="1280x800", type=_size, metavar="WxH", help="window size")
@@ -491,9 +492,16 @@ def _window(args: argparse.Namespace) -> int:
 
         model, title, error = default_model(), "embedded face", str(problem)
     screenshot = Path(args.screenshot) if args.screenshot else None
+    from app.gui.session import Source
+
+    source = (
+        Source()
+        if args.model is None or error
+        else Source(str(Path(args.model).resolve()), args.targets, args.delta)
+    )
     return run_window(
         model, title=title, error=error, frames=args.frames, screenshot=screenshot, size=args.size,
-        samples=args.msaa,
+        samples=args.msaa, source=source, session=Path(args.session) if args.session else None,
     )  # fmt: skip
 
 

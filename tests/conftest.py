@@ -2,6 +2,11 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import tempfile
+
+# The posing tool's autosave and recent files go to a folder of the test run, never the user's.
+os.environ["BLENDATTEN_STATE_DIR"] = tempfile.mkdtemp(prefix="blendatten-state-")
+
 import numpy as np
 import pytest
 from hypothesis import settings

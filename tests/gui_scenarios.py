@@ -139,7 +139,7 @@ def every_shortcut_does_something(driver, face):
     def fingerprint():
         state = app.posing.state
         return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.options,
-                app.camera, app.show_help, app.viewport.brush)  # fmt: skip
+                app.camera, app.show_help, app.viewport.brush, app.prompt, app.confirm_quit, app.should_exit)  # fmt: skip
 
     seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
     for shortcut in SHORTCUTS:
@@ -151,7 +151,8 @@ def every_shortcut_does_something(driver, face):
         if shortcut.action == "redo":  # something to redo
             app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
             app.action_undo()
-        driver.frames(1)
+        app.prompt, app.confirm_quit, app.should_exit = None, False, False  # close any dialog
+        driver.frames(2)
         before = fingerprint()
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
         assert fingerprint() != before, shortcut.label
@@ -245,6 +246,7 @@ if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py 
     host = WindowHost(default_model(), size=SIZE)
     try:
         run(sys.argv[1], host)
+        host.app.finish()
     finally:
         host.close()
     print("scenario passed")

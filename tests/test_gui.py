@@ -48,8 +48,8 @@ def test_on_egl(scenario):
 
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
-def test_in_a_window(scenario, xvfb_display):
-    env = {**os.environ, "DISPLAY": xvfb_display}
+def test_in_a_window(scenario, xvfb_display, tmp_path):
+    env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(tmp_path)}
     result = subprocess.run([sys.executable, str(HERE / "gui_scenarios.py"), scenario],
                             capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]

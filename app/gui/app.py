@@ -21,8 +21,19 @@ from ..images import save_png
 from ..renderer import OffscreenTarget, Renderer, RenderOptions, heat_values
 from . import panels
 from . import state as edits
+from .session import (
+    Autosave,
+    Source,
+    autosave_path,
+    read_session_file,
+    remember_recent,
+    session_json,
+    session_source,
+    session_state,
+    write_session,
+)
 from .shortcuts import SHORTCUTS
-from .state import History, Posing
+from .state import History, PoseState, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
@@ -40,12 +51,24 @@ class PosingApp:
         size=(1280, 800),
         title: str = "embedded face",
         samples: int = 0,
+        source: Source | None = None,
+        autosave: bool = False,
     ):
         self.ctx = ctx
         self.samples = samples  # multisampling of the 3D view (0: none)
         self._multisampled: OffscreenTarget | None = None
+        self.source = source or Source()
+        self.session_path: Path | None = None
         self.posing = Posing(model)
         self.history = History()
+        self.saved_state = self.posing.state  # unsaved changes: the state is not this one
+        self.autosave = Autosave(self.posing.state) if autosave else None
+        self.restore_offer: Path | None = None
+        self.quit_requested = False  # the window closes once this is True and nothing is unsaved
+        self.confirm_quit = False
+        self.should_exit = False
+        self.prompt: tuple[str, str, object] | None = None  # (title, path text, action(path))
+        self.pending_screenshot: Path | None = None
         self.renderer = Renderer(ctx, model)
         self.viewport = Viewport()
         self.size = size
@@ -189,6 +212,215 @@ class PosingApp:
     def action_toggle_help(self) -> None:
         self.show_help = not self.show_help
 
+    # -- files ----------------------------------------------------------------------------------
+
+    @property
+    def unsaved(self) -> bool:
+        return self.posing.state is not self.saved_state
+
+    @property
+    def view_options(self) -> dict:
+        return {"wireframe": self.options.wireframe, "heat_map": self.options.heat_map}
+
+    def session(self) -> dict:
+        return session_json(
+            self.source, self.posing.model, self.posing.state, self.camera, self.view_options
+        )
+
+    def _guard(self, operation, *args) -> bool:
+        """Run a file operation; bad files and write failures go to the error popup."""
+        from blendatten_core import InputError
+
+        try:
+            operation(*args)
+        except (InputError, OSError) as error:
+            self.error = str(error)
+            return False
+        return True
+
+    def set_model(
+        self, model: BlendshapeModel, source: Source, state: PoseState | None = None
+    ) -> None:
+        """Show another model: a new document (and history) around it."""
+        self.renderer.release()
+        self.posing = Posing(model, state)
+        self.history = History()
+        self.renderer = Renderer(self.ctx, model)
+        self.source = source
+        self.groups = panels.slider_groups(model.names)
+        self.saved_state = self.posing.state
+        self.last_picked = None
+        self._shown = None
+        self.camera = self._framing(model.neutral, "front")
+
+    def open_model(self, path: str | Path) -> bool:
+        source = Source(str(Path(path).resolve()))
+        if self._guard(lambda: self.set_model(source.load(), source)):
+            self.session_path = None
+            self.title = str(path)
+            self._guard(remember_recent, path)
+            return True
+        return False
+
+    def open_session(self, path: str | Path) -> bool:
+        def load():
+            obj = read_session_file(path)
+            source = session_source(obj)
+            model = source.load()
+            state, camera, view = session_state(obj, model, path)
+            self.set_model(model, source, state)
+            self._apply_camera(camera, view)
+            self.session_path = Path(path)
+            self.title = str(path)
+
+        if self._guard(load):
+            self._guard(remember_recent, path)
+            return True
+        return False
+
+    def _apply_camera(self, camera: dict, view: dict) -> None:
+        if camera:
+            self.camera = replace(
+                self.camera,
+                target=tuple(float(v) for v in camera.get("target", self.camera.target)),
+                distance=float(camera.get("distance", self.camera.distance)),
+                yaw=float(camera.get("yaw", self.camera.yaw)),
+                pitch=float(camera.get("pitch", self.camera.pitch)),
+            )
+        self.options = replace(
+            self.options, wireframe=bool(view.get("wireframe")), heat_map=bool(view.get("heat_map"))
+        )
+
+    def save_session(self, path: str | Path | None = None) -> bool:
+        path = Path(path) if path is not None else self.session_path
+        if path is None:
+            self.ask_path("Save session", "session.json", self.save_session)
+            return False
+        if self._guard(write_session, path, self.session()):
+            self.session_path = path
+            self.saved_state = self.posing.state
+            self.message = f"saved {path}"
+            self._guard(remember_recent, path)
+            return True
+        return False
+
+    def save_pose(self, path: str | Path) -> bool:
+        from blendatten_core.io import write_json
+
+        weights = self.posing.model.weight_mapping(self.posing.applied())
+        return self._guard(write_json, path, {"weights": weights})
+
+    def load_pose(self, path: str | Path) -> bool:
+        from blendatten_core.io import read_weights
+
+        def load():
+            weights = read_weights(path, self.posing.model)
+            self.edit(lambda state: replace(state, sliders=weights, reference=None))
+
+        return self._guard(load)
+
+    def save_selection(self, path: str | Path) -> bool:
+        from blendatten_core.io import write_json
+
+        return self._guard(write_json, path, self.posing.state.selection.to_json())
+
+    def load_selection(self, path: str | Path) -> bool:
+        from blendatten_core.io import read_selection
+
+        return self._guard(
+            lambda: self.edit(edits.set_selection, read_selection(path, self.posing.model))
+        )
+
+    def export_mesh(self, path: str | Path) -> bool:
+        from blendatten_core import InputError
+        from blendatten_core.io import write_glb, write_obj, write_ply
+
+        def export():
+            model, applied = self.posing.model, self.posing.applied()
+            suffix = Path(path).suffix.lower()
+            if suffix == ".glb":
+                write_glb(path, model, pose=applied)
+            elif suffix in (".obj", ".ply"):
+                (write_obj if suffix == ".obj" else write_ply)(
+                    path, model.blend(applied), model.faces
+                )
+            else:
+                raise InputError(path, "export as .obj, .ply or .glb")
+
+        return self._guard(export)
+
+    def save_screenshot(self, path: str | Path) -> None:
+        self.pending_screenshot = Path(path)  # taken after the next frame is drawn
+
+    def ask_path(self, title: str, default: str, action) -> None:
+        """Ask for a file name (the system's dialog where there is one, else an in-app prompt)."""
+        chosen = native_file_dialog(title, default, save=title.startswith(("Save", "Export")))
+        if chosen is None:
+            self.prompt = (title, default, action)
+        elif chosen:
+            action(chosen)
+
+    def dropped(self, paths) -> None:
+        """Files dropped on the window: a model, a session, a pose or a selection set."""
+        from blendatten_core import InputError
+        from blendatten_core.io import read_json
+
+        for path in paths:
+            if Path(path).suffix.lower() != ".json":
+                self.open_model(path)
+                continue
+            try:
+                obj = read_json(path)
+            except InputError as error:
+                self.error = str(error)
+                continue
+            if isinstance(obj, dict) and "blendatten_session" in obj:
+                self.open_session(path)
+            elif isinstance(obj, dict) and "selection" in obj:
+                self.load_selection(path)
+            else:
+                self.load_pose(path)
+
+    def action_save_session(self) -> None:
+        self.save_session()
+
+    def action_open_model(self) -> None:
+        self.ask_path("Open model", "", self.open_model)
+
+    @property
+    def recent(self) -> list[str]:
+        from .session import recent_files
+
+        return recent_files()
+
+    def action_quit(self) -> None:
+        self.request_quit()
+
+    def request_quit(self) -> None:
+        """Quit, asking first when there are unsaved changes."""
+        if self.unsaved:
+            self.confirm_quit = True
+        else:
+            self.should_exit = True
+
+    def finish(self) -> None:
+        """A clean exit: nothing to recover next time."""
+        if self.autosave is not None:
+            self.autosave.discard()
+
+    def offer_restore(self) -> None:
+        """At start-up: a leftover autosave means the last run did not end cleanly."""
+        path = autosave_path()
+        if path.exists():
+            self.restore_offer = path
+
+    def restore(self) -> None:
+        path, self.restore_offer = self.restore_offer, None
+        if path is not None and self.open_session(path):
+            self.session_path = None
+            self.saved_state = None  # restored work is not saved anywhere yet
+            self.message = "restored the autosaved session"
+
     # -- the frame ------------------------------------------------------------------------------
 
     def build_ui(self, imgui) -> None:
@@ -204,7 +436,13 @@ class PosingApp:
         panels.view_panel(self, imgui)
         panels.status_bar(self, imgui)
         panels.help_window(self, imgui)
+        panels.menu_bar(self, imgui)
+        panels.dialogs(self, imgui)
         self._error_popup(imgui)
+        if self.autosave is not None:
+            self.autosave.changed(self.posing.state)
+            if self.autosave.due():
+                self._guard(self.autosave.save, self.session(), self.posing.state)
         if not io.want_capture_keyboard:
             self._shortcuts(imgui, io)
         if not io.want_capture_mouse or self.viewport.box is not None:
@@ -291,6 +529,13 @@ class PosingApp:
             self.ctx.copy_framebuffer(framebuffer, target)  # resolves the samples
         framebuffer.use()
 
+    def after_draw(self, framebuffer, framebuffer_size) -> None:
+        """Work that needs the finished frame: a requested screenshot."""
+        if self.pending_screenshot is not None:
+            path, self.pending_screenshot = self.pending_screenshot, None
+            if self._guard(save_png, path, self.screenshot(framebuffer, framebuffer_size)):
+                self.message = f"saved {path}"
+
     def release(self) -> None:
         if self._multisampled is not None:
             self._multisampled.release()
@@ -300,6 +545,22 @@ class PosingApp:
         width, height = framebuffer_size
         data = framebuffer.read(viewport=(0, 0, width, height), components=3, alignment=1)
         return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1].copy()
+
+
+def native_file_dialog(title: str, default: str, *, save: bool) -> str | None:
+    """The system's file dialog: the chosen path, "" if cancelled, None where there is none
+    (Linux without zenity or kdialog, e.g. a server or a test)."""
+    import shutil
+    import sys
+
+    if sys.platform.startswith("linux") and not (shutil.which("zenity") or shutil.which("kdialog")):
+        return None
+    from imgui_bundle import portable_file_dialogs as pfd
+
+    if save:
+        return pfd.save_file(title, default).result() or ""
+    chosen = pfd.open_file(title, default).result()
+    return chosen[0] if chosen else ""
 
 
 # -- hosts ----------------------------------------------------------------------------------------
@@ -316,8 +577,15 @@ def _imgui_context(imgui):
 class WindowHost:
     """The app in a glfw window (OpenGL 3.3 core) with imgui's glfw and OpenGL3 backends."""
 
-    def __init__(self, model: BlendshapeModel, *, title: str = "embedded face", size=(1280, 800),
-                 samples: int | None = None):  # fmt: skip
+    def __init__(
+        self,
+        model: BlendshapeModel,
+        *,
+        title: str = "embedded face",
+        size=(1280, 800),
+        samples: int | None = None,
+        source: Source | None = None,
+    ):
         import importlib
 
         import moderngl
@@ -352,11 +620,19 @@ class WindowHost:
         # Multisample on real GPUs; on a software rasteriser it would cost twice the frame.
         software = any(name in self.ctx.info["GL_RENDERER"].lower() for name in SOFTWARE_RENDERERS)
         samples = (0 if software else 4) if samples is None else samples
-        self.app = PosingApp(self.ctx, model, size=size, title=title, samples=samples)
+        self.app = PosingApp(
+            self.ctx, model, size=size, title=title, samples=samples, source=source, autosave=True
+        )
+        self.app.offer_restore()
+        glfw.set_drop_callback(self.window, lambda window, paths: self.app.dropped(paths))
 
     @property
     def open(self) -> bool:
-        return not self.glfw.window_should_close(self.window)
+        """False once the app wants to exit; a close request asks first if work is unsaved."""
+        if self.glfw.window_should_close(self.window):
+            self.glfw.set_window_should_close(self.window, False)
+            self.app.request_quit()
+        return not self.app.should_exit
 
     def frame(self, inject=None, *, swap: bool = True) -> None:
         """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
@@ -373,6 +649,7 @@ class WindowHost:
         self.app.draw_scene(self.ctx.screen, self.framebuffer_size)
         imgui.render()
         imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+        self.app.after_draw(self.ctx.screen, self.framebuffer_size)
         if swap:
             glfw.swap_buffers(self.window)
 
@@ -399,10 +676,15 @@ def run_window(
     screenshot: Path | None = None,
     size=(1280, 800),
     samples: int | None = None,
+    source: Source | None = None,
+    session: Path | None = None,
 ) -> int:
     """Open the posing window and run until it closes (or for ``frames`` frames)."""
-    host = WindowHost(model, title=title, size=size, samples=samples)
+    host = WindowHost(model, title=title, size=size, samples=samples, source=source)
     host.app.error = error
+    if session is not None:
+        host.app.restore_offer = None  # asked for a session: that is what to show
+        host.app.open_session(session)
     try:
         count = 0
         while host.open:
@@ -413,6 +695,7 @@ def run_window(
                 if screenshot is not None:
                     save_png(screenshot, host.image())
                 break
+        host.app.finish()  # a clean exit: no autosave left to recover
     finally:
         host.close()
     return 0
@@ -454,6 +737,7 @@ class HeadlessHost:
         imgui.render()
         self.framebuffer.use()
         imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+        self.app.after_draw(self.framebuffer, self.size)
 
     def image(self) -> np.ndarray:
         return self.app.screenshot(self.framebuffer, self.size)

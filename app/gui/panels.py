@@ -21,6 +21,7 @@ REGIONS = (("brow", "Brow"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nos
 ALPHA_RANGE = (1e-2, 1e6)
 PANEL_WIDTH = 360.0
 SLIDER_WIDTH = 120.0
+TOP = 30.0  # below the menu bar
 CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
@@ -50,8 +51,10 @@ def slider_groups(names) -> list[tuple[str, list[int]]]:
 def sliders_panel(app, imgui) -> None:
     model, state = app.posing.model, app.posing.state
     applied = app.posing.applied()
-    imgui.set_next_window_pos((8, 8), imgui.Cond_.first_use_ever)
-    imgui.set_next_window_size((PANEL_WIDTH + 20, app.size[1] - 48), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_pos((8, TOP), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size(
+        (PANEL_WIDTH + 20, app.size[1] - TOP - 40), imgui.Cond_.first_use_ever
+    )
     imgui.begin("Sliders")
     _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
     app.remember_item("filter", imgui)
@@ -107,7 +110,7 @@ def sliders_panel(app, imgui) -> None:
 
 def attenuation_panel(app, imgui) -> None:
     posing, state = app.posing, app.posing.state
-    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 8), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, TOP), imgui.Cond_.first_use_ever)
     imgui.set_next_window_size((PANEL_WIDTH, 330), imgui.Cond_.first_use_ever)
     imgui.begin("Attenuation")
     engaged = state.engaged
@@ -153,7 +156,9 @@ def attenuation_panel(app, imgui) -> None:
 
 def selection_panel(app, imgui) -> None:
     state = app.posing.state
-    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 346), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_pos(
+        (app.size[0] - PANEL_WIDTH - 8, TOP + 338), imgui.Cond_.first_use_ever
+    )
     imgui.set_next_window_size((PANEL_WIDTH, 300), imgui.Cond_.first_use_ever)
     imgui.begin("Selection")
     selection = state.selection
@@ -202,7 +207,9 @@ def selection_panel(app, imgui) -> None:
 
 
 def view_panel(app, imgui) -> None:
-    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, 654), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_pos(
+        (app.size[0] - PANEL_WIDTH - 8, TOP + 646), imgui.Cond_.first_use_ever
+    )
     imgui.set_next_window_size((PANEL_WIDTH, 100), imgui.Cond_.first_use_ever)
     imgui.begin("View")
     views = (
@@ -283,3 +290,109 @@ def box_overlay(app, imgui) -> None:
     fill = imgui.get_color_u32((0.3, 0.6, 1.0, 0.15))
     draw.add_rect_filled(box.start, box.end, fill)
     draw.add_rect(box.start, box.end, colour)
+
+
+def menu_bar(app, imgui) -> None:
+    if not imgui.begin_main_menu_bar():
+        return
+    if imgui.begin_menu("File"):
+        if imgui.menu_item("Open model...", "Ctrl+O", False)[0]:
+            app.action_open_model()
+        if imgui.menu_item("Open session...", "", False)[0]:
+            app.ask_path("Open session", "session.json", app.open_session)
+        if imgui.begin_menu("Open recent", bool(app.recent)):
+            for path in app.recent:
+                if imgui.menu_item(path, "", False)[0]:
+                    (app.open_session if path.endswith(".json") else app.open_model)(path)
+            imgui.end_menu()
+        imgui.separator()
+        if imgui.menu_item("Save session", "Ctrl+S", False)[0]:
+            app.save_session()
+        if imgui.menu_item("Save session as...", "", False)[0]:
+            app.ask_path("Save session", "session.json", app.save_session)
+        imgui.separator()
+        for label, default, action in (
+            ("Load pose...", "pose.json", app.load_pose),
+            ("Save pose...", "pose.json", app.save_pose),
+            ("Load selection set...", "selection.json", app.load_selection),
+            ("Save selection set...", "selection.json", app.save_selection),
+            ("Export posed mesh...", "posed.obj", app.export_mesh),
+            ("Save screenshot...", "screenshot.png", app.save_screenshot),
+        ):
+            if imgui.menu_item(label, "", False)[0]:
+                app.ask_path(label.rstrip("."), default, action)
+        imgui.separator()
+        if imgui.menu_item("Quit", "Ctrl+Q", False)[0]:
+            app.request_quit()
+        imgui.end_menu()
+    if imgui.begin_menu("Help"):
+        if imgui.menu_item("Shortcuts", "F1", app.show_help)[0]:
+            app.action_toggle_help()
+        imgui.end_menu()
+    imgui.end_main_menu_bar()
+
+
+def dialogs(app, imgui) -> None:
+    """The modal prompts: a file name, unsaved changes on quit, restoring an autosave."""
+    if app.prompt is not None:
+        title, text, action = app.prompt
+        imgui.open_popup(title)
+        imgui.set_next_window_size((520, 0))
+        if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+            imgui.text("file:")
+            imgui.set_next_item_width(480)
+            if imgui.is_window_appearing():
+                imgui.set_keyboard_focus_here()
+            entered, text = imgui.input_text(
+                "##path", text, imgui.InputTextFlags_.enter_returns_true
+            )
+            app.prompt = (title, text, action)
+            app.remember_item("prompt path", imgui)
+            if imgui.button("OK") or entered:
+                app.prompt = None
+                imgui.close_current_popup()
+                action(text)
+            imgui.same_line()
+            if imgui.button("Cancel"):
+                app.prompt = None
+                imgui.close_current_popup()
+            imgui.end_popup()
+    if app.confirm_quit:
+        imgui.open_popup("Unsaved changes")
+        if imgui.begin_popup_modal("Unsaved changes", None, imgui.WindowFlags_.always_auto_resize)[
+            0
+        ]:
+            imgui.text("The session has changes that are not saved.")
+            if imgui.button("Save and quit"):
+                if app.save_session():
+                    app.should_exit = True
+                app.confirm_quit = False
+                imgui.close_current_popup()
+            app.remember_item("save and quit", imgui)
+            imgui.same_line()
+            if imgui.button("Quit without saving"):
+                app.should_exit = True
+                app.confirm_quit = False
+                imgui.close_current_popup()
+            app.remember_item("quit without saving", imgui)
+            imgui.same_line()
+            if imgui.button("Cancel"):
+                app.confirm_quit = False
+                imgui.close_current_popup()
+            app.remember_item("cancel quit", imgui)
+            imgui.end_popup()
+    if app.restore_offer is not None:
+        imgui.open_popup("Restore the autosaved session?")
+        if imgui.begin_popup_modal(
+            "Restore the autosaved session?", None, imgui.WindowFlags_.always_auto_resize
+        )[0]:
+            imgui.text("blendatten did not close cleanly last time. Restore the work it autosaved?")
+            if imgui.button("Restore"):
+                imgui.close_current_popup()
+                app.restore()
+            app.remember_item("restore", imgui)
+            imgui.same_line()
+            if imgui.button("Discard"):
+                imgui.close_current_popup()
+                app.restore_offer = None
+            imgui.end_popup()

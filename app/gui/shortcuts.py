@@ -49,6 +49,9 @@ SHORTCUTS = (
     Shortcut("m", "mirror_selection", "mirror the selection across the symmetry plane"),
     Shortcut("i", "invert_selection", "invert the selection", ctrl=True),
     Shortcut("a", "clear_selection", "clear the selection", alt=True),
+    Shortcut("s", "save_session", "save the session", ctrl=True),
+    Shortcut("o", "open_model", "open a model", ctrl=True),
+    Shortcut("q", "quit", "quit (asks first if there are unsaved changes)", ctrl=True),
     Shortcut("f1", "toggle_help", "this list of shortcuts"),
 )
 

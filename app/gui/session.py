@@ -1,0 +1,191 @@
+"""Sessions (everything needed to carry on where one left off), autosave and recent files.
+
+A session file is JSON::
+
+    {"blendatten_session": 1, "model": "/path/face.glb" | null (the embedded face),
+     "targets": null, "delta": false,
+     "state": {"sliders": {name: w}, "reference": {name: w} | null, "selection": {...},
+               "alpha": null | a | "inf", "free_mode": "all", "locked": [name, ...],
+               "bounds": false, "new_axes": "xyz"},
+     "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg},
+     "view": {"wireframe": false, "heat_map": false, "split": false, "ghost": false}}
+
+Writes are atomic.  The autosave lives in the user's state folder (``$BLENDATTEN_STATE_DIR``,
+else ``$XDG_STATE_HOME/blendatten``, else ``~/.local/state/blendatten``); a clean exit removes
+it, so finding one at start-up means the last run did not end cleanly.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from blendatten_core import BlendshapeModel, InputError, Selection
+from blendatten_core.io import read_json, write_json
+
+from ..camera import Camera
+from .state import FREE_MODES, PoseState
+
+FORMAT = 1
+AUTOSAVE_DELAY = 2.0  # seconds after the last change
+RECENT_LIMIT = 10
+
+
+def state_dir() -> Path:
+    if os.environ.get("BLENDATTEN_STATE_DIR"):
+        return Path(os.environ["BLENDATTEN_STATE_DIR"])
+    base = os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state"
+    return Path(base) / "blendatten"
+
+
+def autosave_path() -> Path:
+    return state_dir() / "autosave.json"
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where the model came from, as a session records it."""
+
+    model: str | None = None  # None: the embedded face
+    targets: str | None = None
+    delta: bool = False
+
+    def load(self) -> BlendshapeModel:
+        from blendatten_core.io import load_model
+        from blendatten_core.resources import default_model
+
+        if self.model is None:
+            return default_model()
+        return load_model(self.model, targets=self.targets, delta=self.delta)
+
+
+def _weights(model: BlendshapeModel, weights: np.ndarray) -> dict[str, float]:
+    return {
+        name: float(value) for name, value in model.weight_mapping(weights).items() if value != 0
+    }
+
+
+def session_json(
+    source: Source, model: BlendshapeModel, state: PoseState, camera: Camera, view: dict
+) -> dict:
+    alpha = state.alpha
+    return {
+        "blendatten_session": FORMAT,
+        "model": source.model,
+        "targets": source.targets,
+        "delta": source.delta,
+        "state": {
+            "sliders": _weights(model, state.sliders),
+            "reference": None if state.reference is None else _weights(model, state.reference),
+            "selection": state.selection.to_json(),
+            "alpha": alpha if alpha is None or math.isfinite(alpha) else "inf",
+            "free_mode": state.free_mode,
+            "locked": sorted(model.names[i] for i in state.locked),
+            "bounds": state.bounds,
+            "new_axes": state.new_axes,
+        },
+        "camera": {
+            "target": list(camera.target),
+            "distance": camera.distance,
+            "yaw": camera.yaw,
+            "pitch": camera.pitch,
+        },
+        "view": dict(view),
+    }
+
+
+def read_session_file(path: str | Path) -> dict:
+    obj = read_json(path)
+    if not isinstance(obj, dict) or obj.get("blendatten_session") != FORMAT:
+        raise InputError(path, "not a blendatten session file")
+    return obj
+
+
+def session_source(obj: dict) -> Source:
+    return Source(obj.get("model"), obj.get("targets"), bool(obj.get("delta", False)))
+
+
+def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, dict, dict]:
+    """(state, camera fields, view options) from a session object; InputError if malformed."""
+    try:
+        saved = obj["state"]
+        sliders = model.weight_vector(saved.get("sliders", {}))
+        reference = saved.get("reference")
+        reference = None if reference is None else model.weight_vector(reference)
+        selection = Selection.from_json(saved.get("selection", {"selection": []}), model.n_vertices)
+        alpha = saved.get("alpha")
+        alpha = None if alpha is None else float(alpha)
+        free_mode = saved.get("free_mode", "all")
+        if free_mode not in FREE_MODES:
+            raise ValueError(f"unknown free_mode {free_mode!r}")
+        locked = frozenset(int(model.target_index(name)) for name in saved.get("locked", []))
+        axes = saved.get("new_axes", "xyz")
+        if not axes or set(axes) - set("xyz"):
+            raise ValueError(f"new_axes must be letters among x, y, z, got {axes!r}")
+        state = PoseState(
+            sliders, reference, selection, alpha, free_mode, locked, bool(saved.get("bounds")), axes
+        )
+        camera = obj.get("camera", {})
+        view = obj.get("view", {})
+        if not isinstance(camera, dict) or not isinstance(view, dict):
+            raise ValueError("camera and view must be objects")
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise InputError(path, f"malformed session: {error}") from None
+    return state, camera, view
+
+
+def write_session(path: str | Path, obj: dict) -> None:
+    write_json(path, obj)
+
+
+class Autosave:
+    """Writes the session a little after the last change (never every frame)."""
+
+    def __init__(self, current, path: Path | None = None, delay: float | None = None):
+        self.path = autosave_path() if path is None else path
+        if delay is None:
+            delay = float(os.environ.get("BLENDATTEN_AUTOSAVE_DELAY", AUTOSAVE_DELAY))
+        self.delay = delay
+        self._changed_at: float | None = None
+        self._saved_key = current
+
+    def changed(self, key) -> None:
+        """Call every frame with the document (compared by identity: edits replace it)."""
+        if key is self._saved_key:
+            self._changed_at = None
+        elif self._changed_at is None:
+            self._changed_at = time.monotonic()
+
+    def due(self) -> bool:
+        return self._changed_at is not None and time.monotonic() - self._changed_at >= self.delay
+
+    def save(self, obj: dict, key) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_session(self.path, obj)
+        self._saved_key = key
+        self._changed_at = None
+
+    def discard(self) -> None:
+        self.path.unlink(missing_ok=True)
+        self._changed_at = None
+
+
+def recent_files() -> list[str]:
+    try:
+        items = read_json(state_dir() / "recent.json").get("recent", [])
+    except (InputError, AttributeError):
+        return []
+    return [item for item in items if isinstance(item, str)]
+
+
+def remember_recent(path: str | Path) -> None:
+    path = str(Path(path).resolve())
+    items = [path, *(item for item in recent_files() if item != path)][:RECENT_LIMIT]
+    folder = state_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(folder / "recent.json", {"recent": items})
