@@ -239,13 +239,108 @@ def run(name: str, host) -> None:
     SCENARIOS[name](driver, default_model())
 
 
-if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py NAME
+# -- whole-process scenarios (a window's life: save, quit, relaunch, crash, recover) --------------
+
+
+def a_state_worth_saving(app, face):
+    case = examples.eyelid_case(face)
+    app.edit(lambda s: replace(s, sliders=case.w_ref.copy()))
+    app.edit(edits.set_selection, case.selection)
+    app.action_toggle_attenuation()
+    app.edit(lambda s: replace(s, sliders=case.w_slider.copy()))
+    app.edit(edits.set_alpha, 77.0)
+    app.action_view_three_quarter()
+
+
+def save_and_quit(driver, face, path):
+    """Save through Ctrl+S and its prompt, then Ctrl+Q: nothing unsaved, so it just quits."""
+    from imgui_bundle import imgui
+
+    app = driver.app
+    a_state_worth_saving(app, face)
+    driver.key("s", ctrl=True)
+    driver.key("a", ctrl=True)
+    driver.type_text(path)
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
+    assert Path(path).exists() and not app.unsaved
+    driver.key("q", ctrl=True)
+    assert not driver.host.open
+
+
+def reload(driver, face, path):
+    from blendatten_core.io import read_json
+
+    assert driver.app.open_session(path)
+    driver.frames(3)
+    assert driver.app.session() == read_json(path)
+
+
+def crash(driver, face, expected):
+    import json
+    import os
+    import signal
+    import time
+
+    app = driver.app
+    a_state_worth_saving(app, face)
+    start = time.monotonic()
+    while time.monotonic() - start < 1.5:  # past the (shortened) autosave delay
+        driver.frames(1)
+    assert app.autosave.path.exists()
+    Path(expected).write_text(json.dumps(app.session()))
+    os.kill(os.getpid(), signal.SIGKILL)  # no clean exit
+
+
+def recover(driver, face, expected):
+    import json
+
+    app = driver.app
+    assert app.restore_offer is not None  # offered at start-up
+    driver.frames(2)
+    driver.click(*driver.centre_of("restore"))
+    assert app.restore_offer is None and app.unsaved
+    assert app.session()["state"] == json.loads(Path(expected).read_text())["state"]
+
+
+def unsaved_quit(driver, face):
+    app, host = driver.app, driver.host
+    app.edit(edits.set_slider, face, 3, 0.5)
+    host.glfw.set_window_should_close(host.window, True)  # the window's close button
+    assert host.open and app.confirm_quit  # asks instead of closing
+    driver.frames(2)
+    driver.click(*driver.centre_of("cancel quit"))
+    assert host.open and not app.confirm_quit
+    driver.key("q", ctrl=True)
+    driver.frames(2)
+    driver.click(*driver.centre_of("quit without saving"))
+    assert not host.open
+
+
+PROCESS_SCENARIOS = {
+    "save_and_quit": save_and_quit,
+    "reload": reload,
+    "crash": crash,
+    "recover": recover,
+    "unsaved_quit": unsaved_quit,
+}
+
+
+if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py NAME [ARG]
+    from gui_driver import Driver
+
     from app.gui.app import WindowHost
     from blendatten_core.resources import default_model
 
+    name, args = sys.argv[1], sys.argv[2:]
     host = WindowHost(default_model(), size=SIZE)
     try:
-        run(sys.argv[1], host)
+        if name in PROCESS_SCENARIOS:
+            driver = Driver(host)
+            driver.frames(3)
+            PROCESS_SCENARIOS[name](driver, default_model(), *args)
+        else:
+            run(name, host)
         host.app.finish()
     finally:
         host.close()

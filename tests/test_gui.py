@@ -3,36 +3,14 @@ real glfw window under Xvfb (in a subprocess).  The paper's workflow, picking ag
 independent ray cast, box selection, every shortcut, typed values, screenshots."""
 
 import os
-import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from gui_scenarios import SCENARIOS, SIZE, run
 
 HERE = Path(__file__).resolve().parent
-
-
-@pytest.fixture(scope="session")
-def xvfb_display():
-    """A virtual X display for real windows (Debian's xvfb, which the test command installs)."""
-    if shutil.which("Xvfb") is None:
-        if os.environ.get("CI"):
-            pytest.fail("Xvfb is not installed (python3 make.py test installs it)")
-        pytest.skip("Xvfb is not installed (apt-get install xvfb)")
-    display = f":{90 + os.getpid() % 100}"
-    server = subprocess.Popen(["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    socket = f"/tmp/.X11-unix/X{display[1:]}"
-    for _ in range(100):
-        if os.path.exists(socket):
-            break
-        time.sleep(0.05)
-    yield display
-    server.terminate()
-    server.wait(timeout=10)
 
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))

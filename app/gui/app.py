@@ -568,6 +568,7 @@ def native_file_dialog(title: str, default: str, *, save: bool) -> str | None:
 
 def _imgui_context(imgui):
     context = imgui.create_context()
+    imgui.set_current_context(context)  # a second host must not reuse the first one's context
     io = imgui.get_io()
     io.config_flags |= imgui.ConfigFlags_.docking_enable
     io.set_ini_filename(None)  # layouts are saved with sessions (part 2), not in the working folder

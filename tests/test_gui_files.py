@@ -1,0 +1,262 @@
+"""The posing tool's files: sessions, poses, selection sets, exports, screenshots, dropped files,
+undo over every kind of edit, autosave and recovery, quitting with unsaved work."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.gui import state as edits
+from blendatten_core import Selection, examples
+from blendatten_core.resources import default_model
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def host():
+    from app.gui.app import HeadlessHost
+
+    host = HeadlessHost(default_model(), size=(1280, 800))
+    host.frame()
+    yield host
+    host.close()
+
+
+def posed(app):
+    """An engaged eyelid case with options set: a state worth saving."""
+    face = app.posing.model
+    case = examples.eyelid_case(face)
+    app.edit(lambda s: edits.replace(s, sliders=case.w_ref.copy()))
+    app.edit(edits.set_selection, case.selection.add([10], "y", 0.5))
+    app.action_toggle_attenuation()
+    app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
+    app.edit(edits.set_alpha, 123.0)
+    app.edit(edits.set_options, free_mode="used", bounds=True)
+    app.edit(edits.toggle_lock, face.target_index("jawOpen"))
+    app.edit(edits.toggle_new_axis, "z")
+    app.action_toggle_wireframe()
+    app.action_view_three_quarter()
+
+
+def same_document(a, b):
+    for field in ("sliders", "reference"):
+        x, y = getattr(a, field), getattr(b, field)
+        assert (x is None and y is None) or np.array_equal(x, y), field
+    assert a.selection == b.selection
+    assert (a.alpha, a.free_mode, a.locked, a.bounds, a.new_axes) == (
+        b.alpha,
+        b.free_mode,
+        b.locked,
+        b.bounds,
+        b.new_axes,
+    )
+
+
+def test_session_round_trip(host, tmp_path):
+    from app.gui.app import HeadlessHost
+
+    app = host.app
+    posed(app)
+    assert app.unsaved
+    assert app.save_session(tmp_path / "work.json")
+    assert not app.unsaved
+    other = HeadlessHost(default_model(), size=(1280, 800))
+    try:
+        assert other.app.open_session(tmp_path / "work.json")
+        same_document(other.app.posing.state, app.posing.state)
+        assert other.app.camera == app.camera and other.app.options.wireframe
+        assert np.allclose(other.app.posing.applied(), app.posing.applied())
+    finally:
+        other.close()
+
+
+def test_bad_session_files_show_an_error_and_keep_the_work(host, tmp_path):
+    app = host.app
+    posed(app)
+    state = app.posing.state
+    (tmp_path / "x.json").write_text('{"weights": {}}')
+    (tmp_path / "y.json").write_text(
+        json.dumps({"blendatten_session": 1, "model": None, "state": {"sliders": {"nope": 1}}})
+    )
+    for name, message in (
+        ("x.json", "not a blendatten session"),
+        ("y.json", "unknown target name"),
+        ("z.json", "no such file"),
+    ):
+        assert not app.open_session(tmp_path / name)
+        assert message in app.error
+        assert app.posing.state is state  # nothing lost
+        host.frame()  # the error popup draws
+        app.error = ""
+
+
+def test_poses_selections_exports_and_screenshots(host, tmp_path):
+    app = host.app
+    posed(app)
+    applied = app.posing.applied().copy()
+    assert app.save_pose(tmp_path / "pose.json") and app.save_selection(tmp_path / "sel.json")
+    for suffix in (".obj", ".ply", ".glb"):
+        assert (
+            app.export_mesh(tmp_path / f"posed{suffix}")
+            and (tmp_path / f"posed{suffix}").stat().st_size > 1000
+        )
+    assert not app.export_mesh(tmp_path / "posed.fbx") and "export as" in app.error
+    app.save_screenshot(tmp_path / "shot.png")
+    host.frame()
+    from app.images import load_png
+
+    assert load_png(tmp_path / "shot.png").shape == (800, 1280, 3)
+    app.action_clear_selection()
+    assert (
+        app.load_selection(tmp_path / "sel.json") and app.posing.state.selection.vertices.size == 7
+    )
+    app.action_toggle_attenuation()  # release
+    app.edit(lambda s: edits.replace(s, sliders=np.zeros_like(s.sliders)))
+    assert app.load_pose(tmp_path / "pose.json")
+    assert np.allclose(app.posing.state.sliders, applied)
+
+
+def test_dropped_files_open_by_kind(host, tmp_path):
+    app = host.app
+    posed(app)
+    app.save_selection(tmp_path / "sel.json")
+    app.save_session(tmp_path / "session.json")
+    from blendatten_core.io import write_glb
+
+    write_glb(tmp_path / "rig.glb", default_model())
+    app.action_clear_selection()
+    app.dropped([str(tmp_path / "sel.json")])
+    assert app.posing.state.selection.vertices.size == 7
+    app.dropped([str(tmp_path / "rig.glb")])
+    assert (
+        app.source.model == str((tmp_path / "rig.glb").resolve()) and not app.posing.state.selection
+    )
+    app.dropped([str(tmp_path / "session.json")])
+    assert app.session_path == tmp_path / "session.json" and app.posing.state.engaged
+    host.frame()
+
+
+def test_the_file_prompt(host, tmp_path):
+    """Without a system file dialog the app asks in a prompt of its own."""
+    from gui_driver import Driver
+
+    driver = Driver(host)
+    app = host.app
+    posed(app)
+    driver.key("s", ctrl=True)  # never saved: asks where
+    assert app.prompt is not None
+    target = tmp_path / "asked.json"
+    driver.key("a", ctrl=True)
+    driver.type_text(str(target))
+    from imgui_bundle import imgui
+
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
+    assert target.exists() and app.session_path == target and not app.unsaved
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        "slider",
+        "selection",
+        "axes",
+        "vertex axes",
+        "alpha",
+        "engage",
+        "release",
+        "options",
+        "lock",
+        "pose",
+    ],
+)
+def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
+    app = host.app
+    face = app.posing.model
+    app.edit(edits.set_selection, Selection.from_vertices([3, 4]))
+    app.action_toggle_attenuation()
+    if edit == "release":
+        app.edit(edits.set_slider, face, 0, 0.7)
+    before = app.posing.state
+    action = {
+        "slider": lambda: app.edit(edits.set_slider, face, 5, 0.4, merge="slider 5"),
+        "selection": lambda: app.action_grow_selection(),
+        "axes": lambda: app.action_toggle_axis_x(),
+        "vertex axes": lambda: app.edit(edits.set_vertex_axes, 3, "y"),
+        "alpha": lambda: app.edit(edits.set_alpha, 42.0, merge="alpha"),
+        "engage": lambda: (app.action_toggle_attenuation(), app.action_toggle_attenuation()),
+        "release": lambda: app.action_toggle_attenuation(),
+        "options": lambda: app.edit(edits.set_options, free_mode="used", bounds=True),
+        "lock": lambda: app.edit(edits.toggle_lock, 2),
+        "pose": lambda: (app.save_pose(tmp_path / "p.json"), app.load_pose(tmp_path / "p.json")),
+    }[edit]
+    action()
+    after = app.posing.state
+    assert after is not before
+    while app.posing.state is not before:
+        assert app.history.can_undo
+        app.action_undo()
+    assert app.posing.state is before  # the exact state, not a copy
+    while app.history.can_redo:
+        app.action_redo()
+    assert app.posing.state is after
+
+
+def test_autosave_is_debounced_and_removed_on_a_clean_exit(tmp_path, monkeypatch):
+    from app.gui.session import Autosave
+
+    monkeypatch.setenv("BLENDATTEN_STATE_DIR", str(tmp_path))
+    first, second = object(), object()
+    autosave = Autosave(first, delay=0.0)
+    autosave.changed(first)
+    assert not autosave.due()  # nothing changed yet
+    autosave.changed(second)
+    assert autosave.due()
+    autosave.save({"blendatten_session": 1}, second)
+    assert autosave.path.exists() and not autosave.due()
+    autosave.changed(second)
+    assert not autosave.due()
+    autosave.discard()
+    assert not autosave.path.exists()
+
+
+def window(scenario, display, state_dir, *extra):
+    env = {
+        **os.environ,
+        "DISPLAY": display,
+        "BLENDATTEN_STATE_DIR": str(state_dir),
+        "BLENDATTEN_AUTOSAVE_DELAY": "0.2",
+    }
+    return subprocess.run([sys.executable, str(HERE / "gui_scenarios.py"), scenario, *map(str, extra)],
+                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+
+
+def test_save_quit_relaunch_reload(xvfb_display, tmp_path):
+    session = tmp_path / "work.json"
+    first = window("save_and_quit", xvfb_display, tmp_path, session)
+    assert first.returncode == 0 and "scenario passed" in first.stdout, first.stderr[-3000:]
+    assert not (tmp_path / "autosave.json").exists()  # a clean exit leaves nothing to recover
+    second = window("reload", xvfb_display, tmp_path, session)
+    assert second.returncode == 0 and "scenario passed" in second.stdout, second.stderr[-3000:]
+
+
+def test_a_killed_process_leaves_an_autosave_that_reloads(xvfb_display, tmp_path):
+    expected = tmp_path / "expected.json"
+    crashed = window("crash", xvfb_display, tmp_path, expected)
+    assert crashed.returncode == -signal.SIGKILL, crashed.stderr[-3000:]
+    assert (tmp_path / "autosave.json").exists()
+    recovered = window("recover", xvfb_display, tmp_path, expected)
+    assert recovered.returncode == 0 and "scenario passed" in recovered.stdout, recovered.stderr[
+        -3000:
+    ]
+
+
+def test_closing_with_unsaved_changes_asks_first(xvfb_display, tmp_path):
+    result = window("unsaved_quit", xvfb_display, tmp_path)
+    assert result.returncode == 0 and "scenario passed" in result.stdout, result.stderr[-3000:]
