@@ -27,6 +27,7 @@ SKIN = (0.72, 0.52, 0.42)
 BACKGROUND = (0.16, 0.17, 0.19)
 ALL_AXES_COLOUR = (1.0, 0.85, 0.1)  # x, y, z alone are red, green, blue
 WIRE_COLOUR = (0.05, 0.05, 0.05, 1.0)
+GHOST_COLOUR = (0.55, 0.85, 1.0, 0.45)  # the uncorrected pose, over the corrected one
 #: The heat map's ramp (linear RGB): still, half the scale, the scale or more.
 HEAT_RAMP = ((0.10, 0.16, 0.50), (0.95, 0.80, 0.25), (0.80, 0.08, 0.05))
 GAMMA = 2.2  # mesh.frag encodes its output for display
@@ -256,6 +257,21 @@ class Renderer:
             self.marker_program["u_point_size"].value = options.marker_size
             self.marker_program["u_all_axes_colour"].value = ALL_AXES_COLOUR
             self.marker_vao.render(moderngl.POINTS, vertices=self.marker_count)
+
+    @property
+    def selection(self) -> Selection:
+        return self._selection
+
+    def draw_ghost(self, camera: Camera, colour=None) -> None:
+        """This pose's wireframe, translucent, over whatever was drawn before."""
+        moderngl = self._moderngl
+        self.ctx.enable_only(moderngl.DEPTH_TEST | moderngl.BLEND)
+        self.wire_program["u_view"].write(camera.view_matrix().T.astype("f4").tobytes())
+        self.wire_program["u_projection"].write(camera.projection_matrix().T.astype("f4").tobytes())
+        self.wire_program["u_colour"].value = GHOST_COLOUR if colour is None else colour
+        if self.edge_count:
+            self.wire_vao.render(moderngl.LINES, vertices=2 * self.edge_count)
+        self.ctx.disable(moderngl.BLEND)
 
     def depth_image(self, camera: Camera, size: tuple[int, int]) -> np.ndarray:
         """(height, width) float32 depth buffer (top row first) of the mesh alone: what box

@@ -70,6 +70,13 @@ class PosingApp:
         self.prompt: tuple[str, str, object] | None = None  # (title, path text, action(path))
         self.pending_screenshot: Path | None = None
         self.renderer = Renderer(ctx, model)
+        # The uncorrected pose, for the split view and the ghost (made when first needed).
+        self._uncorrected: Renderer | None = None
+        self._uncorrected_for: np.ndarray | None = None  # the sliders it shows
+        self.split = False
+        self.ghost = False
+        self.show_uncorrected = False  # while the key is held
+        self.show_interference = False
         self.viewport = Viewport()
         self.size = size
         self.title = title
@@ -85,6 +92,26 @@ class PosingApp:
         self.camera = self._framing(model.neutral, "front")
         #: Screen rectangles of named widgets from the last frame (for scripts and tests).
         self.item_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
+        self.window_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
+        self._cache: dict[str, tuple[tuple, object]] = {}
+
+    def remember_window(self, name: str, imgui) -> None:
+        position, size = imgui.get_window_pos(), imgui.get_window_size()
+        self.window_rects[name] = (
+            (position.x, position.y),
+            (position.x + size.x, position.y + size.y),
+        )
+
+    def free_span(self) -> tuple[float, float]:
+        """The horizontal span of the window that the panels leave free (for the split view)."""
+        width = self.size[0]
+        left, right = 0.0, width
+        for (x0, _), (x1, _) in self.window_rects.values():
+            if x0 < width / 3 and x1 < width / 2:
+                left = max(left, x1)
+            elif x1 > 2 * width / 3 and x0 > width / 2:
+                right = min(right, x0)
+        return (left, right) if right - left > width / 4 else (0.0, width)
 
     def remember_item(self, name: str, imgui, *, width: float | None = None) -> None:
         """Keep the last item's screen rectangle (its first ``width`` pixels, if given)."""
@@ -212,6 +239,38 @@ class PosingApp:
     def action_toggle_help(self) -> None:
         self.show_help = not self.show_help
 
+    def action_toggle_split(self) -> None:
+        self.split = not self.split
+
+    def action_toggle_ghost(self) -> None:
+        self.ghost = not self.ghost
+
+    def action_toggle_interference(self) -> None:
+        self.show_interference = not self.show_interference
+
+    def pose_pair(self, first: int, second: int) -> None:
+        """Show two targets together at full weight (the others at rest): how they interfere."""
+        model = self.posing.model
+
+        def pair(state):
+            sliders = np.clip(np.zeros(model.n_targets), model.ranges[:, 0], model.ranges[:, 1])
+            sliders[[first, second]] = model.ranges[[first, second], 1]
+            return replace(state, sliders=sliders)
+
+        self.edit(pair)
+        self.message = f"posed {model.names[first]} with {model.names[second]}"
+
+    def cached(self, name: str, key: tuple, compute):
+        """``compute()``, recomputed only when the objects in ``key`` change (by identity)."""
+        entry = self._cache.get(name)
+        if (
+            entry is None
+            or len(entry[0]) != len(key)
+            or any(a is not b for a, b in zip(entry[0], key, strict=True))
+        ):
+            entry = self._cache[name] = (key, compute())
+        return entry[1]
+
     # -- files ----------------------------------------------------------------------------------
 
     @property
@@ -243,6 +302,10 @@ class PosingApp:
     ) -> None:
         """Show another model: a new document (and history) around it."""
         self.renderer.release()
+        if self._uncorrected is not None:
+            self._uncorrected.release()
+            self._uncorrected = None
+            self._uncorrected_for = None
         self.posing = Posing(model, state)
         self.history = History()
         self.renderer = Renderer(self.ctx, model)
@@ -436,6 +499,7 @@ class PosingApp:
         panels.view_panel(self, imgui)
         panels.status_bar(self, imgui)
         panels.help_window(self, imgui)
+        panels.interference_window(self, imgui)
         panels.menu_bar(self, imgui)
         panels.dialogs(self, imgui)
         self._error_popup(imgui)
@@ -445,8 +509,15 @@ class PosingApp:
                 self._guard(self.autosave.save, self.session(), self.posing.state)
         if not io.want_capture_keyboard:
             self._shortcuts(imgui, io)
+        # Hold Space to see the pose the sliders ask for, without the correction.
+        self.show_uncorrected = not io.want_capture_keyboard and imgui.is_key_down(imgui.Key.space)
+        # The split view shows two poses side by side: it navigates, it does not select.
+        selecting = not (self.split and self.posing.state.engaged)
+        if not selecting:
+            self.viewport.box = None
         if not io.want_capture_mouse or self.viewport.box is not None:
             self.camera = self.viewport.navigate(io, self.camera, self.size)
+        if selecting and (not io.want_capture_mouse or self.viewport.box is not None):
             picked = self.viewport.select(
                 io, imgui, self.camera, self.size, self.renderer.positions, self.posing.model.faces,
                 self.posing.state.selection, self.posing.state.new_axes, self.renderer.depth_image,
@@ -486,11 +557,24 @@ class PosingApp:
                 imgui.close_current_popup()
             imgui.end_popup()
 
+    @property
+    def uncorrected_renderer(self) -> Renderer:
+        if self._uncorrected is None:
+            self._uncorrected = Renderer(self.ctx, self.posing.model)
+        return self._uncorrected
+
     def update_scene(self) -> None:
         """Solve and re-blend only when the applied weights (or what the view shows) changed."""
         posing = self.posing
-        applied = posing.applied()
         state = posing.state
+        applied = state.sliders if self.show_uncorrected else posing.applied()
+        if (self.split or self.ghost) and state.engaged:
+            uncorrected = self.uncorrected_renderer
+            if self._uncorrected_for is not state.sliders:  # edits replace the array
+                uncorrected.update_pose(state.sliders)
+                self._uncorrected_for = state.sliders
+            if uncorrected.selection is not state.selection:
+                uncorrected.set_selection(state.selection)
         key = (applied, state.reference if self.options.heat_map else None, state.selection)
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
@@ -524,7 +608,22 @@ class PosingApp:
             target = framebuffer
         target.use()
         target.viewport = (0, 0, *size)
-        self.renderer.draw(self.camera, self.options)
+        comparing = self.posing.state.engaged and not self.show_uncorrected
+        if self.split and comparing:
+            self.ctx.clear(*self.options.background, 1.0, depth=1.0)
+            # Two halves of the space between the panels (window to framebuffer pixels).
+            scale = size[0] / max(self.size[0], 1)
+            left, right = (round(v * scale) for v in self.free_span())
+            half = (right - left) // 2
+            camera = replace(self.camera, aspect=half / max(size[1], 1))
+            for x, renderer in ((left, self.uncorrected_renderer), (left + half, self.renderer)):
+                self.ctx.viewport = (x, 0, half, size[1])
+                renderer.draw(camera, self.options, clear=False)
+            self.ctx.viewport = (0, 0, *size)
+        else:
+            self.renderer.draw(self.camera, self.options)
+            if self.ghost and comparing:
+                self.uncorrected_renderer.draw_ghost(self.camera)
         if self.samples:
             self.ctx.copy_framebuffer(framebuffer, target)  # resolves the samples
         framebuffer.use()
@@ -539,6 +638,8 @@ class PosingApp:
     def release(self) -> None:
         if self._multisampled is not None:
             self._multisampled.release()
+        if self._uncorrected is not None:
+            self._uncorrected.release()
         self.renderer.release()
 
     def screenshot(self, framebuffer, framebuffer_size) -> np.ndarray:
@@ -567,8 +668,11 @@ def native_file_dialog(title: str, default: str, *, save: bool) -> str | None:
 
 
 def _imgui_context(imgui):
+    from imgui_bundle import implot
+
     context = imgui.create_context()
     imgui.set_current_context(context)  # a second host must not reuse the first one's context
+    implot.set_current_context(implot.create_context())
     io = imgui.get_io()
     io.config_flags |= imgui.ConfigFlags_.docking_enable
     io.set_ini_filename(None)  # layouts are saved with sessions (part 2), not in the working folder

@@ -56,6 +56,7 @@ def sliders_panel(app, imgui) -> None:
         (PANEL_WIDTH + 20, app.size[1] - TOP - 40), imgui.Cond_.first_use_ever
     )
     imgui.begin("Sliders")
+    app.remember_window("Sliders", imgui)
     _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
     app.remember_item("filter", imgui)
     needle = app.filter_text.strip().lower()
@@ -113,6 +114,7 @@ def attenuation_panel(app, imgui) -> None:
     imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, TOP), imgui.Cond_.first_use_ever)
     imgui.set_next_window_size((PANEL_WIDTH, 330), imgui.Cond_.first_use_ever)
     imgui.begin("Attenuation")
+    app.remember_window("Attenuation", imgui)
     engaged = state.engaged
     if imgui.checkbox("Engaged (E)", engaged)[0]:
         app.action_toggle_attenuation()
@@ -159,8 +161,9 @@ def selection_panel(app, imgui) -> None:
     imgui.set_next_window_pos(
         (app.size[0] - PANEL_WIDTH - 8, TOP + 338), imgui.Cond_.first_use_ever
     )
-    imgui.set_next_window_size((PANEL_WIDTH, 300), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 254), imgui.Cond_.first_use_ever)
     imgui.begin("Selection")
+    app.remember_window("Selection", imgui)
     selection = state.selection
     imgui.text(
         f"{selection.vertices.size} vertices, {len(selection)} coordinates"
@@ -208,10 +211,11 @@ def selection_panel(app, imgui) -> None:
 
 def view_panel(app, imgui) -> None:
     imgui.set_next_window_pos(
-        (app.size[0] - PANEL_WIDTH - 8, TOP + 646), imgui.Cond_.first_use_ever
+        (app.size[0] - PANEL_WIDTH - 8, TOP + 600), imgui.Cond_.first_use_ever
     )
-    imgui.set_next_window_size((PANEL_WIDTH, 100), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 140), imgui.Cond_.first_use_ever)
     imgui.begin("View")
+    app.remember_window("View", imgui)
     views = (
         ("Front (1)", "front"),
         ("Left", "left"),
@@ -233,6 +237,15 @@ def view_panel(app, imgui) -> None:
     imgui.same_line()
     if imgui.checkbox("heat map (H)", app.options.heat_map)[0]:
         app.action_toggle_heat_map()
+    if imgui.checkbox("split view (S)", app.split)[0]:
+        app.action_toggle_split()
+    imgui.same_line()
+    if imgui.checkbox("ghost (O)", app.ghost)[0]:
+        app.action_toggle_ghost()
+    imgui.same_line()
+    if imgui.checkbox("plots (I)", app.show_interference)[0]:
+        app.action_toggle_interference()
+    imgui.text_disabled("hold Space: the pose without correction")
     imgui.end()
 
 
@@ -396,3 +409,82 @@ def dialogs(app, imgui) -> None:
                 imgui.close_current_popup()
                 app.restore_offer = None
             imgui.end_popup()
+
+
+INFLUENCE_BARS = 12
+
+
+def selection_influence(model, selection) -> np.ndarray:
+    """(m,) how far each slider moves the selected coordinates per unit weight: the norm of
+    each column of ``S``."""
+    rows = model.selected_rows(selection.coordinates)
+    return np.linalg.norm(rows, axis=0)
+
+
+def target_overlap(model) -> np.ndarray:
+    """(m, m) normalised dot products of the targets' deltas (cosines; 0 for empty targets)."""
+    gram = model.gram
+    norms = np.sqrt(np.maximum(np.diag(gram), 0.0))
+    scale = np.outer(norms, norms)
+    return np.divide(gram, scale, out=np.zeros_like(gram), where=scale > 0)
+
+
+def interference_window(app, imgui) -> None:
+    """Which sliders move the selection (sorted bars), and how the targets overlap (a matrix
+    to click: it poses that pair)."""
+    if not app.show_interference:
+        return
+    from imgui_bundle import implot
+
+    model, selection = app.posing.model, app.posing.state.selection
+    imgui.set_next_window_size((520, 700), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_pos((app.size[0] / 2 - 260, TOP + 10), imgui.Cond_.first_use_ever)
+    opened, app.show_interference = imgui.begin("Interference (I)", app.show_interference)
+    app.remember_window("Interference", imgui)
+    if opened:
+        influence = app.cached(
+            "influence", (selection,), lambda: selection_influence(model, selection)
+        )
+        if selection and influence.max() > 0:
+            order = np.argsort(-influence)[:INFLUENCE_BARS]
+            values = 1000.0 * influence[order]  # millimetres (the face's units are metres)
+            imgui.text("Sliders that move the selection, per unit weight")
+            no_legend = implot.Flags_.no_legend
+            if implot.begin_plot("##influence", imgui.ImVec2(-1, 24 + 18 * len(order)), no_legend):
+                implot.setup_axes("mm per unit weight", "", 0, implot.AxisFlags_.invert)
+                ticks = [float(i) for i in range(len(order))]
+                implot.setup_axis_ticks(implot.ImAxis_.y1, ticks, [model.names[i] for i in order])
+                top = float(values.max()) * 1.1
+                implot.setup_axes_limits(0, top, -0.6, len(order) - 0.4, imgui.Cond_.always)
+                spec = implot.Spec(flags=implot.BarsFlags_.horizontal)
+                implot.plot_bars("motion", values.astype(np.float64), 0.7, 0.0, spec)
+                implot.end_plot()
+        else:
+            imgui.text_disabled("select points to see which sliders move them")
+        overlap = app.cached("overlap", (model,), lambda: target_overlap(model))
+        m = model.n_targets
+        imgui.text("Target overlap (cosine of the deltas); click a cell to pose that pair")
+        implot.push_colormap(implot.Colormap_.rd_bu)
+        if implot.begin_plot(
+            "##overlap", imgui.ImVec2(-1, -1), implot.Flags_.equal | implot.Flags_.no_legend
+        ):
+            flags = implot.AxisFlags_.no_tick_labels
+            implot.setup_axes("", "", flags, flags)
+            implot.setup_axes_limits(0, m, 0, m, imgui.Cond_.always)
+            implot.plot_heatmap(
+                "overlap", overlap, -1.0, 1.0, "", implot.Point(0, 0), implot.Point(m, m)
+            )
+            low, extent = implot.get_plot_pos(), implot.get_plot_size()
+            app.item_rects["overlap plot"] = ((low.x, low.y), (low.x + extent.x, low.y + extent.y))
+            if implot.is_plot_hovered():
+                mouse = implot.get_plot_mouse_pos()
+                column, row = int(mouse.x), m - 1 - int(mouse.y)
+                if 0 <= column < m and 0 <= row < m:
+                    imgui.set_tooltip(
+                        f"{model.names[row]} / {model.names[column]}: {overlap[row, column]:+.2f}"
+                    )
+                    if imgui.is_mouse_clicked(0):
+                        app.pose_pair(row, column)
+            implot.end_plot()
+        implot.pop_colormap()
+    imgui.end()

@@ -40,6 +40,9 @@ SHORTCUTS = (
     Shortcut("_2", "view_three_quarter", "three-quarter view"),
     Shortcut("_4", "toggle_wireframe", "wireframe overlay"),
     Shortcut("h", "toggle_heat_map", "heat map of the motion since attenuation was engaged"),
+    Shortcut("s", "toggle_split", "split view: uncorrected pose left, corrected right"),
+    Shortcut("o", "toggle_ghost", "ghost: the uncorrected pose's wireframe over the corrected one"),
+    Shortcut("i", "toggle_interference", "interference plots"),
     Shortcut("x", "toggle_axis_x", "hold x of newly selected vertices"),
     Shortcut("y", "toggle_axis_y", "hold y of newly selected vertices"),
     Shortcut("z", "toggle_axis_z", "hold z of newly selected vertices"),
@@ -57,6 +60,7 @@ SHORTCUTS = (
 
 #: Mouse bindings, listed in the help (not keys, so not in the table above).
 MOUSE_HELP = (
+    ("hold Space", "see the pose the sliders ask for, without the correction"),
     (
         "click",
         "select the nearest vertex of the triangle under the cursor (Shift adds, Ctrl removes)",

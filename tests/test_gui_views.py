@@ -1,0 +1,112 @@
+"""Before and after: holding Space, the split view, the ghost; and the interference plots."""
+
+import numpy as np
+import pytest
+from gui_driver import Driver
+
+from app.gui import state as edits
+from app.gui.panels import selection_influence, target_overlap
+from blendatten_core import examples
+from blendatten_core.resources import default_model
+
+
+@pytest.fixture
+def engaged():
+    """The eyelid case, engaged, the later moves made: correction acting."""
+    from app.gui.app import HeadlessHost
+
+    host = HeadlessHost(default_model(), size=(1280, 800))
+    app = host.app
+    face = app.posing.model
+    case = examples.eyelid_case(face)
+    app.edit(lambda s: edits.replace(s, sliders=case.w_ref.copy()))
+    app.edit(edits.set_selection, case.selection)
+    host.frame()
+    app.action_toggle_attenuation()
+    app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
+    app.options = edits.replace(app.options, markers=False)
+    yield host, case
+    host.close()
+
+
+def test_holding_space_shows_the_uncorrected_pose(engaged):
+    from imgui_bundle import imgui
+
+    host, case = engaged
+    driver, app = Driver(host), host.app
+    driver.frames(2)
+    corrected = app.renderer.positions.copy()
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, True))
+    driver.frames(1)
+    assert app.show_uncorrected
+    assert np.allclose(app.renderer.positions, app.posing.model.blend(case.w_slider), atol=1e-6)
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, False))
+    driver.frames(1)
+    assert not app.show_uncorrected and np.array_equal(app.renderer.positions, corrected)
+
+
+def test_split_view_differs_only_where_the_correction_acts(engaged):
+    host, case = engaged
+    app = host.app
+    face = app.posing.model
+    app.action_frame_selection()
+    app.camera = edits.replace(app.camera, distance=app.camera.distance * 6)
+    app.split = True
+    for _ in range(3):
+        host.frame()
+    image = host.image().astype(int)
+    image[:40] = image[-40:] = 0  # the menu and status bars are imgui's, not the views'
+    left, right = (round(v) for v in app.free_span())
+    half = (right - left) // 2
+    uncorrected, corrected = image[:, left : left + half], image[:, left + half : left + 2 * half]
+    changed = np.abs(uncorrected - corrected).max(axis=2) > 12
+    assert changed.sum() > 50  # both poses are there, and they differ...
+    # ...only near the vertices that the correction moves by more than a tenth of a millimetre.
+    moved = (
+        np.linalg.norm(face.blend(app.posing.applied()) - face.blend(case.w_slider), axis=1) > 1e-4
+    )
+    camera = edits.replace(app.camera, aspect=half / image.shape[0])
+    pixels = (
+        camera.project(face.blend(case.w_slider)[moved], half, image.shape[0]).round().astype(int)
+    )
+    near = np.zeros_like(changed)
+    for x, y in pixels:
+        near[max(y - 6, 0) : y + 7, max(x - 6, 0) : x + 7] = True
+    outside = (changed & ~near).sum()
+    assert outside <= 0.02 * changed.sum(), (outside, changed.sum())
+
+
+def test_the_ghost_draws_the_uncorrected_wireframe(engaged):
+    host, _ = engaged
+    app = host.app
+    host.frame()
+    plain = host.image().astype(int)
+    app.ghost = True
+    host.frame()
+    ghosted = host.image().astype(int)
+    lines = np.abs(ghosted - plain).max(axis=2) > 20
+    assert lines.mean() > 0.01  # the ghost's lines
+    bluish = ghosted[lines]
+    assert (bluish[:, 2] > bluish[:, 0]).mean() > 0.8
+
+
+def test_interference_plots_and_posing_a_pair(engaged):
+    host, case = engaged
+    app, driver = host.app, Driver(host)
+    face = app.posing.model
+    influence = selection_influence(face, case.selection)
+    S = face.deltas.toarray()[case.selection.coordinates]
+    assert np.allclose(influence, np.linalg.norm(S, axis=0))
+    assert face.names[int(np.argmax(influence))] == "eyeBlinkLeft"  # what moves an eyelid most
+    overlap = target_overlap(face)
+    assert np.allclose(np.diag(overlap), 1.0) and np.abs(overlap).max() <= 1 + 1e-12
+    driver.key("i")
+    driver.frames(2)
+    (x0, y0), (x1, y1) = app.item_rects["overlap plot"]
+    m = face.n_targets
+    row, column = face.target_index("jawOpen"), face.target_index("mouthSmileLeft")
+    x = x0 + (column + 0.5) * (x1 - x0) / m
+    y = y0 + (row + 0.5) * (y1 - y0) / m
+    driver.click(x, y)
+    sliders = app.posing.state.sliders
+    assert sliders[row] == 1.0 and sliders[column] == 1.0 and np.count_nonzero(sliders) == 2
