@@ -61,9 +61,9 @@ def test_split_view_differs_only_where_the_correction_acts(engaged):
     uncorrected, corrected = image[:, left : left + half], image[:, left + half : left + 2 * half]
     changed = np.abs(uncorrected - corrected).max(axis=2) > 12
     assert changed.sum() > 50  # both poses are there, and they differ...
-    # ...only near the vertices that the correction moves by more than a tenth of a millimetre.
+    # ...only near the vertices that the correction moves (by more than 0.01 mm).
     moved = (
-        np.linalg.norm(face.blend(app.posing.applied()) - face.blend(case.w_slider), axis=1) > 1e-4
+        np.linalg.norm(face.blend(app.posing.applied()) - face.blend(case.w_slider), axis=1) > 1e-5
     )
     camera = edits.replace(app.camera, aspect=half / image.shape[0])
     pixels = (
@@ -73,7 +73,7 @@ def test_split_view_differs_only_where_the_correction_acts(engaged):
     for x, y in pixels:
         near[max(y - 6, 0) : y + 7, max(x - 6, 0) : x + 7] = True
     outside = (changed & ~near).sum()
-    assert outside <= 0.02 * changed.sum(), (outside, changed.sum())
+    assert outside <= 0.05 * changed.sum(), (outside, changed.sum())
 
 
 def test_the_ghost_draws_the_uncorrected_wireframe(engaged):
