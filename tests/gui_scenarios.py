@@ -219,8 +219,43 @@ def per_vertex_axes_and_undo(driver, face):
     assert app.posing.state.sliders[face.target_index("browInnerUp")] > 0.7
 
 
+def the_papers_keystrokes(driver, face):
+    """Section 5 of the paper: move, undo the move, select the disturbed points, engage, redo
+    the move, release; the points stay where they were and the rest of the move is applied."""
+    app = driver.app
+    case = examples.eyelid_case(face)
+    driver.set_slider("eyeBlinkLeft", 0.6)  # the earlier adjustment
+    placed = app.renderer.positions.astype(np.float64).copy()
+    driver.set_slider("browDownLeft", 1.0)  # the offending move
+    brow = face.target_index("browDownLeft")
+    assert app.posing.state.sliders[brow] == pytest.approx(1.0, abs=0.02)
+    driver.key("z", ctrl=True)  # undo it
+    assert app.posing.state.sliders[brow] == 0.0
+    for k, vertex in enumerate(case.selection.vertices):  # select what it disturbed
+        x, y = app.camera.project(app.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+        driver.click(x, y, shift=k > 0)
+    held = app.posing.state.selection.vertices
+    assert held.size >= 3
+    driver.key("e")  # engage
+    driver.key("z", ctrl=True, shift=True)  # redo the move: now corrected
+    state = app.posing.state
+    assert state.engaged and state.sliders[brow] == pytest.approx(1.0, abs=0.02)
+    assert state.selection.vertices.size == held.size  # the redo kept the selection
+    asked = face.blend(state.sliders)
+    driver.key("e")  # release: the corrected weights become the sliders
+    final = face.blend(app.posing.state.sliders)
+    moved = np.linalg.norm(final[held] - placed[held], axis=1).max()
+    requested = np.linalg.norm(asked[held] - placed[held], axis=1).max()
+    assert moved < 0.3 * requested
+    brow_vertices = examples.most_moved_vertices(face, "browDownLeft", 20)
+    assert (
+        np.linalg.norm(final[brow_vertices] - placed[brow_vertices], axis=1).mean() > 0.002
+    )  # the brow moved
+
+
 SCENARIOS = {
     "workflow": the_papers_workflow,
+    "keystrokes": the_papers_keystrokes,
     "box": box_select_takes_only_visible_vertices,
     "shortcuts": every_shortcut_does_something,
     "typing": slider_ctrl_click_types_a_value,

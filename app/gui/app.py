@@ -128,7 +128,10 @@ class PosingApp:
         new = function(previous, *args, **kwargs)
         if new is previous:
             return
-        self.history.record(previous, merge)
+        changed = new.sliders is not previous.sliders and not np.array_equal(
+            new.sliders, previous.sliders
+        )
+        self.history.record(previous, merge, sliders_changed=changed)
         self.posing.state = new
 
     def action_undo(self) -> None:

@@ -176,22 +176,33 @@ class Posing:
 
 class History:
     """Undo and redo over whole states.  Frames of one continuous gesture (a slider drag, a brush
-    stroke) share a ``merge`` name and make one step, until :meth:`end_gesture`."""
+    stroke) share a ``merge`` name and make one step, until :meth:`end_gesture`.
+
+    The paper's workflow is "undo the offending move, select the disturbed points, engage, redo
+    the move".  So edits that leave the sliders alone (selecting, engaging, options) keep what
+    can be redone, and a redo after them re-applies only the slider values it would restore.
+    """
 
     def __init__(self, limit: int = 500):
         self._undo: list[PoseState] = []
         self._redo: list[PoseState] = []
+        self._rebased = False  # edits since the last undo: redo applies slider values only
         self._gesture: str | None = None
         self._limit = limit
 
-    def record(self, previous: PoseState, merge: str | None = None) -> None:
+    def record(
+        self, previous: PoseState, merge: str | None = None, *, sliders_changed: bool = True
+    ) -> None:
         """Note the state an edit replaces."""
         if merge is not None and merge == self._gesture:
             return  # the gesture's first frame already saved the state before it
         self._gesture = merge
         self._undo.append(previous)
         del self._undo[: -self._limit]
-        self._redo.clear()
+        if sliders_changed:
+            self._redo.clear()
+        elif self._redo:
+            self._rebased = True
 
     def end_gesture(self) -> None:
         self._gesture = None
@@ -200,6 +211,9 @@ class History:
         if not self._undo:
             return current
         self._gesture = None
+        if self._rebased:  # a plain undo after the workflow's edits: redo whole states again
+            self._redo.clear()
+            self._rebased = False
         self._redo.append(current)
         return self._undo.pop()
 
@@ -208,7 +222,10 @@ class History:
             return current
         self._gesture = None
         self._undo.append(current)
-        return self._redo.pop()
+        target = self._redo.pop()
+        if self._rebased:
+            return replace(current, sliders=target.sliders)
+        return target
 
     @property
     def can_undo(self) -> bool:
