@@ -139,7 +139,7 @@ def every_shortcut_does_something(driver, face):
     def fingerprint():
         state = app.posing.state
         return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.options,
-                app.camera, app.show_help, app.viewport.brush, app.prompt, app.confirm_quit, app.should_exit)  # fmt: skip
+                app.camera, app.show_help, app.viewport.brush, app.prompt, app.confirm_quit, app.should_exit, app.split, app.ghost, app.show_interference)  # fmt: skip
 
     seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
     for shortcut in SHORTCUTS:
