@@ -260,3 +260,37 @@ def test_a_killed_process_leaves_an_autosave_that_reloads(xvfb_display, tmp_path
 def test_closing_with_unsaved_changes_asks_first(xvfb_display, tmp_path):
     result = window("unsaved_quit", xvfb_display, tmp_path)
     assert result.returncode == 0 and "scenario passed" in result.stdout, result.stderr[-3000:]
+
+
+def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
+    app = host.app
+    posed(app)
+    app.save_session(tmp_path / "work.json")
+    env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(tmp_path)}
+    command = [
+        sys.executable,
+        "-m",
+        "blendatten_core.cli",
+        "--session",
+        str(tmp_path / "work.json"),
+        "--frames",
+        "3",
+        "--screenshot",
+        str(tmp_path / "s.png"),
+    ]
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode == 0, result.stderr
+    from app.images import load_png
+
+    image = load_png(tmp_path / "s.png").astype(int)
+    default = subprocess.run(
+        [*command[:3], "--frames", "3", "--screenshot", str(tmp_path / "d.png")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert default.returncode == 0
+    assert (
+        np.abs(image - load_png(tmp_path / "d.png").astype(int)).mean() > 1.0
+    )  # the session's pose and view, not the default
