@@ -16,9 +16,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from render import grid_rig  # noqa: E402
+from timing import timed  # noqa: E402
 
 from app.gui import state as edits  # noqa: E402
 from app.gui.app import HeadlessHost  # noqa: E402
@@ -37,12 +36,7 @@ from blendatten_core.resources import default_model  # noqa: E402
 
 
 def median_ms(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+    return 1000 * timed(function, repeat)
 
 
 def measure(name, model, size, frames):

@@ -15,15 +15,15 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from timing import timed
 
 from blendatten_core.io import load_model, write_glb, write_npz
 from blendatten_core.resources import default_face_path
@@ -62,15 +62,6 @@ def write_obj_set(folder: Path, n: int, m: int, seed: int = 0) -> Path:
         shape = neutral + bump[:, None] * rng.normal(size=3) * 0.02
         write(targets / f"expression_{k:02d}.obj", shape)
     return folder / "neutral.obj"
-
-
-def timed(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> int:

@@ -28,7 +28,6 @@ import functools
 import itertools
 import json
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -37,6 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from timing import timed
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, literal_solve
 
@@ -77,15 +78,6 @@ def cluster_selection(model: BlendshapeModel, k: int, seed: int) -> Selection:
     centre = model.neutral[rng.choice(active)]
     nearest = active[np.argsort(np.linalg.norm(model.neutral[active] - centre, axis=1))]
     return Selection.from_vertices(nearest[: k // 3])
-
-
-def timed(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 #: The box-constrained solve works on the m x m normal equations; it is meant for m <= 300.

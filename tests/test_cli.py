@@ -1,11 +1,10 @@
 """The attenuate command end to end: results, curves, and one-line errors with exit status 2."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from cli_runner import run
 from reference import dense_solve, random_model
 
 from blendatten_core import AttenuationSolver, Selection
@@ -22,15 +21,6 @@ def files(tmp_path, rng):
     (tmp_path / "w.json").write_text(json.dumps({"weights": {"jawOpen": 0.8, "browUp": 0.4}}))
     (tmp_path / "ref.json").write_text(json.dumps({"weights": {"blink": 0.6}}))
     return tmp_path, model, selection
-
-
-def run(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "blendatten_core.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-    )
 
 
 def test_attenuate_json_end_to_end(files):

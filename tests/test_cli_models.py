@@ -1,25 +1,15 @@
 """info, convert and export, every model format through every command, and bad model files."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from cli_runner import run
 from test_obj import NEUTRAL, neutral_positions, write_set
 
 from blendatten_core import InputError
 from blendatten_core.io import load_model, read_gltf
 from blendatten_core.resources import default_model
-
-
-def run(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "blendatten_core.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-    )
 
 
 @pytest.fixture

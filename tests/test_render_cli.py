@@ -1,21 +1,12 @@
 """The render and demo commands, and a clear line when no OpenGL can be had."""
 
 import json
-import subprocess
-import sys
 
 import pytest
+from cli_runner import run
 
 from app.images import load_png
 from blendatten_core import cli
-
-
-def run(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "blendatten_core.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-    )
 
 
 def test_render_a_pose(tmp_path):

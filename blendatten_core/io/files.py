@@ -56,18 +56,25 @@ def write_json(path: str | Path, obj: Any) -> None:
     write_atomic(path, dump)
 
 
-def read_json(path: str | Path) -> Any:
+def read_file(path: str | Path, kind: str) -> bytes:
+    """The bytes of a file, or an InputError naming it (``kind``: what it should be)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_bytes()
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
     except IsADirectoryError:
-        raise InputError(path, "is a directory, expected a JSON file") from None
-    except UnicodeDecodeError:
-        raise InputError(path, "not UTF-8 text") from None
+        raise InputError(path, f"is a directory, expected {kind}") from None
     except OSError as error:
         raise InputError(path, error.strerror or str(error)) from None
+
+
+def read_json(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        text = read_file(path, "a JSON file").decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, "not UTF-8 text") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as error:

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..model import BlendshapeModel
 from ..tolerances import TOL
-from .files import write_atomic
+from .files import read_file, write_atomic
 
 _VERTEX = re.compile(rb"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _FACE = re.compile(rb"^[ \t]*f[ \t]+([^\r\n#]*)", re.M)
@@ -29,14 +29,7 @@ Progress = Callable[[int, int], None]
 
 
 def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except IsADirectoryError:
-        raise InputError(path, "is a directory, expected an OBJ file") from None
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
+    return read_file(path, "an OBJ file")
 
 
 def obj_vertices(path: Path, data: bytes | None = None) -> np.ndarray:
