@@ -13,9 +13,12 @@ class Shortcut:
     ctrl: bool = False
     shift: bool = False
     alt: bool = False
+    name: str = ""  # how to show it, where the key's name is not what one types ("?")
 
     @property
     def label(self) -> str:
+        if self.name:
+            return self.name
         key = self.key.lstrip("_").upper()
         return "+".join(
             [
@@ -56,6 +59,7 @@ SHORTCUTS = (
     Shortcut("o", "open_model", "open a model", ctrl=True),
     Shortcut("q", "quit", "quit (asks first if there are unsaved changes)", ctrl=True),
     Shortcut("f1", "toggle_help", "this list of shortcuts"),
+    Shortcut("slash", "toggle_help", "this list of shortcuts", shift=True, name="?"),
 )
 
 #: Mouse bindings, listed in the help (not keys, so not in the table above).
