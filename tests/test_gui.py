@@ -68,4 +68,5 @@ def test_no_display_is_one_clear_line(tmp_path):
         timeout=60,
     )
     assert result.returncode == 3
-    assert "no display" in result.stderr.strip().splitlines()[-1]
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot open a window" in lines[0] and "DISPLAY" in lines[0]

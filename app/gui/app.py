@@ -705,8 +705,14 @@ class WindowHost:
         from blendatten_core.errors import SetupError
 
         self.imgui, self.glfw = imgui, glfw
+        glfw.ERROR_REPORTING = "ignore"  # GLFW's own warnings; failures are reported below
         if not glfw.init():
-            raise SetupError("cannot start GLFW: no display? (run under a desktop session or Xvfb)")
+            _, description = glfw.get_error()
+            reason = description.decode(errors="replace") if description else "no display"
+            raise SetupError(
+                f"cannot open a window ({reason}); run it on a desktop, or under Xvfb, or use "
+                "`blendatten example` for the numbers"
+            )
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
