@@ -294,6 +294,10 @@ class BlendshapeModel:
             raise ValueError(f"{what} must have shape ({self.n_targets},), got {w.shape}")
         if not np.isfinite(w).all():
             raise ValueError(f"{what} contain NaN or Inf")
+        if w.size and np.abs(w).max() > TOL.max_weight:
+            raise ValueError(
+                f"{what} must lie within +-{TOL.max_weight:g}, got {np.abs(w).max():g}"
+            )
         return w
 
     def selected_rows(self, coordinates: np.ndarray) -> np.ndarray:

@@ -225,6 +225,8 @@ class AttenuationSolver:
             value = float(value)
             if not (value >= 0.0):  # also rejects NaN
                 raise ValueError(f"alpha must be >= 0 (inf allowed), got {value}")
+            if value == np.inf and self._bounds:
+                raise ValueError("alpha = inf is defined only without bounds")
         self._explicit_alpha = value
         self._factors.clear()
         self._box.clear()
@@ -297,6 +299,8 @@ class AttenuationSolver:
             )
         if not np.isfinite(frames).all():
             raise ValueError("frames contain NaN or Inf")
+        if frames.size and np.abs(frames).max() > TOL.max_weight:
+            raise ValueError(f"frame weights must lie within +-{TOL.max_weight:g}")
         w_ref = (
             np.zeros(model.n_targets)
             if w_ref is None

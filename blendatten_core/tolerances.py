@@ -20,6 +20,9 @@ class Tolerances:
     mode_tol: float = 1e-10
     #: Box-constrained solve: relative tolerance on the KKT conditions.
     kkt_rtol: float = 1e-10
+    #: Slider weights beyond this magnitude are refused as input: no rig means them, and far
+    #: beyond it blends overflow to Inf.
+    max_weight: float = 1e6
 
 
 TOL = Tolerances()

@@ -164,6 +164,19 @@ def bad(tmp, model_path=None, select=None, weights=None, out=None, extra=()):
         (lambda t: dict(out=t / "nowhere" / "o.json"), "the output folder does not exist"),
         (lambda t: dict(out=t / "o.csv"), "the output must be a .json file"),
         (lambda t: dict(extra=("--free", "jawOpen,nose")), "unknown target name 'nose'"),
+        (
+            lambda t: dict(extra=("--alpha", "inf", "--bounds")),
+            "alpha = inf is defined only without bounds",
+        ),
+        (
+            lambda t: dict(
+                weights=(
+                    t / "x.json",
+                    (t / "x.json").write_text('{"weights": {"jawOpen": 1e308}}'),
+                )[0]
+            ),
+            "must lie within",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(files, setup, message):

@@ -318,7 +318,10 @@ def document_with(tmp_path, change, *, bin_too=True):
             lambda d: d["meshes"][0]["primitives"][0].update(indices=77),
             "accessors index 77 is out of range",
         ),
-        (lambda d: d["nodes"][0].update(children=[0]), "cycle"),
+        (
+            lambda d: d["nodes"][0].update(children=[0]),
+            "reached twice: the node hierarchy is not a tree",
+        ),
         (lambda d: d["nodes"][0].update(rotation=[0, 0, 0, 0]), "zero quaternion"),
         (lambda d: d["buffers"][0].update(byteLength=10**6), "truncated"),
         (lambda d: d["meshes"][0]["primitives"][0]["attributes"].pop("POSITION"), "no POSITION"),
@@ -443,3 +446,52 @@ def test_an_independent_reader_sees_the_same_rig(tmp_path):
     expected = face.dense_deltas()[face.target_index("jawOpen"), : face.parts[0].vertex_count]
     assert np.array_equal(values.reshape(-1, 3), expected[rows].astype(np.float32))
     assert np.count_nonzero(np.abs(expected).max(axis=1)) == target.sparse.count
+
+
+def test_deep_node_chains_load_and_shared_children_are_refused(tmp_path):
+    b = Builder()
+    positions, indices = quad()
+    prim = {"attributes": {"POSITION": b.accessor(positions)}, "indices": b.accessor(indices, "<u2", minmax=False),
+            "targets": [{"POSITION": b.accessor(np.ones((4, 3)))}]}  # fmt: skip
+    mesh = b.mesh([prim], names=["t"])
+    depth = 3000  # deeper than Python's recursion limit
+    b.node(root=True, children=[1])
+    for k in range(1, depth):
+        b.node(
+            root=False,
+            children=[k + 1] if k + 1 < depth else [],
+            **({"mesh": mesh} if k == depth - 1 else {}),
+        )
+    model = read_gltf(b.write_gltf(tmp_path / "deep.gltf"))
+    assert model.n_vertices == 4
+    document = json.loads((tmp_path / "deep.gltf").read_text())
+    document["nodes"][0]["children"] = [1, 1]  # the same child twice
+    (tmp_path / "shared.gltf").write_text(json.dumps(document))
+    with pytest.raises(InputError, match="reached twice"):
+        read_gltf(tmp_path / "shared.gltf")
+
+
+def test_absurd_sizes_and_nesting_are_errors_not_crashes(tmp_path):
+    b = Builder()
+    positions, _ = quad()
+    b.doc["accessors"].append({"componentType": 5126, "count": 10**12, "type": "VEC3"})
+    prim = {"attributes": {"POSITION": b.accessor(positions)}, "targets": [{"POSITION": 1}]}
+    b.node(mesh=b.mesh([prim]))
+    # The builder appended the absurd accessor first: it is accessor 0; point the target at it.
+    b.doc["meshes"][0]["primitives"][0]["targets"][0]["POSITION"] = 0
+    with pytest.raises(InputError, match="implausibly large"):
+        read_gltf(b.write_gltf(tmp_path / "huge.gltf"))
+    (tmp_path / "nested.gltf").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(InputError):
+        read_gltf(tmp_path / "nested.gltf")
+
+
+def test_a_part_without_triangles_stays_without_triangles(tmp_path, rng):
+    neutral = rng.normal(size=(7, 3))
+    parts = [MeshPart("face", 0, 3, 0, 1), MeshPart("points", 3, 7, 1, 1)]
+    model = BlendshapeModel(
+        neutral, rng.normal(size=(1, 7, 3)), ["t"], faces=[[0, 1, 2]], parts=parts
+    )
+    write_glb(tmp_path / "p.glb", model)
+    back = read_gltf(tmp_path / "p.glb")
+    assert back.faces.tolist() == [[0, 1, 2]] and back.n_vertices == 7

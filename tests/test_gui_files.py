@@ -294,3 +294,60 @@ def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
     assert (
         np.abs(image - load_png(tmp_path / "d.png").astype(int)).mean() > 1.0
     )  # the session's pose and view, not the default
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda obj: obj["state"].update(alpha=-1), "alpha must be >= 0"),
+        (lambda obj: obj["state"].update(alpha="nan"), "alpha must be >= 0"),
+        (lambda obj: obj["camera"].update(distance="far"), "malformed session"),
+        (lambda obj: obj["camera"].update(target=[0, 1]), "3 finite numbers"),
+        (lambda obj: obj["camera"].update(distance=float("nan")), "finite"),
+    ],
+)
+def test_malformed_sessions_are_refused_whole(host, tmp_path, change, message):
+    app = host.app
+    posed(app)
+    app.save_session(tmp_path / "s.json")
+    obj = json.loads((tmp_path / "s.json").read_text())
+    change(obj)
+    (tmp_path / "bad.json").write_text(json.dumps(obj))
+    state, camera = app.posing.state, app.camera
+    assert not app.open_session(tmp_path / "bad.json")
+    assert message in app.error
+    assert app.posing.state is state and app.camera == camera  # nothing half loaded
+    host.frame()
+
+
+def test_infinite_alpha_with_bounds_from_a_session_never_breaks_the_solve(host):
+    app = host.app
+    posed(app)
+    app.edit(edits.set_alpha, float("inf"))
+    applied = app.posing.applied()  # bounds are set aside for a = inf
+    assert np.isfinite(applied).all()
+    app.edit(edits.set_alpha, 50.0)
+    app.posing.applied()
+    app.action_undo()
+    assert np.isfinite(app.posing.applied()).all()
+
+
+def test_a_still_brush_changes_nothing(host):
+    from gui_driver import Driver
+
+    driver, app = Driver(host), host.app
+    driver.key("b")
+    app.viewport.brush_radius = 0.02
+    face = app.posing.model
+    centre = app.renderer.positions[
+        examples.most_moved_vertices(face, "cheekSquintLeft", 1)
+    ].astype(float)
+    x, y = app.camera.project(centre, *app.size)[0]
+    driver.move(x, y)
+    driver.move(x, y)
+    driver.press()
+    painted = app.posing.state
+    assert painted.selection
+    driver.frames(5)  # the button held, the mouse still
+    assert app.posing.state is painted  # no new state: no re-solve, no autosave
+    driver.release()

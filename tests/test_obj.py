@@ -169,3 +169,38 @@ def test_progress_is_reported(rig):
     calls = []
     load_model(rig / "face.obj", progress=lambda done, total: calls.append((done, total)))
     assert calls[0] == (0, 2) and calls[-1] == (2, 2)
+
+
+def test_negative_indices_count_back_from_the_face(tmp_path):
+    (tmp_path / "m.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nv 2 0 0\nv 3 0 0\nv 2 1 0\nf -3 -2 -1\n"
+    )
+    _, faces = read_obj_mesh(tmp_path / "m.obj")
+    assert faces.tolist() == [[0, 1, 2], [3, 4, 5]]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("v 0 0 0\nv 1 0\nv 1 1 0\nf 1 2 3\n", "fewer than 3 coordinates"),
+        ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 99999999999999999999\n", "far too large"),
+    ],
+)
+def test_malformed_obj_lines_are_named(tmp_path, text, message):
+    (tmp_path / "m.obj").write_text(text)
+    with pytest.raises(InputError, match=message):
+        read_obj_mesh(tmp_path / "m.obj")
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        write_obj(tmp_path / "a.obj", np.zeros((3, 3)), np.array([[0, 1, 2]]))
+        assert (tmp_path / "a.obj").stat().st_mode & 0o777 == 0o644
+        (tmp_path / "a.obj").chmod(0o600)  # replacing a file keeps its mode
+        write_obj(tmp_path / "a.obj", np.zeros((3, 3)), None)
+        assert (tmp_path / "a.obj").stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(umask)

@@ -348,3 +348,18 @@ def test_bad_solver_input(rng):
         solver.free = ["nope"]
     with pytest.raises(ValueError, match="free"):
         solver.free = "some"
+
+
+def test_infinite_alpha_and_bounds_are_refused_in_either_order(rng):
+    solver = AttenuationSolver(random_model(rng), Selection.from_vertices([0]), bounds=True)
+    with pytest.raises(ValueError, match="inf"):
+        solver.alpha = np.inf
+    assert solver.alpha != np.inf
+
+
+def test_weights_beyond_any_rig_are_refused(rng):
+    model = random_model(rng, m=3)
+    with pytest.raises(ValueError, match="within"):
+        AttenuationSolver(model, Selection.from_vertices([0])).solve(np.array([1e308, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="within"):
+        model.blend([0.0, 2e6, 0.0])

@@ -345,14 +345,8 @@ class PosingApp:
         return False
 
     def _apply_camera(self, camera: dict, view: dict) -> None:
-        if camera:
-            self.camera = replace(
-                self.camera,
-                target=tuple(float(v) for v in camera.get("target", self.camera.target)),
-                distance=float(camera.get("distance", self.camera.distance)),
-                yaw=float(camera.get("yaw", self.camera.yaw)),
-                pitch=float(camera.get("pitch", self.camera.pitch)),
-            )
+        """Camera fields already checked by :func:`session_state`."""
+        self.camera = replace(self.camera, **camera)
         self.options = replace(
             self.options, wireframe=bool(view.get("wireframe")), heat_map=bool(view.get("heat_map"))
         )
@@ -585,7 +579,9 @@ class PosingApp:
         reference = state.reference if state.reference is not None else np.zeros_like(applied)
         if self.options.heat_map:
             positions = self.renderer.blender.positions(applied)
-            start_pose = self.renderer.blender.blend(reference)
+            start_pose = self.cached(
+                "reference pose", (state.reference,), lambda: self.renderer.blender.blend(reference)
+            )
             scale = float(np.linalg.norm(positions - start_pose, axis=1).max())
             heat = heat_values(positions, start_pose, scale)
             self.renderer.update(

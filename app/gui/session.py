@@ -120,6 +120,8 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
         selection = Selection.from_json(saved.get("selection", {"selection": []}), model.n_vertices)
         alpha = saved.get("alpha")
         alpha = None if alpha is None else float(alpha)
+        if alpha is not None and not alpha >= 0.0:  # also NaN
+            raise ValueError(f"alpha must be >= 0, got {saved.get('alpha')!r}")
         free_mode = saved.get("free_mode", "all")
         if free_mode not in FREE_MODES:
             raise ValueError(f"unknown free_mode {free_mode!r}")
@@ -130,13 +132,34 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
         state = PoseState(
             sliders, reference, selection, alpha, free_mode, locked, bool(saved.get("bounds")), axes
         )
-        camera = obj.get("camera", {})
+        camera = _camera_fields(obj.get("camera", {}))
         view = obj.get("view", {})
-        if not isinstance(camera, dict) or not isinstance(view, dict):
-            raise ValueError("camera and view must be objects")
+        if not isinstance(view, dict):
+            raise ValueError("view must be an object")
     except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(path, f"malformed session: {error}") from None
     return state, camera, view
+
+
+def _camera_fields(camera) -> dict:
+    """The saved camera, checked: a target of 3 finite numbers, a finite distance > 0, angles."""
+    if not isinstance(camera, dict):
+        raise ValueError("camera must be an object")
+    fields = {}
+    if "target" in camera:
+        target = [float(v) for v in camera["target"]]
+        if len(target) != 3 or not all(math.isfinite(v) for v in target):
+            raise ValueError("camera target must be 3 finite numbers")
+        fields["target"] = tuple(target)
+    for key in ("distance", "yaw", "pitch"):
+        if key in camera:
+            value = float(camera[key])
+            if not math.isfinite(value) or (key == "distance" and value <= 0):
+                raise ValueError(
+                    f"camera {key} must be finite{' and > 0' if key == 'distance' else ''}"
+                )
+            fields[key] = value
+    return fields
 
 
 def write_session(path: str | Path, obj: dict) -> None:

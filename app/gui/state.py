@@ -142,9 +142,10 @@ class Posing:
         if solver.selection is not state.selection:
             solver.set_selection(state.selection)
         if state.alpha != (None if solver.alpha_is_default else solver.alpha):
+            solver.bounds = False  # a = inf is only defined without bounds; set again below
             solver.alpha = state.alpha
-        if solver.bounds != state.bounds:
-            solver.bounds = state.bounds and np.isfinite(solver.alpha)
+        # Bounds need a finite a (the GUI's slider never reaches inf; a session file might).
+        solver.bounds = state.bounds and bool(np.isfinite(solver.alpha))
         m = self.model.n_targets
         free = np.ones(m, dtype=bool)
         if state.free_mode == "used":

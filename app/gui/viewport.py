@@ -123,13 +123,14 @@ class Viewport:
                 return None
             vertices, weights = brush_weights(positions, hit.point, self.brush_radius)
             if remove:
-                return selection.remove(vertices, axes)
+                erased = selection.remove(vertices, axes)
+                return None if erased == selection else erased
             painted = selection
             for level in np.unique(np.round(weights * self.brush_strength, 2)):
                 chosen = vertices[np.round(weights * self.brush_strength, 2) == level]
                 if level > 0:
                     painted = painted.add(chosen, axes, min(float(level), 1.0))
-            return painted
+            return None if painted == selection else painted  # a still brush changes nothing
         if imgui.is_mouse_clicked(LEFT):
             self.box = BoxDrag(mouse, mouse)
             return None

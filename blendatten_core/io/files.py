@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ..model import BlendshapeModel
 from ..selection import Selection
+from ..tolerances import TOL
 
 
 def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool = False) -> None:
@@ -28,6 +29,9 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
     except OSError as error:
         raise InputError(path, f"cannot write here: {error.strerror}") from None
     try:
+        # mkstemp makes the file owner-only; give it the mode a plain open() would (or the one
+        # of the file it replaces).
+        os.chmod(temporary, _mode_for(path))
         mode = {"mode": "wb"} if binary else {"mode": "w", "encoding": "utf-8", "newline": ""}
         with os.fdopen(handle, **mode) as file:
             write(file)
@@ -35,6 +39,15 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def _mode_for(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def _strict_json(obj: Any) -> Any:
@@ -79,6 +92,8 @@ def read_json(path: str | Path) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as error:
         raise InputError(path, f"malformed JSON: {error.msg} at line {error.lineno}") from None
+    except RecursionError:
+        raise InputError(path, "malformed JSON: nested too deeply") from None
 
 
 def weights_from_json(obj: Any, model: BlendshapeModel, source: str | Path) -> np.ndarray:
@@ -152,6 +167,8 @@ def read_frames_csv(
             raise InputError(path, f"line {line}: a weight is not a number") from None
         if not np.isfinite(values).all():
             raise InputError(path, f"line {line}: a weight is not finite")
+        if values.size and np.abs(values).max() > TOL.max_weight:
+            raise InputError(path, f"line {line}: a weight is beyond +-{TOL.max_weight:g}")
         frames[line - 2, indices] = values
     return labels, columns, frames
 

@@ -52,7 +52,9 @@ COMPONENT_TYPES = {
 NORMALIZED_DIVISOR = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
+#: An accessor with no buffer view is all zeros (plus its sparse values): cap what it may ask.
+MAX_UNBACKED_COUNT = 1 << 24
+POINTS, TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 0, 4, 5, 6
 
 #: Required extensions that leave geometry readable as it is.
 HARMLESS_EXTENSION_PREFIXES = ("KHR_materials_", "KHR_texture_", "KHR_lights_", "EXT_texture_")
@@ -177,6 +179,8 @@ class _Reader:
             )
             values = raw.astype(np.int64 if integers else np.float64)
         else:
+            if count > MAX_UNBACKED_COUNT:
+                _fail(f"{what}: count {count} with no buffer view is implausibly large")
             values = np.zeros((count, width), dtype=np.int64 if integers else np.float64)
         if "sparse" in spec:
             sparse = _obj(spec["sparse"], f"{what}.sparse")
@@ -235,24 +239,24 @@ class _Reader:
         if not isinstance(roots, list):
             _fail("scene.nodes must be a list")
         instances = []
-
-        def visit(index, parent: np.ndarray, path: tuple[int, ...]):
+        # Depth-first in listed order, without recursion (deep files must not overflow the
+        # stack).  glTF nodes form trees: a node reached twice is a cycle or a shared child.
+        seen: set[int] = set()
+        stack = [(root, np.eye(4)) for root in reversed(roots)]
+        while stack:
+            index, parent = stack.pop()
             node = _item(document, "nodes", index)
-            if index in path:
-                _fail(f"the node hierarchy has a cycle through node {index}")
+            if index in seen:
+                _fail(f"node {index} is reached twice: the node hierarchy is not a tree")
+            seen.add(index)
             world = parent @ _local_matrix(node, index)
             if "mesh" in node:
-                instances.append(
-                    (node, _int(node["mesh"], f"nodes[{index}].mesh"), world, "skin" in node)
-                )
+                mesh = _int(node["mesh"], f"nodes[{index}].mesh")
+                instances.append((node, mesh, world, "skin" in node))
             children = node.get("children", [])
             if not isinstance(children, list):
                 _fail(f"nodes[{index}].children must be a list")
-            for child in children:
-                visit(child, world, (*path, index))
-
-        for root in roots:
-            visit(root, np.eye(4), ())
+            stack.extend((child, world) for child in reversed(children))
         return instances
 
 
@@ -376,6 +380,10 @@ def read_gltf(
         raise InputError(path, str(error)) from None
     except ValueError as error:  # from BlendshapeModel: shapes, NaN, names
         raise InputError(path, str(error)) from None
+    except RecursionError:
+        raise InputError(path, "malformed glTF (nested too deeply)") from None
+    except MemoryError:
+        raise InputError(path, "malformed glTF (asks for more memory than there is)") from None
     except (
         KeyError,
         IndexError,
@@ -658,8 +666,12 @@ def glb_bytes(model: BlendshapeModel, *, pose=None) -> bytes:
             "POSITION": builder.accessor(positions[start:stop].astype("<f4"), bounds=True),
             "NORMAL": builder.accessor(normals[start:stop].astype("<f4")),
         }
-        primitive: dict[str, Any] = {"attributes": attributes, "mode": TRIANGLES}
         own = faces[part.face_start : part.face_stop] - start
+        # A part without triangles is points: TRIANGLES without indices would invent faces.
+        primitive: dict[str, Any] = {
+            "attributes": attributes,
+            "mode": TRIANGLES if len(own) else POINTS,
+        }
         if len(own):
             index_type = "<u2" if part.vertex_count <= 65535 else "<u4"
             primitive["indices"] = builder.accessor(

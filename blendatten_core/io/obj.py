@@ -23,6 +23,7 @@ from ..tolerances import TOL
 from .files import read_file, write_atomic
 
 _VERTEX = re.compile(rb"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
+_VERTEX_LINE = re.compile(rb"^[ \t]*v[ \t]", re.M)  # every v line, well formed or not
 _FACE = re.compile(rb"^[ \t]*f[ \t]+([^\r\n#]*)", re.M)
 
 Progress = Callable[[int, int], None]
@@ -38,6 +39,9 @@ def obj_vertices(path: Path, data: bytes | None = None) -> np.ndarray:
     found = _VERTEX.findall(data)
     if not found:
         raise InputError(path, "no vertices (v lines): not an OBJ mesh")
+    lines = len(_VERTEX_LINE.findall(data))
+    if lines != len(found):  # a short v line would shift every later index
+        raise InputError(path, f"{lines - len(found)} v lines have fewer than 3 coordinates")
     try:
         vertices = np.array(found, dtype=np.float64)
     except ValueError:
@@ -49,9 +53,13 @@ def obj_vertices(path: Path, data: bytes | None = None) -> np.ndarray:
 
 def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
     """(f, 3) int64 triangles (n-gons as fans), 0-based; negative OBJ indices resolved."""
-    polygons = [line.split() for line in _FACE.findall(data)]
+    matches = list(_FACE.finditer(data))
+    polygons = [match.group(1).split() for match in matches]
     if not polygons:
         return np.zeros((0, 3), dtype=np.int64)
+    # Negative indices count back from the last vertex read before the face, not the file's.
+    vertex_offsets = np.array([m.start() for m in _VERTEX.finditer(data)], dtype=np.int64)
+    before = np.searchsorted(vertex_offsets, np.array([m.start() for m in matches]))
     counts = np.array([len(corners) for corners in polygons])
     if counts.min() < 3:
         number = int(np.argmax(counts < 3)) + 1
@@ -59,9 +67,11 @@ def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
     tokens = [corner.split(b"/", 1)[0] for corners in polygons for corner in corners]
     try:
         corners = np.array(tokens).astype(np.int64)
-    except ValueError:
-        raise InputError(path, "a face vertex index is not an integer") from None
-    corners = np.where(corners < 0, corners + n, corners - 1)
+    except (ValueError, OverflowError):
+        raise InputError(
+            path, "a face vertex index is not an integer (or is far too large)"
+        ) from None
+    corners = np.where(corners < 0, corners + np.repeat(before, counts), corners - 1)
     if corners.min() < 0 or corners.max() >= n:
         bad = int(
             np.searchsorted(np.cumsum(counts), np.argmax((corners < 0) | (corners >= n)), "right")
