@@ -734,6 +734,7 @@ class WindowHost:
             self.ctx, model, size=size, title=title, samples=samples, source=source, autosave=True
         )
         self.app.offer_restore()
+        self._title = title
         glfw.set_drop_callback(self.window, lambda window, paths: self.app.dropped(paths))
 
     @property
@@ -754,6 +755,9 @@ class WindowHost:
             inject(imgui.get_io())
         imgui.new_frame()
         self.app.build_ui(imgui)
+        if self.app.title != self._title:  # another model or session was opened
+            self._title = self.app.title
+            glfw.set_window_title(self.window, f"{TITLE}: {self._title}")
         self.app.update_scene()
         self.framebuffer_size = glfw.get_framebuffer_size(self.window)
         self.app.draw_scene(self.ctx.screen, self.framebuffer_size)
