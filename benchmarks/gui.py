@@ -29,7 +29,7 @@ from render import grid_rig  # noqa: E402
 from timing import timed  # noqa: E402
 
 from app.gui import state as edits  # noqa: E402
-from app.gui.app import HeadlessHost  # noqa: E402
+from app.gui.window import HeadlessHost  # noqa: E402
 from app.picking import pick  # noqa: E402
 from blendatten_core import Selection  # noqa: E402
 from blendatten_core.resources import default_model  # noqa: E402

@@ -473,7 +473,7 @@ def _window_parser() -> argparse.ArgumentParser:
 
 def _window(args: argparse.Namespace) -> int:
     try:
-        from app.gui.app import run_window
+        from app.gui.window import run_window
     except ImportError as error:
         raise SetupError(
             f"the GUI extras are missing ({error}); pip install 'blendatten[gui]'"

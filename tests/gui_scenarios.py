@@ -364,7 +364,7 @@ PROCESS_SCENARIOS = {
 if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py NAME [ARG]
     from gui_driver import Driver
 
-    from app.gui.app import WindowHost
+    from app.gui.window import WindowHost
     from blendatten_core.resources import default_model
 
     name, args = sys.argv[1], sys.argv[2:]

@@ -15,7 +15,7 @@ HERE = Path(__file__).resolve().parent
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_on_egl(scenario):
-    from app.gui.app import HeadlessHost
+    from app.gui.window import HeadlessHost
     from blendatten_core.resources import default_model
 
     host = HeadlessHost(default_model(), size=SIZE)

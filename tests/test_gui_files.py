@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 
 @pytest.fixture
 def host():
-    from app.gui.app import HeadlessHost
+    from app.gui.window import HeadlessHost
 
     host = HeadlessHost(default_model(), size=(1280, 800))
     host.frame()
@@ -59,7 +59,7 @@ def same_document(a, b):
 
 
 def test_session_round_trip(host, tmp_path):
-    from app.gui.app import HeadlessHost
+    from app.gui.window import HeadlessHost
 
     app = host.app
     posed(app)

@@ -13,7 +13,7 @@ from blendatten_core.resources import default_model
 @pytest.fixture
 def engaged():
     """The eyelid case, engaged, the later moves made: correction acting."""
-    from app.gui.app import HeadlessHost
+    from app.gui.window import HeadlessHost
 
     host = HeadlessHost(default_model(), size=(1280, 800))
     app = host.app

@@ -1,4 +1,4 @@
-"""The posing window: a glfw window (or, for tests, an EGL context) running one frame loop.
+"""The posing tool itself, independent of how its window is made (see window.py).
 
 Frame order: poll events, feed imgui, build the panels (edits replace the state), handle the
 keyboard shortcuts and the viewport's mouse when imgui does not want them, solve and re-blend
@@ -7,7 +7,6 @@ only if the state changed, draw the scene (which sets its own GL state), draw im
 
 from __future__ import annotations
 
-import ctypes
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -37,7 +36,6 @@ from .state import History, PoseState, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 
 
 class PosingApp:
@@ -661,205 +659,3 @@ def native_file_dialog(title: str, default: str, *, save: bool) -> str | None:
         return pfd.save_file(title, default).result() or ""
     chosen = pfd.open_file(title, default).result()
     return chosen[0] if chosen else ""
-
-
-# -- hosts ----------------------------------------------------------------------------------------
-
-
-def _imgui_context(imgui):
-    from imgui_bundle import implot
-
-    context = imgui.create_context()
-    imgui.set_current_context(context)  # a second host must not reuse the first one's context
-    implot.set_current_context(implot.create_context())
-    io = imgui.get_io()
-    io.config_flags |= imgui.ConfigFlags_.docking_enable
-    io.set_ini_filename(None)  # layouts are saved with sessions (part 2), not in the working folder
-    return context
-
-
-class WindowHost:
-    """The app in a glfw window (OpenGL 3.3 core) with imgui's glfw and OpenGL3 backends."""
-
-    def __init__(
-        self,
-        model: BlendshapeModel,
-        *,
-        title: str = "embedded face",
-        size=(1280, 800),
-        samples: int | None = None,
-        source: Source | None = None,
-    ):
-        import importlib
-
-        import moderngl
-        from imgui_bundle import imgui
-
-        # Only after imgui_bundle: pyGLFW then uses imgui-bundle's libglfw (one GLFW instance).
-        glfw = importlib.import_module("glfw")
-
-        from blendatten_core.errors import SetupError
-
-        self.imgui, self.glfw = imgui, glfw
-        glfw.ERROR_REPORTING = "ignore"  # GLFW's own warnings; failures are reported below
-        if not glfw.init():
-            _, description = glfw.get_error()
-            reason = description.decode(errors="replace") if description else "no display"
-            raise SetupError(
-                f"cannot open a window ({reason}); run it on a desktop, or under Xvfb, or use "
-                "`blendatten example` for the numbers"
-            )
-        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        self.window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
-        if not self.window:
-            glfw.terminate()
-            raise SetupError("cannot open an OpenGL 3.3 window (is a GL driver installed?)")
-        glfw.make_context_current(self.window)
-        glfw.swap_interval(1)
-        self.ctx = moderngl.create_context(require=330)
-        self.context = _imgui_context(imgui)
-        scale = max(glfw.get_window_content_scale(self.window)[0], 1.0)
-        imgui.get_style().font_scale_dpi = scale  # crisp text on HiDPI screens
-        imgui.get_style().scale_all_sizes(scale)
-        address = ctypes.cast(self.window, ctypes.c_void_p).value
-        imgui.backends.glfw_init_for_opengl(address, True)
-        imgui.backends.opengl3_init("#version 330")
-        # Multisample on real GPUs; on a software rasteriser it would cost twice the frame.
-        software = any(name in self.ctx.info["GL_RENDERER"].lower() for name in SOFTWARE_RENDERERS)
-        samples = (0 if software else 4) if samples is None else samples
-        self.app = PosingApp(
-            self.ctx, model, size=size, title=title, samples=samples, source=source, autosave=True
-        )
-        self.app.offer_restore()
-        self._title = title
-        glfw.set_drop_callback(self.window, lambda window, paths: self.app.dropped(paths))
-
-    @property
-    def open(self) -> bool:
-        """False once the app wants to exit; a close request asks first if work is unsaved."""
-        if self.glfw.window_should_close(self.window):
-            self.glfw.set_window_should_close(self.window, False)
-            self.app.request_quit()
-        return not self.app.should_exit
-
-    def frame(self, inject=None, *, swap: bool = True) -> None:
-        """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
-        imgui, glfw = self.imgui, self.glfw
-        glfw.poll_events()
-        imgui.backends.opengl3_new_frame()
-        imgui.backends.glfw_new_frame()
-        if inject is not None:
-            inject(imgui.get_io())
-        imgui.new_frame()
-        self.app.build_ui(imgui)
-        if self.app.title != self._title:  # another model or session was opened
-            self._title = self.app.title
-            glfw.set_window_title(self.window, f"{TITLE}: {self._title}")
-        self.app.update_scene()
-        self.framebuffer_size = glfw.get_framebuffer_size(self.window)
-        self.app.draw_scene(self.ctx.screen, self.framebuffer_size)
-        imgui.render()
-        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
-        self.app.after_draw(self.ctx.screen, self.framebuffer_size)
-        if swap:
-            glfw.swap_buffers(self.window)
-
-    def image(self) -> np.ndarray:
-        """The pixels of the frame just drawn (call after ``frame(swap=False)``)."""
-        return self.app.screenshot(self.ctx.screen, self.framebuffer_size)
-
-    def close(self) -> None:
-        imgui, glfw = self.imgui, self.glfw
-        self.app.release()
-        imgui.backends.opengl3_shutdown()
-        imgui.backends.glfw_shutdown()
-        imgui.destroy_context(self.context)
-        glfw.destroy_window(self.window)
-        glfw.terminate()
-
-
-def run_window(
-    model: BlendshapeModel,
-    *,
-    title: str,
-    error: str = "",
-    frames: int | None = None,
-    screenshot: Path | None = None,
-    size=(1280, 800),
-    samples: int | None = None,
-    source: Source | None = None,
-    session: Path | None = None,
-) -> int:
-    """Open the posing window and run until it closes (or for ``frames`` frames)."""
-    host = WindowHost(model, title=title, size=size, samples=samples, source=source)
-    host.app.error = error
-    if session is not None:
-        host.app.restore_offer = None  # asked for a session: that is what to show
-        host.app.open_session(session)
-    try:
-        count = 0
-        while host.open:
-            last = frames is not None and count + 1 >= frames
-            host.frame(swap=not last)
-            count += 1
-            if last:
-                if screenshot is not None:
-                    save_png(screenshot, host.image())
-                break
-        host.app.finish()  # a clean exit: no autosave left to recover
-    finally:
-        host.close()
-    return 0
-
-
-class HeadlessHost:
-    """The app on an EGL context with no window: imgui drawn by its OpenGL3 backend into an
-    offscreen framebuffer, input fed by the caller.  Used by the tests."""
-
-    def __init__(self, model: BlendshapeModel, size=(1280, 800)):
-        from imgui_bundle import imgui
-
-        from ..renderer import create_offscreen_context
-
-        self.imgui = imgui
-        self.size = size
-        self.ctx = create_offscreen_context()
-        self.framebuffer = self.ctx.simple_framebuffer(size, components=4)
-        self.context = _imgui_context(imgui)
-        io = imgui.get_io()
-        io.display_size = size
-        io.delta_time = 1 / 60
-        imgui.backends.opengl3_init("#version 330")
-        self.app = PosingApp(self.ctx, model, size=size)
-
-    def frame(self, inject=None) -> None:
-        """One frame; ``inject(io)`` queues the synthetic input for it."""
-        imgui = self.imgui
-        imgui.set_current_context(self.context)
-        imgui.backends.opengl3_new_frame()
-        io = imgui.get_io()
-        io.display_size = self.size
-        if inject is not None:
-            inject(io)
-        imgui.new_frame()
-        self.app.build_ui(imgui)
-        self.app.update_scene()
-        self.app.draw_scene(self.framebuffer, self.size)
-        imgui.render()
-        self.framebuffer.use()
-        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
-        self.app.after_draw(self.framebuffer, self.size)
-
-    def image(self) -> np.ndarray:
-        return self.app.screenshot(self.framebuffer, self.size)
-
-    def close(self) -> None:
-        imgui = self.imgui
-        imgui.set_current_context(self.context)
-        imgui.backends.opengl3_shutdown()
-        imgui.destroy_context(self.context)
-        self.app.release()
-        self.ctx.release()
