@@ -284,7 +284,7 @@ def a_state_worth_saving(app, face):
     app.action_toggle_attenuation()
     app.edit(lambda s: replace(s, sliders=case.w_slider.copy()))
     app.edit(edits.set_alpha, 77.0)
-    app.action_view_three_quarter()
+    app.action_view("three-quarter")
 
 
 def save_and_quit(driver, face, path):

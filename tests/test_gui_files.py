@@ -41,7 +41,7 @@ def posed(app):
     app.edit(edits.toggle_lock, face.target_index("jawOpen"))
     app.edit(edits.toggle_new_axis, "z")
     app.action_toggle_wireframe()
-    app.action_view_three_quarter()
+    app.action_view("three-quarter")
 
 
 def same_document(a, b):
@@ -187,7 +187,7 @@ def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
     action = {
         "slider": lambda: app.edit(edits.set_slider, face, 5, 0.4, merge="slider 5"),
         "selection": lambda: app.action_grow_selection(),
-        "axes": lambda: app.action_toggle_axis_x(),
+        "axes": lambda: app.action_toggle_axis("x"),
         "vertex axes": lambda: app.edit(edits.set_vertex_axes, 3, "y"),
         "alpha": lambda: app.edit(edits.set_alpha, 42.0, merge="alpha"),
         "engage": lambda: (app.action_toggle_attenuation(), app.action_toggle_attenuation()),

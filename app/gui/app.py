@@ -171,20 +171,9 @@ class PosingApp:
         framed = self._framing(self.renderer.positions.astype(np.float64), "front")
         self.camera = replace(framed, yaw=self.camera.yaw, pitch=self.camera.pitch)
 
-    def _view(self, view: str) -> None:
+    def action_view(self, view: str) -> None:
+        """A named view (camera.VIEWS), keeping the target and the distance."""
         self.camera = self.camera.with_view(view)
-
-    def action_view_front(self) -> None:
-        self._view("front")
-
-    def action_view_left(self) -> None:
-        self._view("left")
-
-    def action_view_right(self) -> None:
-        self._view("right")
-
-    def action_view_three_quarter(self) -> None:
-        self._view("three-quarter")
 
     def action_toggle_wireframe(self) -> None:
         self.options = replace(self.options, wireframe=not self.options.wireframe)
@@ -193,17 +182,9 @@ class PosingApp:
         self.options = replace(self.options, heat_map=not self.options.heat_map)
         self._shown = None  # heat values are uploaded with the pose
 
-    def _toggle_axis(self, axis: str) -> None:
+    def action_toggle_axis(self, axis: str) -> None:
+        """Hold (or stop holding) ``axis`` of newly selected vertices."""
         self.edit(edits.toggle_new_axis, axis)
-
-    def action_toggle_axis_x(self) -> None:
-        self._toggle_axis("x")
-
-    def action_toggle_axis_y(self) -> None:
-        self._toggle_axis("y")
-
-    def action_toggle_axis_z(self) -> None:
-        self._toggle_axis("z")
 
     def action_toggle_brush(self) -> None:
         self.viewport.brush = not self.viewport.brush
@@ -537,7 +518,7 @@ class PosingApp:
             ):
                 continue
             if imgui.is_key_pressed(getattr(imgui.Key, shortcut.key), False):
-                getattr(self, f"action_{shortcut.action}")()
+                getattr(self, f"action_{shortcut.action}")(*shortcut.arguments)
 
     def _error_popup(self, imgui) -> None:
         if not self.error:

@@ -220,11 +220,11 @@ def view_panel(app, imgui) -> None:
         ("Front (1)", "front"),
         ("Left", "left"),
         ("Right (3)", "right"),
-        ("3/4 (2)", "three_quarter"),
+        ("3/4 (2)", "three-quarter"),
     )
     for label, view in views:
         if imgui.small_button(label):
-            getattr(app, f"action_view_{view}")()
+            app.action_view(view)
         imgui.same_line()
     imgui.new_line()
     if imgui.small_button("Frame all (A)"):

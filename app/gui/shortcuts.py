@@ -14,6 +14,7 @@ class Shortcut:
     shift: bool = False
     alt: bool = False
     name: str = ""  # how to show it, where the key's name is not what one types ("?")
+    arguments: tuple = ()  # passed to the action
 
     @property
     def label(self) -> str:
@@ -37,18 +38,19 @@ SHORTCUTS = (
     Shortcut("e", "toggle_attenuation", "engage / release attenuation (release keeps the pose)"),
     Shortcut("f", "frame_selection", "frame the selection (everything when nothing is selected)"),
     Shortcut("a", "frame_all", "frame the whole model"),
-    Shortcut("_1", "view_front", "front view"),
-    Shortcut("_3", "view_right", "right side view"),
-    Shortcut("_3", "view_left", "left side view", ctrl=True),
-    Shortcut("_2", "view_three_quarter", "three-quarter view"),
+    Shortcut("_1", "view", "front view", arguments=("front",)),
+    Shortcut("_3", "view", "right side view", arguments=("right",)),
+    Shortcut("_3", "view", "left side view", ctrl=True, arguments=("left",)),
+    Shortcut("_2", "view", "three-quarter view", arguments=("three-quarter",)),
     Shortcut("_4", "toggle_wireframe", "wireframe overlay"),
     Shortcut("h", "toggle_heat_map", "heat map of the motion since attenuation was engaged"),
     Shortcut("s", "toggle_split", "split view: uncorrected pose left, corrected right"),
     Shortcut("o", "toggle_ghost", "ghost: the uncorrected pose's wireframe over the corrected one"),
     Shortcut("i", "toggle_interference", "interference plots"),
-    Shortcut("x", "toggle_axis_x", "hold x of newly selected vertices"),
-    Shortcut("y", "toggle_axis_y", "hold y of newly selected vertices"),
-    Shortcut("z", "toggle_axis_z", "hold z of newly selected vertices"),
+    *(
+        Shortcut(a, "toggle_axis", f"hold {a} of newly selected vertices", arguments=(a,))
+        for a in "xyz"
+    ),
     Shortcut("b", "toggle_brush", "brush tool: paint a soft selection (Ctrl erases)"),
     Shortcut("g", "grow_selection", "grow the selection by one ring"),
     Shortcut("g", "shrink_selection", "shrink the selection by one ring", shift=True),
