@@ -6,8 +6,6 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
 from blendatten_core.errors import InputError
 from blendatten_core.selection import Selection
 
@@ -39,11 +37,7 @@ def render_command(args, model) -> int:
     reference = read_weights(args.heatmap, model) if args.heatmap else None
     ctx = create_offscreen_context()
     renderer = Renderer(ctx, model)
-    heat_scale = 0.0
-    if reference is not None:
-        motion = np.linalg.norm(model.blend(weights) - model.blend(reference), axis=1)
-        heat_scale = float(motion.max())
-    renderer.update_pose(weights, reference_weights=reference, heat_scale=heat_scale)
+    heat_scale = renderer.update_pose(weights, reference_weights=reference)
     renderer.set_selection(selection)
     width, height = args.size
     positions = renderer.positions

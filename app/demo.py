@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
+from blendatten_core.examples import largest_motion
 from blendatten_core.io.files import write_atomic
 
 from .camera import Camera
@@ -88,12 +89,6 @@ def edge_strain(model: BlendshapeModel, selection: Selection, reference, positio
     before = np.linalg.norm(reference[i] - reference[j], axis=1)
     after = np.linalg.norm(positions[i] - positions[j], axis=1)
     return float(np.max(np.abs(after - before) / before))
-
-
-def largest_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
-    """How far the furthest selected vertex moved (metres)."""
-    vertices = selection.vertices
-    return float(np.linalg.norm(positions[vertices] - reference[vertices], axis=1).max())
 
 
 def _moves_text(model: BlendshapeModel, w_ref, w_slider) -> str:

@@ -73,8 +73,7 @@ class PoseBlender:
         if model.normal_deltas is not None and model.normals is not None:
             self._normal_rows = model.normal_deltas.tocsr().astype(np.float32)
             self._neutral_normals = model.normals.astype(np.float32)
-        self._weights: np.ndarray | None = None
-        self._positions: np.ndarray | None = None
+        self._cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # slot: (weights, positions)
         self._incidence = None
         if model.faces is not None and len(model.faces):
             self._incidence = vertex_face_incidence(model.faces, model.n_vertices)
@@ -85,11 +84,18 @@ class PoseBlender:
 
     def positions(self, weights) -> np.ndarray:
         """Like :meth:`blend`, but reuses the last result while the weights stay the same."""
+        return self._cached("pose", weights)
+
+    def reference(self, weights) -> np.ndarray:
+        """The reference pose of a heat map, cached apart from the pose itself."""
+        return self._cached("reference", weights)
+
+    def _cached(self, slot: str, weights) -> np.ndarray:
         weights = np.asarray(weights, dtype=np.float32)
-        if self._weights is None or not np.array_equal(weights, self._weights):
-            self._positions = self.blend(weights)
-            self._weights = weights.copy()
-        return self._positions
+        cached = self._cache.get(slot)
+        if cached is None or not np.array_equal(weights, cached[0]):
+            cached = self._cache[slot] = (weights.copy(), self.blend(weights))
+        return cached[1]
 
     def normals(self, positions: np.ndarray, weights=None) -> np.ndarray:
         """Normals of a pose: from the normal targets when the model has them (and the pose is
@@ -183,13 +189,21 @@ class Renderer:
 
     # -- pose ------------------------------------------------------------------------------------
 
-    def update_pose(self, weights, *, reference_weights=None, heat_scale: float = 0.0) -> None:
-        """Blend and upload the pose at ``weights`` (heat relative to ``reference_weights``)."""
+    def update_pose(
+        self, weights, *, reference_weights=None, heat_scale: float | None = None
+    ) -> float:
+        """Blend and upload the pose at ``weights``, with heat relative to ``reference_weights``
+        when given.  ``heat_scale`` (metres) is the hottest motion, by default the largest one
+        in the pose; returns the scale used (0 without a reference)."""
         positions = self.blender.positions(weights)
         heat = None
         if reference_weights is not None:
-            heat = heat_values(positions, self.blender.blend(reference_weights), heat_scale)
+            reference = self.blender.reference(reference_weights)
+            if heat_scale is None:
+                heat_scale = float(np.linalg.norm(positions - reference, axis=1).max())
+            heat = heat_values(positions, reference, heat_scale)
         self.update(positions, normals=self.blender.normals(positions, weights), heat=heat)
+        return 0.0 if heat is None else heat_scale
 
     def update(self, positions: np.ndarray, *, normals=None, heat=None) -> None:
         """Upload arbitrary positions (e.g. a frozen-vertices pose): one buffer write."""

@@ -386,7 +386,7 @@ def _attenuate(args: argparse.Namespace) -> int:
 
 
 def _example(args: argparse.Namespace) -> int:
-    from .examples import eyelid_case
+    from .examples import eyelid_case, largest_motion
     from .io import write_json
     from .solver import AttenuationSolver
 
@@ -407,9 +407,10 @@ def _example(args: argparse.Namespace) -> int:
         f"default a = {solver.default_alpha:.1f}\n"
     )
 
+    placed = model.blend(case.w_ref)
+
     def held_motion_mm(weights: np.ndarray) -> float:
-        motion = (model.deltas @ (weights - case.w_ref)).reshape(-1, 3)[held]
-        return 1000.0 * float(np.linalg.norm(motion, axis=1).max())
+        return 1000.0 * largest_motion(case.selection, placed, model.blend(weights))
 
     print(f"{'':28}{'held points move':>17}{'selected motion':>17}{'rest of the move':>18}")
     print(f"{'':28}{'(max, mm)':>17}{'removed':>17}{'deviates by':>18}   corrections")

@@ -20,6 +20,13 @@ class InterferenceCase:
     w_slider: np.ndarray
 
 
+def largest_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
+    """How far the furthest selected vertex moved from ``reference`` to ``positions`` ((n, 3)
+    each), in model units."""
+    vertices = selection.vertices
+    return float(np.linalg.norm(positions[vertices] - reference[vertices], axis=1).max())
+
+
 def most_moved_vertices(model: BlendshapeModel, target: str, count: int) -> np.ndarray:
     """The ``count`` vertices that ``target`` moves furthest, furthest first."""
     column = model.deltas[:, model.target_index(target)].toarray().reshape(-1, 3)

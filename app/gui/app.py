@@ -17,7 +17,7 @@ from blendatten_core import BlendshapeModel, Selection
 
 from ..camera import Camera
 from ..images import save_png
-from ..renderer import OffscreenTarget, Renderer, RenderOptions, heat_values
+from ..renderer import OffscreenTarget, Renderer, RenderOptions
 from . import panels
 from . import state as edits
 from .session import (
@@ -555,19 +555,10 @@ class PosingApp:
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
         start = time.perf_counter()
-        reference = state.reference if state.reference is not None else np.zeros_like(applied)
-        if self.options.heat_map:
-            positions = self.renderer.blender.positions(applied)
-            start_pose = self.cached(
-                "reference pose", (state.reference,), lambda: self.renderer.blender.blend(reference)
-            )
-            scale = float(np.linalg.norm(positions - start_pose, axis=1).max())
-            heat = heat_values(positions, start_pose, scale)
-            self.renderer.update(
-                positions, normals=self.renderer.blender.normals(positions, applied), heat=heat
-            )
-        else:
-            self.renderer.update_pose(applied)
+        reference = None
+        if self.options.heat_map:  # motion since engaging (from the neutral face otherwise)
+            reference = state.reference if state.reference is not None else np.zeros_like(applied)
+        self.renderer.update_pose(applied, reference_weights=reference)
         if self._shown is None or state.selection is not self._shown[2]:
             self.renderer.set_selection(state.selection)
         self.blend_seconds = time.perf_counter() - start
