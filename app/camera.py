@@ -1,10 +1,13 @@
 """An orbit camera: what the viewport, the offscreen renders and picking share.
 
-Conventions: right-handed world, y up; the embedded face looks down +z, so its left side is +x.
-The camera orbits ``target`` at ``distance``; ``yaw`` turns it about the world y axis (0 = in
-front, on +z; 90 = on the face's left, +x), ``pitch`` raises it (positive = looking down).  View
-space looks down -z.  Matrices are float64 (picking needs the precision), row-major in numpy:
-upload them as float32, transposed.
+Conventions: right-handed world.  The camera works in a *display frame* that is y up with the
+face looking down +z (the embedded face and glTF's convention), so its left side is +x.  ``up``
+names the model's up axis ("y", "z", "-y", "-z"): a Z-up file (Blender, 3ds Max) faces -y, and
+its display frame maps y to z and z to -y, so "front" still looks the face in the eye.
+The camera orbits ``target`` (world coordinates) at ``distance``; ``yaw`` turns it about the up
+axis (0 = in front; 90 = on the face's left), ``pitch`` raises it (positive = looking down).
+View space looks down -z.  Matrices are float64 (picking needs the precision), row-major in
+numpy: upload them as float32, transposed.
 """
 
 from __future__ import annotations
@@ -13,6 +16,14 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+#: World-from-display rotations for each up axis: the display frame is y up, facing +z.
+UP_AXES = {
+    "y": np.eye(3),
+    "z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),  # y -> z, z -> -y
+    "-y": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),  # y -> -y, z -> -z
+    "-z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),  # y -> -z, z -> y
+}
 
 #: Named views: (yaw, pitch) in degrees.
 VIEWS = {
@@ -31,14 +42,24 @@ class Camera:
     pitch: float = 0.0
     fov_y: float = 30.0  # degrees
     aspect: float = 1.0
+    up: str = "y"  # the model's up axis: a key of UP_AXES
 
     @classmethod
     def framing(
-        cls, low, high, *, view: str = "front", aspect: float = 1.0, margin: float = 1.1
+        cls,
+        low,
+        high,
+        *,
+        view: str = "front",
+        aspect: float = 1.0,
+        margin: float = 1.1,
+        up: str = "y",
     ) -> Camera:
         """A camera that shows the box ``low..high`` whole, from a named view."""
         if view not in VIEWS:
             raise ValueError(f"unknown view {view!r}; expected one of {', '.join(VIEWS)}")
+        if up not in UP_AXES:
+            raise ValueError(f"unknown up axis {up!r}; expected one of {', '.join(UP_AXES)}")
         low, high = np.asarray(low, float), np.asarray(high, float)
         centre = (low + high) / 2
         radius = max(float(np.linalg.norm(high - low)) / 2, 1e-9)
@@ -48,11 +69,24 @@ class Camera:
         half = math.radians(fov_y) / 2
         half = min(half, math.atan(math.tan(half) * aspect))
         distance = margin * radius / math.sin(half)
-        return cls(tuple(centre.tolist()), distance, yaw, pitch, fov_y, aspect)
+        return cls(tuple(centre.tolist()), distance, yaw, pitch, fov_y, aspect, up)
 
     def with_view(self, view: str) -> Camera:
         yaw, pitch = VIEWS[view]
         return replace(self, yaw=yaw, pitch=pitch)
+
+    def framing_points(self, points: np.ndarray, *, margin: float = 1.1) -> Camera:
+        """This camera's direction and lens, moved to show ``points`` ((k, 3)) whole."""
+        points = np.asarray(points, dtype=np.float64)
+        framed = Camera.framing(
+            points.min(axis=0), points.max(axis=0), aspect=self.aspect, margin=margin, up=self.up
+        )
+        return replace(self, target=framed.target, distance=framed.distance)
+
+    @property
+    def world_from_display(self) -> np.ndarray:
+        """(3, 3) rotation from the y-up display frame to the model's axes."""
+        return UP_AXES[self.up]
 
     @property
     def eye(self) -> np.ndarray:
@@ -60,7 +94,7 @@ class Camera:
         direction = np.array(
             [math.sin(yaw) * math.cos(pitch), math.sin(pitch), math.cos(yaw) * math.cos(pitch)]
         )
-        return np.asarray(self.target) + self.distance * direction
+        return np.asarray(self.target) + self.distance * (self.world_from_display @ direction)
 
     @property
     def near_far(self) -> tuple[float, float]:
@@ -68,11 +102,12 @@ class Camera:
 
     def view_matrix(self) -> np.ndarray:
         eye = self.eye
+        world_up = self.world_from_display[:, 1]
         forward = np.asarray(self.target) - eye
         forward /= np.linalg.norm(forward)
-        right = np.cross(forward, [0.0, 1.0, 0.0])
-        if np.linalg.norm(right) < 1e-9:  # looking straight up or down
-            right = np.array([1.0, 0.0, 0.0])
+        right = np.cross(forward, world_up)
+        if np.linalg.norm(right) < 1e-9:  # looking straight along the up axis
+            right = self.world_from_display[:, 0].copy()
         right /= np.linalg.norm(right)
         up = np.cross(right, forward)
         matrix = np.eye(4)
@@ -108,3 +143,30 @@ class Camera:
         ].T
         ndc = clip[:2] / clip[3]
         return np.column_stack([(ndc[0] + 1) * width / 2, (1 - ndc[1]) * height / 2])
+
+
+#: What a view can frame: what the targets move (the face, on a full-body avatar), the whole
+#: model, or the selected points.
+FRAMES = ("face", "all", "selection")
+#: Framing a selection shows at least this much around it, so that a few close points do not
+#: fill the view (millimetres across).
+SELECTION_FRAME_MM = 40.0
+
+
+def framed_points(model, positions: np.ndarray, frame: str, selection=None) -> np.ndarray:
+    """(k, 3) points whose box a camera should show for ``frame`` (one of :data:`FRAMES`) on the
+    posed ``positions``; "selection" with nothing selected frames the face."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if frame not in FRAMES:
+        raise ValueError(f"unknown framing {frame!r}; expected one of {', '.join(FRAMES)}")
+    if frame == "selection" and selection is not None and len(selection.vertices):
+        points = positions[selection.vertices]
+        centre = points.mean(axis=0)
+        radius = max(
+            float(np.linalg.norm(points - centre, axis=1).max()),
+            model.from_mm(SELECTION_FRAME_MM / 2),
+        )
+        return np.array([centre - radius, centre + radius])
+    if frame in ("face", "selection") and model.moved_vertex_mask.any():
+        return positions[model.moved_vertex_mask]
+    return positions

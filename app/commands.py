@@ -2,26 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
 from blendatten_core.errors import InputError
+from blendatten_core.io.files import check_output_folder, check_output_path, staged_folder
 from blendatten_core.selection import Selection
+from blendatten_core.units import format_mm
 
-from .camera import Camera
+from .camera import Camera, framed_points
 from .images import save_png
 from .renderer import OffscreenTarget, Renderer, RenderOptions, create_offscreen_context
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    if not (16 <= width <= 8192 and 16 <= height <= 8192):
-        raise argparse.ArgumentTypeError(f"size must be between 16 and 8192 pixels, got {text}")
-    return width, height
 
 
 def render_command(args, model) -> int:
@@ -30,8 +21,7 @@ def render_command(args, model) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise InputError(out, "the output must be a .png file")
-    if not out.parent.is_dir():
-        raise InputError(out, "the output folder does not exist")
+    check_output_path(out)
     weights = read_weights(args.weights, model)
     selection = read_selection(args.select, model) if args.select else Selection()
     reference = read_weights(args.heatmap, model) if args.heatmap else None
@@ -39,10 +29,12 @@ def render_command(args, model) -> int:
     renderer = Renderer(ctx, model)
     heat_scale = renderer.update_pose(weights, reference_weights=reference)
     renderer.set_selection(selection)
+    if args.frame == "selection" and not selection:
+        raise InputError(None, "--frame selection needs --select SEL.json")
     width, height = args.size
-    positions = renderer.positions
+    points = framed_points(model, renderer.positions, args.frame, selection)
     camera = Camera.framing(
-        positions.min(axis=0), positions.max(axis=0), view=args.view, aspect=width / height
+        points.min(axis=0), points.max(axis=0), view=args.view, aspect=width / height, up=args.up
     )
     target = OffscreenTarget(ctx, args.size)
     target.use()
@@ -52,11 +44,11 @@ def render_command(args, model) -> int:
     renderer.draw(camera, options)
     save_png(out, target.read())
     note = (
-        f"; heat map: {1000 * heat_scale:.2f} mm of motion is the hottest colour"
+        f"; heat map: {format_mm(heat_scale, model.units)} of motion is the hottest colour"
         if reference is not None
         else ""
     )
-    print(f"wrote {out} ({width}x{height}, {args.view} view{note})")
+    print(f"wrote {out} ({width}x{height}, {args.view} view of the {args.frame}{note})")
     return 0
 
 
@@ -66,12 +58,23 @@ def demo_command(args, model) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
+    check_output_folder(out, out if out.is_dir() else out.parent)
     start = time.perf_counter()
     ctx = create_offscreen_context()
-    try:
-        composites = write_demo(ctx, model, out, size=args.size)
-    except ValueError as error:  # a rig without the ARKit names the cases use
-        raise InputError(args.model, f"the demo needs ARKit target names ({error})") from None
+    # Written into a temporary folder that becomes ``out`` only once complete: a failure (a full
+    # disk) leaves nothing behind.
+    with staged_folder(out) as staging:
+        try:
+            composites, notes = write_demo(
+                ctx, model, staging, size=args.size, up=args.up, bounds=not args.unbounded
+            )
+        except InputError:  # a write failure, not a rig without a case
+            raise
+        except ValueError as error:  # a rig with no two targets that overlap: no case to show
+            raise InputError(args.model, f"no interference to show on this rig ({error})") from None
+    composites = [out / path.name for path in composites]
+    for note in notes:
+        print(note)
     seconds = time.perf_counter() - start
     print(f"wrote the demo to {out} in {seconds:.1f} s:")
     for path in composites:

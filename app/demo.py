@@ -1,9 +1,12 @@
-"""The paper's figures, reproduced offscreen on the embedded face (or any ARKit-named rig).
+"""The paper's figures, reproduced offscreen on the embedded face or any other rig.
 
 1. Fig. 1/3, ``eyelid``: the eyelid placed, then sliders that drag it; without and with
    attenuation, and the motion since the placement as a heat map.
 2. Fig. 4, ``mouth``: only the height of the mouth corners held; a wide smile moves them sideways
    but not up.
+
+The cases come from :mod:`blendatten_core.examples`: found by ARKit name in any naming
+convention, else picked from the rig's data (the figure names stay ``eyelid`` and ``mouth``).
 3. Fig. 5, ``alpha``: the eyelid case at a small, the default and a large ``a``.
 4. ``freeze``: the brute force the paper rejects (pinning the selected coordinates, i.e. zeroing
    their rows of ``D``) beside attenuation: pinned points tear away from their neighbours, while
@@ -23,8 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
-from blendatten_core.examples import largest_motion
+from blendatten_core.examples import free_motion, held_motion
 from blendatten_core.io.files import write_atomic
+from blendatten_core.model import AXES
+from blendatten_core.units import format_mm
 
 from .camera import Camera
 from .images import compose, heat_legend, save_png
@@ -60,8 +65,9 @@ class Figure:
     reference: np.ndarray  # (n, 3) positions before the later moves
     request: np.ndarray  # (n, 3) positions the sliders ask for
     panels: tuple[Panel, ...]
-    focus_radius: float  # metres around the selection that the close-up shows
-    heat_scale: float  # metres of motion shown as the hottest colour
+    focus_radius: float  # model units around the selection that the close-up shows
+    heat_scale: float  # model units of motion shown as the hottest colour
+    note: str = ""  # how the case was chosen, when not by name
 
 
 def pose_metrics(figure: Figure, positions: np.ndarray) -> dict[str, float]:
@@ -97,21 +103,24 @@ def _moves_text(model: BlendshapeModel, w_ref, w_slider) -> str:
     return "\n".join(textwrap.wrap(text, 44))
 
 
-def _mm(metres: float) -> str:
-    return f"{1000 * metres:.2f} mm"
-
-
 def _pose(model: BlendshapeModel, name: str, caption: str, weights, alpha=None, **style) -> Panel:
     """A panel showing the blend at ``weights``; attenuated when ``alpha`` is given."""
     return Panel(name, caption, model.blend(weights), weights, alpha is not None, alpha, **style)
 
 
-def build_figures(model: BlendshapeModel) -> list[Figure]:
-    eyelid = examples.eyelid_case(model)
-    mouth = examples.mouth_corners_case(model)
+#: The close-ups' radius around the held points, in millimetres.
+FOCUS_MM = {"eyelid": 25.0, "mouth": 50.0, "alpha": 50.0, "freeze": 20.0}
+
+
+def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure]:
+    """Every figure's panels.  ``bounds``: correct within the slider ranges (the tool's default);
+    False: by the paper's formula as written."""
+    eyelid = examples.held_case(model)
+    mouth = examples.axis_case(model)
+    focus = {name: model.from_mm(mm) for name, mm in FOCUS_MM.items()}
 
     # Fig. 1/3: the eyelid.
-    solver = AttenuationSolver(model, eyelid.selection)
+    solver = AttenuationSolver(model, eyelid.selection, bounds=bounds)
     attenuated, a = solver.solve(eyelid.w_slider, eyelid.w_ref), solver.alpha
     reference, request = model.blend(eyelid.w_ref), model.blend(eyelid.w_slider)
     moves = _moves_text(model, eyelid.w_ref, eyelid.w_slider)
@@ -119,7 +128,9 @@ def build_figures(model: BlendshapeModel) -> list[Figure]:
     scale = float(np.linalg.norm(request - reference, axis=1).max())  # the hottest colour
     eyelid_figure = Figure(
         "eyelid",
-        "Fig. 1/3: an earlier adjustment (the eyelid placed), then sliders that disturb it",
+        "Fig. 1/3: an earlier adjustment"
+        + ("" if eyelid.note else " (the eyelid placed)")
+        + ", then sliders that disturb it",
         eyelid.selection,
         reference,
         request,
@@ -149,21 +160,24 @@ def build_figures(model: BlendshapeModel) -> list[Figure]:
                 heat=True,
             ),
         ),
-        focus_radius=0.025,
+        focus_radius=focus["eyelid"],
         heat_scale=scale,
+        note=eyelid.note,
     )
 
     # Fig. 4: only the height of the mouth corners.
-    solver = AttenuationSolver(model, mouth.selection)
+    solver = AttenuationSolver(model, mouth.selection, bounds=bounds)
     smiled = solver.solve(mouth.w_slider, mouth.w_ref)
+    axis = AXES[int(mouth.selection.coordinates[0] % 3)]
+    held_points = "the points" if mouth.note else "the mouth corners"
     mouth_figure = Figure(
         "mouth",
-        "Fig. 4: only the height (y) of the mouth corners selected",
+        f"Fig. 4: only {'the height (y)' if axis == 'y' else axis} of {held_points} selected",
         mouth.selection,
         model.blend(mouth.w_ref),
         model.blend(mouth.w_slider),
         (
-            _pose(model, "mouth_reference", "before\n(corners: y selected)", mouth.w_ref),
+            _pose(model, "mouth_reference", f"before\n({axis} selected)", mouth.w_ref),
             _pose(
                 model,
                 "mouth_without",
@@ -173,30 +187,31 @@ def build_figures(model: BlendshapeModel) -> list[Figure]:
             _pose(
                 model,
                 "mouth_with",
-                f"with attenuation (a = {solver.alpha:.0f}):\ncorners widen, keep their height",
+                f"with attenuation (a = {solver.alpha:.0f}):\nthey move, but not along {axis}",
                 smiled,
                 solver.alpha,
             ),
         ),
-        focus_radius=0.05,
-        heat_scale=0.01,
+        focus_radius=focus["mouth"],
+        heat_scale=model.from_mm(10.0),
+        note=mouth.note,
     )
 
     # Fig. 5: the same sliders at three values of a.
     panels = []
     for label, alpha in (("small", SMALL_ALPHA), ("default", None), ("large", LARGE_ALPHA)):
-        solver = AttenuationSolver(model, eyelid.selection, alpha=alpha)
+        solver = AttenuationSolver(model, eyelid.selection, alpha=alpha, bounds=bounds)
         weights = solver.solve(eyelid.w_slider, eyelid.w_ref)
         caption = f"{label} a = {solver.alpha:.0f}"
         panels.append(_pose(model, f"alpha_{label}", caption, weights, solver.alpha, heat=True))
     alpha_figure = Figure(
         "alpha",
-        "Fig. 5: the eyelid case at a small, the default and a large a",
+        "Fig. 5: the Fig. 1/3 case at a small, the default and a large a",
         eyelid.selection,
         reference,
         request,
         tuple(panels),
-        focus_radius=0.05,
+        focus_radius=focus["alpha"],
         heat_scale=scale,
     )
 
@@ -236,23 +251,25 @@ def build_figures(model: BlendshapeModel) -> list[Figure]:
                 wireframe=True,
             ),
         ),
-        focus_radius=0.02,
+        focus_radius=focus["freeze"],
         heat_scale=scale,
     )
     return [eyelid_figure, mouth_figure, alpha_figure, freeze_figure]
 
 
-def close_up(model: BlendshapeModel, figure: Figure, aspect: float) -> Camera:
+def close_up(model: BlendshapeModel, figure: Figure, aspect: float, up: str = "y") -> Camera:
     """A front camera on the neighbourhood of the selection."""
     centre = figure.reference[figure.selection.vertices].mean(axis=0)
     near = np.linalg.norm(figure.reference - centre, axis=1) < figure.focus_radius
     points = figure.reference[near]
     return Camera.framing(
-        points.min(axis=0), points.max(axis=0), view="front", aspect=aspect, margin=0.9
+        points.min(axis=0), points.max(axis=0), view="front", aspect=aspect, margin=0.9, up=up
     )
 
 
-def render_panels(ctx, model: BlendshapeModel, figures: list[Figure], size: tuple[int, int]):
+def render_panels(
+    ctx, model: BlendshapeModel, figures: list[Figure], size: tuple[int, int], *, up: str = "y"
+):
     """{panel name: (h, w, 3) uint8 image} for every panel."""
     renderer = Renderer(ctx, model)
     target = OffscreenTarget(ctx, size)
@@ -260,7 +277,7 @@ def render_panels(ctx, model: BlendshapeModel, figures: list[Figure], size: tupl
     try:
         for figure in figures:
             renderer.set_selection(figure.selection)
-            camera = close_up(model, figure, size[0] / size[1])
+            camera = close_up(model, figure, size[0] / size[1], up)
             for panel in figure.panels:
                 heat = (
                     heat_values(panel.positions, figure.reference, figure.heat_scale)
@@ -283,11 +300,34 @@ def render_panels(ctx, model: BlendshapeModel, figures: list[Figure], size: tupl
     return images
 
 
-def write_demo(ctx, model: BlendshapeModel, out: Path, *, size=(400, 400)) -> list[Path]:
-    """Render every figure into ``out``; returns the composite figures' paths."""
+def panel_caption(model: BlendshapeModel, figure: Figure, panel: Panel) -> str:
+    """The panel's caption with what it measures: how far the held coordinates moved (and, for
+    a partial hold, how far the points moved along the axes not held), in millimetres."""
+    held = held_motion(figure.selection, figure.reference, panel.positions)
+    free = free_motion(figure.selection, figure.reference, panel.positions)
+    before = held_motion(figure.selection, figure.reference, figure.request)
+    removed = f" ({100 * (1 - held / before):.0f}% removed)" if panel.attenuated and before else ""
+    if np.all(figure.selection.axis_mask(model.n_vertices)[figure.selection.vertices]):
+        text = f"{panel.caption}\nheld points move up to {format_mm(held, model.units)}{removed}"
+    else:
+        text = (
+            f"{panel.caption}\nheld axes move up to {format_mm(held, model.units)}{removed}"
+            f"\nthe free axes {format_mm(free, model.units)}"
+        )
+    if figure.name == "freeze":
+        strain = edge_strain(model, figure.selection, figure.reference, panel.positions)
+        text += f"\nedges at the points stretch {100 * strain:.0f}%"
+    return text
+
+
+def write_demo(
+    ctx, model: BlendshapeModel, out: Path, *, size=(400, 400), up: str = "y", bounds: bool = True
+) -> tuple[list[Path], list[str]]:
+    """Render every figure into ``out``; returns the composite figures' paths and a line for
+    each case that was picked from the data rather than by name."""
     out.mkdir(parents=True, exist_ok=True)
-    figures = build_figures(model)
-    images = render_panels(ctx, model, figures, size)
+    figures = build_figures(model, bounds=bounds)
+    images = render_panels(ctx, model, figures, size, up=up)
     records, composites = [], []
     for figure in figures:
         captions = []
@@ -296,19 +336,7 @@ def write_demo(ctx, model: BlendshapeModel, out: Path, *, size=(400, 400)) -> li
             save_png(path, images[panel.name])
             metrics = pose_metrics(figure, panel.positions)
             strain = edge_strain(model, figure.selection, figure.reference, panel.positions)
-            removed = 0.0
-            if metrics["selected_motion_before"] > 0:
-                removed = 1 - metrics["selected_motion_after"] / metrics["selected_motion_before"]
-            furthest = largest_motion(figure.selection, figure.reference, panel.positions)
-            captions.append(
-                f"{panel.caption}\nheld points move up to {_mm(furthest)}"
-                + (f" ({100 * removed:.0f}% removed)" if panel.attenuated else "")
-                + (
-                    f"\nedges at the points stretch {100 * strain:.0f}%"
-                    if figure.name == "freeze"
-                    else ""
-                )
-            )
+            captions.append(panel_caption(model, figure, panel))
             weights = {}
             if panel.weights is not None:
                 weights = {k: v for k, v in model.weight_mapping(panel.weights).items() if v != 0}
@@ -320,13 +348,23 @@ def write_demo(ctx, model: BlendshapeModel, out: Path, *, size=(400, 400)) -> li
                     "attenuated": panel.attenuated,
                     "alpha": panel.alpha,
                     "weights": weights,
-                    **metrics,
+                    "selected_motion_before_mm": model.to_mm(metrics["selected_motion_before"]),
+                    "selected_motion_after_mm": model.to_mm(metrics["selected_motion_after"]),
+                    "unselected_deviation": metrics["unselected_deviation"],
+                    "held_motion_mm": model.to_mm(
+                        held_motion(figure.selection, figure.reference, panel.positions)
+                    ),
+                    "free_motion_mm": model.to_mm(
+                        free_motion(figure.selection, figure.reference, panel.positions)
+                    ),
                     "selection_edge_strain": strain,
                 }
             )
         footer = None
         if any(panel.heat for panel in figure.panels):
-            ticks = [(t, f"{1000 * metres:.2g} mm") for t, metres in heat_ticks(figure.heat_scale)]
+            ticks = [
+                (t, f"{model.to_mm(length):.2g} mm") for t, length in heat_ticks(figure.heat_scale)
+            ]
             footer = heat_legend(
                 min(640, len(figure.panels) * size[0]),
                 62,
@@ -342,4 +380,5 @@ def write_demo(ctx, model: BlendshapeModel, out: Path, *, size=(400, 400)) -> li
         composites.append(path)
     text = json.dumps({"panels": records}, indent=2) + "\n"
     write_atomic(out / "metrics.json", lambda file: file.write(text))
-    return composites
+    notes = list(dict.fromkeys(f"{f.name} figure: {f.note}" for f in figures if f.note))
+    return composites, notes

@@ -121,7 +121,7 @@ HEAT_RANGE = 50.0
 
 def heat_values(positions: np.ndarray, reference: np.ndarray, scale: float) -> np.ndarray:
     """Per-vertex motion relative to a reference pose, mapped to 0..1 on a log scale whose top
-    is ``scale`` (metres)."""
+    is ``scale`` (model units)."""
     motion = np.linalg.norm(np.asarray(positions, np.float64) - reference, axis=1)
     if scale <= 0:
         return np.zeros(len(motion), dtype=np.float32)
@@ -131,7 +131,7 @@ def heat_values(positions: np.ndarray, reference: np.ndarray, scale: float) -> n
 
 
 def heat_ticks(scale: float) -> list[tuple[float, float]]:
-    """(position 0..1, motion in metres) for a legend of the log heat map."""
+    """(position 0..1, motion in model units) for a legend of the log heat map."""
     low = scale / HEAT_RANGE
     return [(t, low * HEAT_RANGE**t) for t in (0.0, 0.5, 1.0)]
 
@@ -164,16 +164,17 @@ class Renderer:
         self.vertices = np.zeros((n, VERTEX_FLOATS), dtype=np.float32)
         self.vbo = ctx.buffer(reserve=self.vertices.nbytes, dynamic=True)
         faces = model.faces if model.faces is not None else np.zeros((0, 3), np.int64)
-        self.face_count = len(faces)
-        self.ibo = ctx.buffer(faces.astype("i4").tobytes() or b"\0" * 12)
-        edges = unique_edges(faces) if len(faces) else np.zeros((0, 2), np.int64)
-        self.edge_count = len(edges)
-        self.edge_ibo = ctx.buffer(edges.astype("i4").tobytes() or b"\0" * 8)
+        self._all_faces = faces
+        self.ibo = ctx.buffer(reserve=max(faces.nbytes // 2, 12), dynamic=True)
+        self.pick_ibo = ctx.buffer(reserve=max(faces.nbytes // 2, 12), dynamic=True)
+        self.edge_ibo = ctx.buffer(reserve=max(3 * faces.nbytes // 2, 8), dynamic=True)
         layout = (self.vbo, "3f 3f 1f", "in_position", "in_normal", "in_heat")
         self.mesh_vao = ctx.vertex_array(self.mesh_program, [layout], self.ibo)
+        self.pick_vao = ctx.vertex_array(self.mesh_program, [layout], self.pick_ibo)
         self.wire_vao = ctx.vertex_array(
             self.wire_program, [(self.vbo, "3f 16x", "in_position")], self.edge_ibo
         )
+        self.set_parts()
         self.marker_vbo = ctx.buffer(reserve=4 * 7 * 16, dynamic=True)
         self.marker_vao = ctx.vertex_array(
             self.marker_program,
@@ -186,6 +187,34 @@ class Renderer:
         self._selected_weights = np.zeros(0, np.float32)
         self.positions = self.blender.positions(np.zeros(model.n_targets))
         self.update(self.positions)
+
+    # -- parts -----------------------------------------------------------------------------------
+
+    def set_parts(self, visible=None, pickable=None) -> None:
+        """Which mesh parts are drawn and which ones picking and box selection see (one bool per
+        part of the model; default all).  A hidden part is never picked."""
+        parts = self.model.parts
+        visible = np.ones(len(parts), bool) if visible is None else np.asarray(visible, bool)
+        pickable = np.ones(len(parts), bool) if pickable is None else np.asarray(pickable, bool)
+        pickable = pickable & visible
+        drawn_faces = np.zeros(len(self._all_faces), bool)
+        picked_faces = np.zeros(len(self._all_faces), bool)
+        self.pick_vertices = np.zeros(self.model.n_vertices, bool)
+        for part, shown, picked in zip(parts, visible, pickable, strict=True):
+            drawn_faces[part.face_start : part.face_stop] = shown
+            picked_faces[part.face_start : part.face_stop] = picked
+            self.pick_vertices[part.vertex_start : part.vertex_stop] = picked
+        faces = self._all_faces[drawn_faces]
+        #: (f, 3) triangles that picking and box selection test against.
+        self.pick_faces = self._all_faces[picked_faces]
+        edges = unique_edges(faces) if len(faces) else np.zeros((0, 2), np.int64)
+        self.face_count, self.pick_face_count, self.edge_count = (
+            len(faces), len(self.pick_faces), len(edges)
+        )  # fmt: skip
+        for buffer, data in ((self.ibo, faces), (self.pick_ibo, self.pick_faces),
+                             (self.edge_ibo, edges)):  # fmt: skip
+            if len(data):
+                buffer.write(data.astype("i4").tobytes())
 
     # -- pose ------------------------------------------------------------------------------------
 
@@ -288,8 +317,8 @@ class Renderer:
         self.ctx.disable(moderngl.BLEND)
 
     def depth_image(self, camera: Camera, size: tuple[int, int]) -> np.ndarray:
-        """(height, width) float32 depth buffer (top row first) of the mesh alone: what box
-        selection tests visibility against."""
+        """(height, width) float32 depth buffer (top row first) of the pickable parts of the
+        mesh alone: what box selection tests visibility against."""
         ctx = self.ctx
         depth = ctx.depth_texture(size)
         framebuffer = ctx.framebuffer(depth_attachment=depth)
@@ -302,8 +331,8 @@ class Renderer:
             self.mesh_program["u_projection"].write(
                 camera.projection_matrix().T.astype("f4").tobytes()
             )
-            if self.face_count:
-                self.mesh_vao.render(self._moderngl.TRIANGLES, vertices=3 * self.face_count)
+            if self.pick_face_count:
+                self.pick_vao.render(self._moderngl.TRIANGLES, vertices=3 * self.pick_face_count)
             data = np.frombuffer(depth.read(alignment=1), dtype=np.float32)
         finally:
             if previous is not None:
@@ -315,9 +344,9 @@ class Renderer:
         return data.reshape(size[1], size[0])[::-1].copy()
 
     def release(self) -> None:
-        for resource in (self.mesh_vao, self.wire_vao, self.marker_vao, self.vbo, self.ibo,
-                         self.edge_ibo, self.marker_vbo, self.mesh_program, self.wire_program,
-                         self.marker_program):  # fmt: skip
+        for resource in (self.mesh_vao, self.pick_vao, self.wire_vao, self.marker_vao, self.vbo,
+                         self.ibo, self.pick_ibo, self.edge_ibo, self.marker_vbo,
+                         self.mesh_program, self.wire_program, self.marker_program):  # fmt: skip
             resource.release()
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, SetupError
+from .units import UNIT_NAMES, UNITS, format_mm
 
 EXIT_BAD_INPUT = 2
 EXIT_SETUP = 3  # the machine cannot do it (no EGL, missing extras): one line says what to install
@@ -51,6 +52,24 @@ def _model_options() -> argparse.ArgumentParser:
     options.add_argument(
         "--delta", action="store_true", help="the target OBJs hold deltas, not whole posed faces"
     )
+    options.add_argument(
+        "--units",
+        choices=tuple(UNITS),
+        help="the model's length unit (default: metres for glTF, stored in NPZ, else guessed "
+        "from the size of the region the targets move)",
+    )
+    return options
+
+
+def _view_options() -> argparse.ArgumentParser:
+    """How a model is shown: its up axis (shared by render, demo and the posing tool)."""
+    options = argparse.ArgumentParser(add_help=False)
+    options.add_argument(
+        "--up",
+        default="y",
+        choices=("y", "z", "-y", "-z"),
+        help="the model's up axis (default y, as glTF; z for Blender-style Z-up files)",
+    )
     return options
 
 
@@ -61,6 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     model_options = _model_options()
+    view_options = _view_options()
 
     info = commands.add_parser(
         "info", parents=[model_options], help="describe a model: meshes, bounds, targets"
@@ -83,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
 
     render = commands.add_parser(
         "render",
-        parents=[model_options],
+        parents=[model_options, view_options],
         help="render one pose offscreen to a PNG (EGL, no display)",
     )
     render.add_argument("--weights", required=True, metavar="W.json", help="the pose")
@@ -91,7 +111,14 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--view", default="front", choices=("front", "left", "right", "three-quarter")
     )
-    render.add_argument("--size", default="800x800", type=_size, metavar="WxH")
+    render.add_argument(
+        "--frame",
+        default="face",
+        choices=("face", "all", "selection"),
+        help="what the view frames: what the targets move (default), the whole model, or the "
+        "--select points",
+    )
+    render.add_argument("--size", default="800x800", type=parse_size, metavar="WxH")
     render.add_argument(
         "--heatmap", metavar="REF.json", help="colour by how far each vertex moved from REF"
     )
@@ -102,11 +129,18 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser(
         "demo",
-        parents=[model_options],
+        parents=[model_options, view_options],
         help="reproduce the paper's figures (interference before and after) as PNGs",
     )
     demo.add_argument("--out", required=True, metavar="DIR")
-    demo.add_argument("--size", default="400x400", type=_size, metavar="WxH", help="of each panel")
+    demo.add_argument(
+        "--unbounded",
+        action="store_true",
+        help="correct by the paper's formula as written (default: within the slider ranges)",
+    )
+    demo.add_argument(
+        "--size", default="400x400", type=parse_size, metavar="WxH", help="of each panel"
+    )
     demo.set_defaults(handler=_gl_command("demo_command"))
 
     attenuate = commands.add_parser(
@@ -138,8 +172,13 @@ def _parser() -> argparse.ArgumentParser:
         help="which sliders may be corrected (default all)",
     )
     attenuate.add_argument(
-        "--bounds", action="store_true", help="keep corrected weights inside the slider ranges"
+        "--unbounded",
+        action="store_true",
+        help="the paper's formula as written: corrected weights may leave the slider ranges "
+        "(default: they stay inside them)",
     )
+    # The default since slider ranges are respected; still accepted from older scripts.
+    attenuate.add_argument("--bounds", action="store_true", help=argparse.SUPPRESS)
     attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv")
     attenuate.set_defaults(handler=_attenuate)
 
@@ -158,10 +197,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _size(text: str) -> tuple[int, int]:
-    from app.commands import parse_size
-
-    return parse_size(text)
+def parse_size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` as a pair of pixels (16 to 8192 each), for argparse."""
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if not (16 <= width <= 8192 and 16 <= height <= 8192):
+        raise argparse.ArgumentTypeError(f"size must be between 16 and 8192 pixels, got {text}")
+    return width, height
 
 
 def _gl_command(name: str):
@@ -210,24 +254,15 @@ def _load(args: argparse.Namespace):
     if args.model is None:
         if args.targets or args.delta:
             raise InputError(None, "--targets and --delta need a MODEL (a neutral .obj)")
-        return default_model()
+        model = default_model()
+        return model if args.units is None else model.with_units(args.units, "set by the user")
     return load_model(
-        args.model, targets=args.targets, delta=args.delta, progress=_Progress(args.model)
+        args.model,
+        targets=args.targets,
+        delta=args.delta,
+        progress=_Progress(args.model),
+        units=args.units,
     )
-
-
-def _units_guess(extent: float) -> str:
-    """A guess from the largest extent of a head or a character."""
-    for limit, units in (
-        (0.05, "unknown (very small)"),
-        (5.0, "metres"),
-        (50.0, "decimetres"),
-        (500.0, "centimetres"),
-        (5000.0, "millimetres"),
-    ):
-        if extent < limit:
-            return units
-    return "unknown (very large)"
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -235,7 +270,9 @@ def _info(args: argparse.Namespace) -> int:
 
     model = _load(args)
     low, high = model.neutral.min(axis=0), model.neutral.max(axis=0)
+    moved_low, moved_high = model.moved_bounds
     triangles = 0 if model.faces is None else len(model.faces)
+    largest = _largest_target_motions(model)
     summary = {
         "file": args.model or "embedded face",
         "vertices": model.n_vertices,
@@ -248,12 +285,17 @@ def _info(args: argparse.Namespace) -> int:
             }
             for part in model.parts
         ],
+        "units": model.units,
+        "units_source": model.units_source,
         "bounds": {"min": low.tolist(), "max": high.tolist()},
-        "units_guess": _units_guess(float((high - low).max())),
+        "size_mm": model.to_mm(high - low).tolist(),
+        "moved_region": {"min": moved_low.tolist(), "max": moved_high.tolist()},
+        "moved_region_size_mm": model.to_mm(moved_high - moved_low).tolist(),
         "targets": [
             {
                 "name": name,
                 "moved_vertices": int(moved),
+                "largest_motion_mm": float(model.to_mm(largest[k])),
                 "range": model.ranges[k].tolist(),
                 "default": float(model.default_weights[k]),
             }
@@ -263,6 +305,10 @@ def _info(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
+
+    def millimetres(values) -> str:
+        return " x ".join(f"{value:.4g}" for value in values) + " mm"
+
     print(f"{summary['file']}")
     print(f"  vertices   {model.n_vertices}")
     print(f"  triangles  {triangles}")
@@ -270,10 +316,10 @@ def _info(args: argparse.Namespace) -> int:
         f"  meshes     {len(model.parts)}: "
         + ", ".join(f"{m['name']} ({m['vertices']} vertices)" for m in summary["meshes"])
     )
-    size = high - low
+    print(f"  units      {UNIT_NAMES[model.units]} ({model.units_source}; --units to change)")
     print(f"  bounds     {np.round(low, 4).tolist()} .. {np.round(high, 4).tolist()}")
-    extent = " x ".join(f"{value:.4g}" for value in size)
-    print(f"  size       {extent} ({summary['units_guess']}, a guess)")
+    print(f"  size       {millimetres(summary['size_mm'])}")
+    print(f"  face       {millimetres(summary['moved_region_size_mm'])} (the region targets move)")
     print(f"  targets    {model.n_targets}")
     width = max(len(name) for name in model.names)
     for target in summary["targets"]:
@@ -282,8 +328,26 @@ def _info(args: argparse.Namespace) -> int:
             extra += f"  range {target['range'][0]:g}..{target['range'][1]:g}"
         if target["default"]:
             extra += f"  default {target['default']:g}"
-        print(f"    {target['name']:<{width}}  moves {target['moved_vertices']:>6} vertices{extra}")
+        print(
+            f"    {target['name']:<{width}}  moves {target['moved_vertices']:>6} vertices, "
+            f"up to {target['largest_motion_mm']:7.3f} mm{extra}"
+        )
     return 0
+
+
+def _largest_target_motions(model) -> np.ndarray:
+    """(m,) how far each target at weight 1 moves its furthest vertex, in model units."""
+    D = model.deltas
+    squared = D.multiply(D).tocsc()
+    out = np.zeros(model.n_targets)
+    for k in range(model.n_targets):
+        start, stop = squared.indptr[k], squared.indptr[k + 1]
+        if stop > start:
+            per_vertex = np.bincount(
+                squared.indices[start:stop] // 3, weights=squared.data[start:stop]
+            )
+            out[k] = float(np.sqrt(per_vertex.max()))
+    return out
 
 
 def _convert(args: argparse.Namespace) -> int:
@@ -320,11 +384,29 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _check_output_folder(out: Path) -> None:
-    if not out.parent.is_dir():
-        raise InputError(out, "the output folder does not exist")
+    """Before any work: the output must be writable where it is named."""
+    from .io.files import check_output_path
+
+    check_output_path(out)
+
+
+def _check_corrected(applied: np.ndarray, source: str, labels: list[str] | None = None) -> None:
+    """Refuse corrected weights beyond the input limit: no file of them could be read back."""
+    from .tolerances import TOL
+
+    beyond = ~(np.abs(applied) <= TOL.max_weight)
+    if beyond.any():
+        at = "" if labels is None else f" at frame {labels[int(np.argwhere(beyond)[0, 0])]}"
+        raise InputError(
+            source,
+            f"the corrected weights reach {float(np.abs(applied).max()):.3g}{at}, beyond "
+            f"+-{TOL.max_weight:g}: the selection is held only by extreme slider values (hold "
+            "fewer coordinates or use a smaller --alpha)",
+        )
 
 
 def _attenuate(args: argparse.Namespace) -> int:
+    from .examples import metrics_record, sliders_changed
     from .io import (
         read_frames_csv,
         read_selection,
@@ -347,8 +429,10 @@ def _attenuate(args: argparse.Namespace) -> int:
     free: str | list[str] = args.free
     if free not in ("all", "used"):
         free = [name.strip() for name in free.split(",") if name.strip()]
+    if args.alpha == np.inf and not args.unbounded:
+        raise InputError(None, "--alpha inf holds the selection exactly; it needs --unbounded")
     try:
-        solver = AttenuationSolver(model, selection, free=free, bounds=args.bounds)
+        solver = AttenuationSolver(model, selection, free=free, bounds=not args.unbounded)
         if args.alpha is not None:
             solver.alpha = args.alpha
     except ValueError as error:
@@ -357,6 +441,7 @@ def _attenuate(args: argparse.Namespace) -> int:
     if curve:
         labels, columns, frames = read_frames_csv(args.weights, model)
         applied = solver.solve_many(frames, w_ref)
+        _check_corrected(applied, args.weights, labels)
         # The input's columns first, then any other slider the correction moved.
         changed = np.flatnonzero(np.abs(applied).max(axis=0) > 0)
         extra = [model.names[i] for i in changed if model.names[i] not in set(columns)]
@@ -365,20 +450,24 @@ def _attenuate(args: argparse.Namespace) -> int:
     else:
         w_slider = read_weights(args.weights, model)
         applied = solver.solve(w_slider, w_ref)
+        _check_corrected(applied, args.weights)
         metrics = solver.metrics
         result = {
             "weights": model.weight_mapping(applied),
             "alpha": solver.alpha,
-            "metrics": metrics.as_dict(),
+            "bounded": not args.unbounded,
+            "metrics": metrics_record(model, metrics, w_slider, applied),
         }
         if solver.status:
             result["status"] = solver.status
         write_json(out, result)
         removed = 100.0 * metrics.selected_motion_removed
         print(
-            f"a = {solver.alpha:.6g}: selected motion {metrics.selected_motion_before:.6g} -> "
-            f"{metrics.selected_motion_after:.6g} ({removed:.1f}% removed), unselected deviation "
-            f"{100.0 * metrics.unselected_deviation:.1f}%; wrote {out}"
+            f"a = {solver.alpha:.6g}: selected motion "
+            f"{format_mm(metrics.selected_motion_before, model.units)} -> "
+            f"{format_mm(metrics.selected_motion_after, model.units)} ({removed:.1f}% removed), "
+            f"the rest of the move deviates {100.0 * metrics.unselected_deviation:.1f}%, "
+            f"{sliders_changed(w_slider, applied)} sliders corrected; wrote {out}"
         )
     if solver.status:
         print(solver.status)
@@ -386,19 +475,24 @@ def _attenuate(args: argparse.Namespace) -> int:
 
 
 def _example(args: argparse.Namespace) -> int:
-    from .examples import eyelid_case, largest_motion
+    import shlex
+
+    from .examples import POLICIES, held_case, held_motion, sliders_changed
     from .io import write_json
+    from .io.files import staged_folder
     from .solver import AttenuationSolver
 
     model = _load(args)
     try:
-        case = eyelid_case(model)
+        case = held_case(model)
     except ValueError as error:
-        raise InputError(args.model, f"the example needs ARKit target names ({error})") from None
+        raise InputError(args.model, f"no interference to show on this rig ({error})") from None
     print(
         f"{args.model or 'embedded face'}: {model.n_vertices} vertices, "
         f"{0 if model.faces is None else len(model.faces)} triangles, {model.n_targets} targets"
     )
+    if case.note:
+        print(case.note)
     print(f"case: {case.title}")
     held = case.selection.vertices
     solver = AttenuationSolver(model, case.selection)
@@ -410,17 +504,17 @@ def _example(args: argparse.Namespace) -> int:
     placed = model.blend(case.w_ref)
 
     def held_motion_mm(weights: np.ndarray) -> float:
-        return 1000.0 * largest_motion(case.selection, placed, model.blend(weights))
+        return float(model.to_mm(held_motion(case.selection, placed, model.blend(weights))))
 
-    print(f"{'':28}{'held points move':>17}{'selected motion':>17}{'rest of the move':>18}")
-    print(f"{'':28}{'(max, mm)':>17}{'removed':>17}{'deviates by':>18}   corrections")
-    print(f"{'without attenuation':28}{held_motion_mm(case.w_slider):>17.2f}{'0%':>17}{'0%':>18}")
-    for label, free, bounds in [
-        ("attenuated, all sliders", "all", False),
-        ("attenuated, sliders in use", "used", False),
-        ("attenuated, within ranges", "all", True),
-    ]:
-        solver.free, solver.bounds = free, bounds
+    width = max(len(label) for label, _ in POLICIES) + 2
+    print(f"{'':{width}}{'held points':>12}{'selected':>10}{'rest of':>9}{'sliders':>9}")
+    print(f"{'':{width}}{'move (mm)':>12}{'motion':>10}{'the move':>9}{'changed':>9}")
+    print(f"{'':{width}}{'':>12}{'removed':>10}{'deviates':>9}{'> 0.01':>9}   corrections")
+    print(f"{'without attenuation':{width}}{held_motion_mm(case.w_slider):>12.2f}{'0%':>10}"
+          f"{'0%':>9}{0:>9}")  # fmt: skip
+    for label, policy in POLICIES:
+        for key, value in policy.items():
+            setattr(solver, key, value)
         applied = solver.solve(case.w_slider, case.w_ref)
         metrics = solver.metrics
         change = applied - case.w_slider
@@ -429,24 +523,42 @@ def _example(args: argparse.Namespace) -> int:
             f"{model.names[i]} {change[i]:+.2f}" for i in biggest if abs(change[i]) >= 0.005
         )
         print(
-            f"{label:28}{held_motion_mm(applied):>17.2f}"
-            f"{100 * metrics.selected_motion_removed:>16.0f}%"
-            f"{100 * metrics.unselected_deviation:>17.1f}%   {corrections}"
+            f"{label:{width}}{held_motion_mm(applied):>12.2f}"
+            f"{100 * metrics.selected_motion_removed:>9.0f}%"
+            f"{100 * metrics.unselected_deviation:>8.1f}%"
+            f"{sliders_changed(case.w_slider, applied):>9}   {corrections}"
         )
     if args.out:
         out = Path(args.out)
         if not out.is_dir():
             raise InputError(out, "no such folder")
-        write_json(out / "sel.json", case.selection.to_json())
         nonzero = lambda w: {k: v for k, v in model.weight_mapping(w).items() if v}  # noqa: E731
-        write_json(out / "w.json", {"weights": nonzero(case.w_slider)})
-        write_json(out / "ref.json", {"weights": nonzero(case.w_ref)})
+        with staged_folder(out) as staging:  # all three files, or none
+            write_json(staging / "sel.json", case.selection.to_json())
+            write_json(staging / "w.json", {"weights": nonzero(case.w_slider)})
+            write_json(staging / "ref.json", {"weights": nonzero(case.w_ref)})
+        command = ["blendatten", "attenuate", *_model_arguments(args)]
+        command += ["--select", out / "sel.json", "--weights", out / "w.json"]
+        command += ["--ref", out / "ref.json", "--out", out / "out.json"]
         print(
-            f"\nwrote {out / 'sel.json'}, w.json and ref.json; try:\n  blendatten attenuate "
-            f"--select {out / 'sel.json'} --weights {out / 'w.json'} --ref {out / 'ref.json'} "
-            f"--out {out / 'out.json'}"
+            f"\nwrote {out / 'sel.json'}, w.json and ref.json; try:\n  "
+            + shlex.join(str(part) for part in command)
         )
     return 0
+
+
+def _model_arguments(args: argparse.Namespace) -> list[str]:
+    """The MODEL and model options of this command line, to repeat in a suggested one."""
+    words: list[str] = []
+    if args.model is not None:
+        words.append(args.model)
+    if args.targets:
+        words += ["--targets", args.targets]
+    if args.delta:
+        words.append("--delta")
+    if args.units:
+        words += ["--units", args.units]
+    return words
 
 
 def _window_parser() -> argparse.ArgumentParser:
@@ -461,7 +573,9 @@ def _window_parser() -> argparse.ArgumentParser:
     parser.add_argument("--session", metavar="FILE", help="reopen a saved session")
     parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
     parser.add_argument("--screenshot", metavar="PNG", help="with --frames: save the last frame")
-    parser.add_argument("--size", default="1280x800", type=_size, metavar="WxH", help="window size")
+    parser.add_argument(
+        "--size", default="1280x800", type=parse_size, metavar="WxH", help="window size"
+    )
     parser.add_argument(
         "--msaa",
         type=int,
@@ -527,6 +641,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # `blendatten info | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as error:  # the readers and writers say which file; this is a last resort
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"blendatten: error: {where}{error.strerror or error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print("blendatten: error: out of memory", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

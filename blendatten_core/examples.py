@@ -1,4 +1,17 @@
-"""Interference cases on the embedded default face, shared by the CLI, the demo and the tests."""
+"""Interference cases on any rig, shared by the CLI's example, the demo and the tests.
+
+Two cases, as in the paper's figures:
+
+* :func:`held_case` (Fig. 1/3): an earlier adjustment places some points, later slider moves
+  disturb them.  By ARKit name (in any naming convention, see :mod:`blendatten_core.names`): the
+  left upper eyelid half closed, then the brow, squint and cheek sliders that drag it.
+* :func:`axis_case` (Fig. 4): one axis of some points held while a move pushes them along two:
+  the mouth corners' height, then a wide smile.
+
+Where a rig's names do not map, each case is picked from the data instead (the target pair that
+interferes most on the region one target moves; the target that moves its points most along two
+axes), and :attr:`InterferenceCase.note` says so.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +19,44 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import BlendshapeModel
+from .model import AXES, BlendshapeModel
+from .names import NameIndex
 from .selection import Selection
+
+#: How many vertices a case holds (the paper's Fig. 5 holds six near the eye).
+HELD_VERTICES = 6
+#: The earlier adjustment's weight, and the later moves'.
+PLACED_WEIGHT = 0.6
+MOVE_WEIGHT = 1.0
+AXIS_MOVE_WEIGHT = 0.6
+
+
+#: A slider counts as changed by a correction when it moves by more than this.
+SLIDER_CHANGE = 0.01
+
+#: The correction policies the example and the demo compare: (label, solver settings).  The
+#: first is the tool's default.
+POLICIES: tuple[tuple[str, dict], ...] = (
+    ("within slider ranges (default)", {"free": "all", "bounds": True}),
+    ("paper's formula, all sliders", {"free": "all", "bounds": False}),
+    ("paper's formula, sliders in use", {"free": "used", "bounds": False}),
+)
+
+
+def sliders_changed(w_slider: np.ndarray, applied: np.ndarray) -> int:
+    """How many sliders a correction changes by more than :data:`SLIDER_CHANGE`."""
+    return int((np.abs(np.asarray(applied) - np.asarray(w_slider)) > SLIDER_CHANGE).sum())
+
+
+def metrics_record(model: BlendshapeModel, metrics, w_slider, applied) -> dict[str, float]:
+    """A solve's metrics as the JSON outputs write them: lengths in millimetres."""
+    return {
+        "selected_motion_before_mm": float(model.to_mm(metrics.selected_motion_before)),
+        "selected_motion_after_mm": float(model.to_mm(metrics.selected_motion_after)),
+        "selected_motion_removed": metrics.selected_motion_removed,
+        "unselected_deviation": metrics.unselected_deviation,
+        "sliders_changed": sliders_changed(w_slider, applied),
+    }
 
 
 @dataclass(frozen=True)
@@ -18,56 +67,193 @@ class InterferenceCase:
     selection: Selection
     w_ref: np.ndarray
     w_slider: np.ndarray
+    #: Empty when the case was found by name; otherwise how it was picked from the data.
+    note: str = ""
 
 
 def largest_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
     """How far the furthest selected vertex moved from ``reference`` to ``positions`` ((n, 3)
-    each), in model units."""
+    each), over all axes, in model units."""
     vertices = selection.vertices
     return float(np.linalg.norm(positions[vertices] - reference[vertices], axis=1).max())
 
 
-def most_moved_vertices(model: BlendshapeModel, target: str, count: int) -> np.ndarray:
+def held_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
+    """The largest motion of a selected *coordinate* (only the held axes of each vertex) from
+    ``reference`` to ``positions``, in model units: what attenuation keeps small."""
+    coordinates = selection.coordinates
+    moved = positions.reshape(-1)[coordinates] - reference.reshape(-1)[coordinates]
+    vertex = coordinates // 3
+    squared = np.zeros(vertex.size)
+    np.add.at(squared, np.searchsorted(np.unique(vertex), vertex), moved**2)
+    return float(np.sqrt(squared.max())) if squared.size else 0.0
+
+
+def free_motion(selection: Selection, reference: np.ndarray, positions: np.ndarray) -> float:
+    """The largest motion of the selected vertices along the axes *not* held (0 when every
+    axis is held), in model units."""
+    held = selection.axis_mask(len(positions))[selection.vertices]
+    moved = (positions - reference)[selection.vertices]
+    return float(np.linalg.norm(np.where(held, 0.0, moved), axis=1).max())
+
+
+def most_moved_vertices(model: BlendshapeModel, target: str | int, count: int) -> np.ndarray:
     """The ``count`` vertices that ``target`` moves furthest, furthest first."""
-    column = model.deltas[:, model.target_index(target)].toarray().reshape(-1, 3)
+    index = target if isinstance(target, (int, np.integer)) else model.target_index(target)
+    column = model.deltas[:, index].toarray().reshape(-1, 3)
     return np.argsort(np.linalg.norm(column, axis=1), kind="stable")[::-1][:count]
+
+
+def _case(model, title, selection, placed: dict[int, float], moves: dict[int, float], note=""):
+    w_ref = np.zeros(model.n_targets)
+    for index, value in placed.items():
+        w_ref[index] = value
+    w_slider = w_ref.copy()
+    for index, value in moves.items():
+        w_slider[index] = value
+    return InterferenceCase(title, selection, w_ref, w_slider, note)
 
 
 def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
     """PAPER.md's Fig. 1/3 case: the left upper eyelid placed half closed, then the brow, squint
-    and cheek sliders that drag it."""
-    placed = {"eyeBlinkLeft": 0.6}
-    moves = {"browDownLeft": 1.0, "eyeSquintLeft": 1.0, "cheekSquintLeft": 1.0}
-    return InterferenceCase(
-        title="eyelid placed (eyeBlinkLeft 0.6), then browDownLeft, eyeSquintLeft, cheekSquintLeft",
-        selection=Selection.from_vertices(most_moved_vertices(model, "eyeBlinkLeft", 6)),
-        w_ref=model.weight_vector(placed),
-        w_slider=model.weight_vector({**placed, **moves}),
+    and cheek sliders that drag it.  ValueError when the rig has no such targets."""
+    names = NameIndex(model.names)
+    blink = names.find("eyeBlinkLeft")
+    moves = [
+        index
+        for index in (names.find(n) for n in ("browDownLeft", "eyeSquintLeft", "cheekSquintLeft"))
+        if index is not None
+    ]
+    if blink is None or not moves:
+        raise ValueError("no eyeBlinkLeft with browDownLeft, eyeSquintLeft or cheekSquintLeft")
+    title = (
+        f"eyelid placed ({model.names[blink]} {PLACED_WEIGHT:g}), then "
+        + ", ".join(model.names[index] for index in moves)
+    )
+    selection = Selection.from_vertices(most_moved_vertices(model, blink, HELD_VERTICES))
+    return _case(
+        model, title, selection, {blink: PLACED_WEIGHT}, dict.fromkeys(moves, MOVE_WEIGHT)
     )
 
 
 def mouth_corners_case(model: BlendshapeModel) -> InterferenceCase:
     """PAPER.md's Fig. 4 case: only the height (y) of the mouth corners held, then a wide smile
-    that lifts and stretches them: attenuated, they widen but keep their height."""
-    corners = np.concatenate(
-        [
-            most_moved_vertices(model, "mouthSmileLeft", 3),
-            most_moved_vertices(model, "mouthSmileRight", 3),
-        ]
+    that lifts and stretches them: attenuated, they widen but keep their height.  ValueError
+    when the rig has no such targets."""
+    names = NameIndex(model.names)
+    smiles = names.find_all(("mouthSmileLeft", "mouthSmileRight"))
+    if smiles is None:
+        raise ValueError("no mouthSmileLeft and mouthSmileRight")
+    stretches = names.find_all(("mouthStretchLeft", "mouthStretchRight")) or []
+    corners = np.concatenate([most_moved_vertices(model, index, 3) for index in smiles])
+    moved = ", ".join(model.names[index] for index in [*smiles, *stretches])
+    return _case(
+        model,
+        f"mouth corners' height held, then {moved} at {AXIS_MOVE_WEIGHT:g}",
+        Selection.from_vertices(corners, "y"),
+        {},
+        dict.fromkeys([*smiles, *stretches], AXIS_MOVE_WEIGHT),
     )
-    return InterferenceCase(
-        title="mouth corners' height held, then mouthSmile and mouthStretch (both sides) at 0.6",
-        selection=Selection.from_vertices(corners, "y"),
-        w_ref=np.zeros(model.n_targets),
-        w_slider=model.weight_vector(
-            {
-                side: 0.6
-                for side in (
-                    "mouthSmileLeft",
-                    "mouthSmileRight",
-                    "mouthStretchLeft",
-                    "mouthStretchRight",
-                )
-            }
+
+
+def held_case(model: BlendshapeModel) -> InterferenceCase:
+    """:func:`eyelid_case` where the names allow it, else the pair of targets that interferes
+    most, found in the data."""
+    try:
+        return eyelid_case(model)
+    except ValueError:
+        return interfering_pair_case(model)
+
+
+def axis_case(model: BlendshapeModel) -> InterferenceCase:
+    """:func:`mouth_corners_case` where the names allow it, else one found in the data."""
+    try:
+        return mouth_corners_case(model)
+    except ValueError:
+        return two_axis_case(model)
+
+
+def _target_norms(model: BlendshapeModel) -> np.ndarray:
+    return np.sqrt(np.maximum(np.diag(model.gram), 0.0))
+
+
+def interfering_pair_case(model: BlendshapeModel, moves: int = 3) -> InterferenceCase:
+    """The target pair that interferes most on the region one target moves: target ``a`` placed
+    at 0.6 holds its most moved vertices, then the (up to ``moves``) other targets that move
+    those vertices furthest, among the ones that are neither near-duplicates of ``a`` (cosine
+    of the deltas above 0.9) nor mostly confined to that region."""
+    norms = _target_norms(model)
+    usable = np.flatnonzero(norms > 0)
+    if usable.size < 2:
+        raise ValueError("the rig needs two targets that move something")
+    gram = model.gram
+    best: tuple[float, int, np.ndarray, np.ndarray] | None = None
+    for a in usable:
+        vertices = most_moved_vertices(model, int(a), HELD_VERTICES)
+        selection = Selection.from_vertices(vertices)
+        on_region = np.linalg.norm(model.selected_rows(selection.coordinates), axis=0)
+        cosine = gram[a] / np.maximum(norms[a] * norms, 1e-300)
+        elsewhere = norms**2 - on_region**2
+        candidate = (on_region > 0) & (cosine < 0.9) & (elsewhere > on_region**2)
+        candidate[a] = False
+        if not candidate.any():
+            continue
+        score = float(on_region[candidate].max())
+        if best is None or score > best[0]:
+            order = np.argsort(-np.where(candidate, on_region, -np.inf), kind="stable")
+            chosen = order[: min(moves, int(candidate.sum()))]
+            best = (score, int(a), vertices, chosen)
+    if best is None:
+        raise ValueError("no two targets of this rig overlap")
+    _, a, vertices, chosen = best
+    names = [model.names[int(b)] for b in chosen]
+    return _case(
+        model,
+        f"{model.names[a]} placed at {PLACED_WEIGHT:g}, then {', '.join(names)}",
+        Selection.from_vertices(vertices),
+        {a: PLACED_WEIGHT},
+        dict.fromkeys((int(b) for b in chosen), MOVE_WEIGHT),
+        note=(
+            f"the target names are not ARKit's: case chosen from the data ({', '.join(names)} "
+            f"move the points {model.names[a]} moves most)"
+        ),
+    )
+
+
+def two_axis_case(model: BlendshapeModel) -> InterferenceCase:
+    """The target that moves its most moved vertices furthest along a second axis: hold their
+    main axis, move the target (and its mirror twin, where the names have one)."""
+    norms = _target_norms(model)
+    names = NameIndex(model.names)
+    best: tuple[float, int, np.ndarray, int] | None = None
+    for target in np.flatnonzero(norms > 0):
+        vertices = most_moved_vertices(model, int(target), HELD_VERTICES // 2)
+        column = model.deltas[:, int(target)].toarray().reshape(-1, 3)[vertices]
+        per_axis = np.abs(column).mean(axis=0)
+        order = np.argsort(-per_axis)
+        score = float(per_axis[order[1]])
+        if best is None or score > best[0]:
+            best = (score, int(target), vertices, int(order[0]))
+    if best is None:
+        raise ValueError("no target of this rig moves anything")
+    _, target, vertices, axis = best
+    moved = [target]
+    twin = names.mirror(target)
+    if twin is not None and twin != target:
+        moved.append(twin)
+        vertices = np.concatenate(
+            [vertices, most_moved_vertices(model, twin, HELD_VERTICES // 2)]
+        )
+    moved_names = ", ".join(model.names[index] for index in moved)
+    return _case(
+        model,
+        f"{AXES[axis]} of the points {moved_names} moves most held, then {moved_names} at "
+        f"{AXIS_MOVE_WEIGHT:g}",
+        Selection.from_vertices(vertices, AXES[axis]),
+        {},
+        dict.fromkeys(moved, AXIS_MOVE_WEIGHT),
+        note=(
+            f"the target names are not ARKit's: case chosen from the data ({moved_names} moves "
+            f"its points along {AXES[axis]} and another axis)"
         ),
     )

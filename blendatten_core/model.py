@@ -12,6 +12,7 @@ Conventions (also in the README):
 
 from __future__ import annotations
 
+import copy
 import difflib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -20,7 +21,8 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .tolerances import TOL
+from .tolerances import LIMITS, TOL
+from .units import check_units, from_mm, to_mm
 
 AXES = "xyz"
 
@@ -72,6 +74,12 @@ class BlendshapeModel:
         Weights the file poses the model at (glTF ``mesh.weights``); default all zero.
     parts : sequence of MeshPart, optional
         The meshes the model was combined from; default one part named "mesh".
+    units : str, optional
+        The length unit of positions and deltas (a key of :data:`blendatten_core.units.UNITS`);
+        default metres.
+    units_source : str, optional
+        How the unit was determined, for ``info`` and the GUI ("glTF: metres by the
+        specification", "guessed from ...", "--units").
     """
 
     def __init__(
@@ -86,6 +94,8 @@ class BlendshapeModel:
         normal_deltas=None,
         default_weights=None,
         parts: Sequence[MeshPart] | None = None,
+        units: str = "m",
+        units_source: str = "",
     ):
         neutral = np.array(neutral, dtype=np.float64)
         if neutral.ndim != 2 or neutral.shape[1] != 3:
@@ -94,6 +104,7 @@ class BlendshapeModel:
             raise ValueError("neutral has no vertices")
         if not np.isfinite(neutral).all():
             raise ValueError("neutral contains NaN or Inf")
+        _check_magnitude(neutral.ravel(), "neutral coordinates")
         n = neutral.shape[0]
 
         names = tuple(names)
@@ -111,6 +122,7 @@ class BlendshapeModel:
         if not np.isfinite(matrix.data).all():
             bad = np.unique(matrix.indices[~np.isfinite(matrix.data)] // 3)
             raise ValueError(f"deltas contain NaN or Inf (vertex {int(bad[0])})")
+        _check_magnitude(matrix.data, "deltas", matrix.indices)
 
         self._neutral = neutral
         self._neutral.setflags(write=False)
@@ -129,11 +141,14 @@ class BlendshapeModel:
             self._normal_deltas = _delta_matrix(normal_deltas, n, m)
             if not np.isfinite(self._normal_deltas.data).all():
                 raise ValueError("normal deltas contain NaN or Inf")
+            _check_magnitude(self._normal_deltas.data, "normal deltas")
         self._default_weights = np.zeros(m)
         if default_weights is not None:
             self._default_weights = self.check_weights(default_weights, what="default weights")
         face_count = 0 if self._faces is None else len(self._faces)
         self._parts = _check_parts(parts, n, face_count, self._faces)
+        self._units = check_units(units)
+        self._units_source = units_source
 
     @classmethod
     def from_whole_face(cls, neutral, shapes, names, **kwargs) -> BlendshapeModel:
@@ -197,6 +212,32 @@ class BlendshapeModel:
         return self._parts
 
     @property
+    def units(self) -> str:
+        """The length unit of positions and deltas: "m", "dm", "cm", "mm" or "in"."""
+        return self._units
+
+    @property
+    def units_source(self) -> str:
+        """How :attr:`units` was determined (empty when the model was built in code)."""
+        return self._units_source
+
+    def with_units(self, units: str, source: str) -> BlendshapeModel:
+        """The same model in another length unit (positions are not rescaled: the unit says what
+        the numbers already mean).  Shares every array and cached quantity."""
+        other = copy.copy(self)
+        other._units = check_units(units)
+        other._units_source = source
+        return other
+
+    def to_mm(self, length):
+        """A length (or array of lengths) in model units, in millimetres."""
+        return to_mm(length, self._units)
+
+    def from_mm(self, millimetres):
+        """Millimetres in model units."""
+        return from_mm(millimetres, self._units)
+
+    @property
     def n_vertices(self) -> int:
         return self._neutral.shape[0]
 
@@ -236,6 +277,26 @@ class BlendshapeModel:
         big = np.abs(D.data) > TOL.active_rtol * self.max_abs_delta
         active[D.indices[big]] = True
         return active
+
+    @cached_property
+    def moved_vertex_mask(self) -> np.ndarray:
+        """(n,) bool: vertices some target moves (an active coordinate on any axis)."""
+        return self.active_coordinates.reshape(-1, 3).any(axis=1)
+
+    @cached_property
+    def moved_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) corners of the neutral box around the vertices the targets move: the
+        face, on a full-body avatar.  The whole model's box when no target moves anything."""
+        points = self._neutral[self.moved_vertex_mask]
+        if not len(points):
+            points = self._neutral
+        return points.min(axis=0), points.max(axis=0)
+
+    @property
+    def moved_span(self) -> float:
+        """Largest extent of :attr:`moved_bounds`, in model units."""
+        low, high = self.moved_bounds
+        return float((high - low).max())
 
     @cached_property
     def moved_vertices(self) -> np.ndarray:
@@ -357,6 +418,20 @@ def _delta_matrix(deltas, n: int, m: int) -> sp.csc_matrix:
     matrix.eliminate_zeros()
     matrix.sort_indices()
     return matrix
+
+
+def _check_magnitude(values: np.ndarray, what: str, rows: np.ndarray | None = None) -> None:
+    """Refuse magnitudes beyond ``LIMITS.max_coordinate``, so that every blend within the weight
+    limit stays finite in float32 (the GPU, the written files)."""
+    if not values.size:
+        return
+    largest = int(np.argmax(np.abs(values)))
+    if abs(values[largest]) > LIMITS.max_coordinate:
+        where = "" if rows is None else f" (vertex {int(rows[largest]) // 3})"
+        raise ValueError(
+            f"{what} reach {abs(values[largest]):.3g}{where}, beyond the limit of "
+            f"+-{LIMITS.max_coordinate:.3g}"
+        )
 
 
 def _check_faces(faces, n: int) -> np.ndarray:

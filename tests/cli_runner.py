@@ -1,7 +1,14 @@
 """Run the blendatten command the way a user does: a separate process, arguments as strings."""
 
+import json
+import os
+import resource
+import signal
 import subprocess
 import sys
+import tempfile
+import time
+from dataclasses import dataclass
 
 
 def run(*args, cwd=None, env=None, timeout=300):
@@ -13,3 +20,102 @@ def run(*args, cwd=None, env=None, timeout=300):
         env=env,
         timeout=timeout,
     )
+
+
+# A child that runs command lines through main() one after another (one interpreter start for
+# many runs) and reports each as a JSON line; "@load PATH" loads a model and uses it as the
+# commands do.  The line naming a run comes first, so a run that kills the child is known.
+_BATCH = r"""
+import contextlib, io, json, sys, time, traceback
+import numpy as np
+import blendatten_core.io, blendatten_core.solver  # loaded before the clocks start
+from blendatten_core import InputError
+from blendatten_core.cli import main
+
+def load(path):
+    model = blendatten_core.io.load_model(path)
+    model.blend(np.ones(model.n_targets))
+    blendatten_core.io.glb_bytes(model)
+    return model.gram.shape
+
+for argv in json.loads(sys.argv[1]):
+    print(json.dumps({"argv": argv}), flush=True)
+    out, err = io.StringIO(), io.StringIO()
+    start = time.perf_counter()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            if argv[0] == "@load":
+                try:
+                    print(load(argv[1]))
+                    rc = 0
+                except InputError as error:
+                    print(f"blendatten: error: {error}", file=sys.stderr)
+                    rc = 2
+            else:
+                rc = main(argv)
+        except SystemExit as exit:
+            rc = exit.code
+        except BaseException:
+            traceback.print_exc()
+            rc = 1
+    seconds = time.perf_counter() - start
+    record = {"rc": rc, "stdout": out.getvalue(), "stderr": err.getvalue(), "seconds": seconds}
+    print(json.dumps(record), flush=True)
+"""
+
+
+@dataclass
+class Batch:
+    argvs: list
+    results: list  # per command line: {"rc", "stdout", "stderr", "seconds"}, None if it died
+    peak_rss_mb: float  # the child's peak resident memory
+    returncode: int
+    timed_out: bool
+    stderr: str
+
+    @property
+    def died(self) -> list | None:
+        """The command line that killed the child (or hung it), if one did."""
+        dead = [argv for argv, r in zip(self.argvs, self.results, strict=True) if r is None]
+        return dead[0] if dead else None
+
+
+def run_batch(argvs, *, timeout=120, memory=None, file_size=None, cwd=None) -> Batch:
+    """Run each command line (a list; ``["@load", PATH]`` loads a model) in one child process;
+    ``memory`` caps its address space (so that a regression cannot take the machine down),
+    ``file_size`` the size of the files it writes (RLIMIT_FSIZE: writes beyond fail EFBIG)."""
+    argvs = [[str(arg) for arg in argv] for argv in argvs]
+
+    def limits():
+        if memory is not None:
+            resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
+        if file_size is not None:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write, not a killed process
+            resource.setrlimit(resource.RLIMIT_FSIZE, (file_size, file_size))
+
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        child = subprocess.Popen(
+            [sys.executable, "-c", _BATCH, json.dumps(argvs)],
+            stdout=out, stderr=err, cwd=cwd, preexec_fn=limits, text=True,
+        )  # fmt: skip
+        deadline, timed_out = time.monotonic() + timeout, False
+        while True:
+            pid, status, usage = os.wait4(child.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.monotonic() > deadline:
+                timed_out = True
+                child.kill()
+                pid, status, usage = os.wait4(child.pid, 0)
+                break
+            time.sleep(0.02)
+        child.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        records = [json.loads(line) for line in out if line.startswith("{")]
+        stderr = err.read()
+    results = [None] * len(argvs)
+    for k in range(len(argvs)):
+        if 2 * k + 1 < len(records):
+            results[k] = records[2 * k + 1]
+    return Batch(argvs, results, usage.ru_maxrss / 1024, child.returncode, timed_out, stderr)

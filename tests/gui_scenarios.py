@@ -146,7 +146,10 @@ def every_shortcut_does_something(driver, face):
         # Give every action something to act on: a selection that grows, shrinks and mirrors,
         # all axes on, and a camera that no named view or framing leaves as it is.
         app.edit(edits.set_selection, Selection.from_vertices(seed).grow(face, 2))
-        app.posing.state = replace(app.posing.state, new_axes="xyz")
+        # An asymmetric pose, for mirroring it.
+        app.posing.state = replace(
+            app.posing.state, new_axes="xyz", sliders=face.weight_vector({"eyeBlinkLeft": 0.5})
+        )
         app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
         if shortcut.action == "redo":  # something to redo
             app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])

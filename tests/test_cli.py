@@ -36,17 +36,37 @@ def test_attenuate_json_end_to_end(files):
     assert set(written["weights"]) == set(model.names)
     w_slider = model.weight_vector({"jawOpen": 0.8, "browUp": 0.4})  # missing names are 0
     w_ref = model.weight_vector({"blink": 0.6})
-    expected = dense_solve(model, selection, written["alpha"], w_slider, w_ref)
+    # Within the slider ranges by default.
+    expected = dense_solve(model, selection, written["alpha"], w_slider, w_ref, bounds=True)
     assert np.allclose(model.weight_vector(written["weights"]), expected, atol=1e-9)
+    assert written["bounded"] is True
     solver = AttenuationSolver(model, selection)
     assert written["alpha"] == pytest.approx(solver.default_alpha)
     metrics = written["metrics"]
     assert set(metrics) == {
-        "selected_motion_before",
-        "selected_motion_after",
+        "selected_motion_before_mm",
+        "selected_motion_after_mm",
+        "selected_motion_removed",
         "unselected_deviation",
+        "sliders_changed",
     }
-    assert metrics["selected_motion_after"] < metrics["selected_motion_before"]
+    assert metrics["selected_motion_after_mm"] < metrics["selected_motion_before_mm"]
+    # The model is in metres (as the NPZ says): the lengths are a thousand times the solver's.
+    metrics_before = AttenuationSolver(model, selection, bounds=True)
+    metrics_before.solve(w_slider, w_ref)
+    assert metrics["selected_motion_before_mm"] == pytest.approx(
+        1000 * metrics_before.metrics.selected_motion_before
+    )
+    # --unbounded: the paper's formula as written.
+    result = run(
+        "attenuate", tmp / "rig.npz", "--select", tmp / "sel.json", "--weights", tmp / "w.json",
+        "--ref", tmp / "ref.json", "--out", out, "--unbounded",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    written = json.loads(out.read_text())
+    expected = dense_solve(model, selection, written["alpha"], w_slider, w_ref)
+    assert np.allclose(model.weight_vector(written["weights"]), expected, atol=1e-9)
+    assert written["bounded"] is False
 
 
 def test_attenuate_options(files):
@@ -60,7 +80,7 @@ def test_attenuate_options(files):
     w = written["weights"]
     assert w["browUp"] == 0.4 and w["jawLeft"] == 0.0 and w["blink"] == 0.0  # locked
     assert all(0.0 <= value <= 1.0 for value in w.values())
-    assert main([*args, "--free", "used", "--alpha", "inf"]) == 0
+    assert main([*args, "--free", "used", "--alpha", "inf", "--unbounded"]) == 0
     written = json.loads(out.read_text())
     assert written["alpha"] == "inf"
     assert written["weights"]["jawLeft"] == 0.0 and written["weights"]["blink"] == 0.0
@@ -82,7 +102,7 @@ def test_attenuate_curve(files):
     header = rows[0]
     assert header[:3] == ["frame", "jawOpen", "browUp"]
     assert set(header[3:]) <= set(model.names) - {"jawOpen", "browUp"}
-    solver = AttenuationSolver(model, selection)
+    solver = AttenuationSolver(model, selection, bounds=True)
     w_ref = model.weight_vector({"blink": 0.6})
     for row in (rows[1], rows[200], rows[-1]):
         frame = int(row[0])
@@ -164,10 +184,7 @@ def bad(tmp, model_path=None, select=None, weights=None, out=None, extra=()):
         (lambda t: dict(out=t / "nowhere" / "o.json"), "the output folder does not exist"),
         (lambda t: dict(out=t / "o.csv"), "the output must be a .json file"),
         (lambda t: dict(extra=("--free", "jawOpen,nose")), "unknown target name 'nose'"),
-        (
-            lambda t: dict(extra=("--alpha", "inf", "--bounds")),
-            "alpha = inf is defined only without bounds",
-        ),
+        (lambda t: dict(extra=("--alpha", "inf")), "--alpha inf holds the selection exactly"),
         (
             lambda t: dict(
                 weights=(
@@ -252,9 +269,14 @@ def test_example_then_attenuate_its_files(tmp_path):
     result = run("example", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    without = next(line for line in lines if line.startswith("without attenuation"))
-    attenuated = next(line for line in lines if line.startswith("attenuated, all sliders"))
-    assert float(attenuated.split()[3]) < 0.5 * float(without.split()[2])  # mm of the held points
+
+    def held_mm(start: str) -> float:
+        line = next(line for line in lines if line.startswith(start))
+        return float(line[len(start) :].split()[0])
+
+    without = held_mm("without attenuation")
+    assert held_mm("within slider ranges (default)") < 0.5 * without  # mm of the held points
+    assert held_mm("paper's formula, all sliders") < 0.5 * without
     out = tmp_path / "out.json"
     result = run(
         "attenuate", "--select", tmp_path / "sel.json", "--weights", tmp_path / "w.json",
@@ -262,11 +284,28 @@ def test_example_then_attenuate_its_files(tmp_path):
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     removed = json.loads(out.read_text())["metrics"]
-    assert removed["selected_motion_after"] < 0.25 * removed["selected_motion_before"]
+    assert removed["selected_motion_after_mm"] < 0.25 * removed["selected_motion_before_mm"]
 
 
-def test_example_needs_arkit_names(files):
+def test_example_suggests_commands_that_name_the_model(tmp_path):
+    """Run as printed, the suggested attenuate command uses the same rig (not the embedded face)."""
+    import shlex
+
+    import rigs
+
+    neutral = rigs.write_obj_rig(tmp_path / "rig")
+    result = run("example", neutral, "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    suggested = shlex.split(result.stdout.strip().splitlines()[-1])
+    assert suggested[:3] == ["blendatten", "attenuate", str(neutral)]
+    again = run(*suggested[1:])
+    assert again.returncode == 0, again.stderr
+    assert "weights unchanged" not in again.stdout + again.stderr
+    assert json.loads((tmp_path / "out.json").read_text())["metrics"]["sliders_changed"] > 0
+
+
+def test_example_picks_its_case_from_the_data_when_names_are_not_arkit(files):
     tmp, *_ = files
     result = run("example", tmp / "rig.npz")
-    assert result.returncode == 2
-    assert "rig.npz: the example needs ARKit target names" in result.stderr
+    assert result.returncode == 0, result.stderr
+    assert "the target names are not ARKit's: case chosen from the data" in result.stdout

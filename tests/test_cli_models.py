@@ -31,7 +31,7 @@ def test_info_json_of_the_embedded_face():
     assert {t["name"]: t["moved_vertices"] for t in info["targets"]} == dict(
         zip(face.names, face.moved_vertices.tolist(), strict=True)
     )
-    assert info["units_guess"] == "metres" and len(info["meshes"]) == 6
+    assert info["units"] == "m" and "glTF" in info["units_source"] and len(info["meshes"]) == 6
 
 
 def test_info_text(obj_rig):

@@ -479,7 +479,7 @@ def test_absurd_sizes_and_nesting_are_errors_not_crashes(tmp_path):
     b.node(mesh=b.mesh([prim]))
     # The builder appended the absurd accessor first: it is accessor 0; point the target at it.
     b.doc["meshes"][0]["primitives"][0]["targets"][0]["POSITION"] = 0
-    with pytest.raises(InputError, match="implausibly large"):
+    with pytest.raises(InputError, match="has 1000000000000 elements, its primitive has 4"):
         read_gltf(b.write_gltf(tmp_path / "huge.gltf"))
     (tmp_path / "nested.gltf").write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(InputError):

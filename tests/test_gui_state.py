@@ -28,11 +28,29 @@ def test_engage_holds_and_release_bakes(face):
     for name in ("browDownLeft", "eyeSquintLeft", "cheekSquintLeft"):
         posing.state = edits.set_slider(posing.state, face, face.target_index(name), 1.0)
     applied = posing.applied()
-    expected = AttenuationSolver(face, case.selection).solve(case.w_slider, case.w_ref)
+    # Within the slider ranges by default.
+    expected = AttenuationSolver(face, case.selection, bounds=True).solve(case.w_slider, case.w_ref)
     assert np.allclose(applied, expected)
     assert posing.metrics.selected_motion_removed > 0.75
-    posing.state = edits.release(posing.state, applied)
+    posing.state = edits.release(posing.state, applied, face)
     assert not posing.state.engaged and np.array_equal(posing.applied(), applied)
+
+
+def test_release_bakes_out_of_range_weights_only_when_unbounded_was_chosen(face):
+    case = examples.eyelid_case(face)
+    low, high = face.ranges[:, 0], face.ranges[:, 1]
+    for bounds in (True, False):
+        state = edits.replace(
+            edits.initial_state(face), sliders=case.w_ref.copy(), selection=case.selection,
+            bounds=bounds,
+        )  # fmt: skip
+        posing = Posing(face, state)
+        posing.state = edits.engage(posing.state, posing.applied())
+        posing.state = edits.replace(posing.state, sliders=case.w_slider.copy())
+        posing.state = edits.release(posing.state, posing.applied(), face)
+        outside = (posing.state.sliders < low) | (posing.state.sliders > high)
+        # The paper's formula takes eyeLookInLeft to about -0.22 here.
+        assert outside.any() == (not bounds)
 
 
 def test_alpha_follows_the_selection_until_set(face):
@@ -85,6 +103,9 @@ def test_locks_and_used_sliders(face):
     posing.state = edits.set_options(posing.state, free_mode="all", bounds=True)
     applied = posing.applied()
     assert (applied >= face.ranges[:, 0]).all() and (applied <= face.ranges[:, 1]).all()
+    posing.state = edits.set_options(posing.state, bounds=False)
+    unbounded = posing.applied()
+    assert (unbounded < face.ranges[:, 0]).any()  # the paper's formula leaves the ranges
     with pytest.raises(ValueError):
         edits.set_options(posing.state, free_mode="some")
 

@@ -50,7 +50,7 @@ def test_split_view_differs_only_where_the_correction_acts(engaged):
     app = host.app
     face = app.posing.model
     app.action_frame_selection()
-    app.camera = edits.replace(app.camera, distance=app.camera.distance * 6)
+    app.camera = edits.replace(app.camera, distance=app.camera.distance * 3)
     app.split = True
     for _ in range(3):
         host.frame()

@@ -189,7 +189,8 @@ def test_the_golden_check_can_fail(demo_images, tmp_path, monkeypatch):
 
 
 def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
-    composites = write_demo(ctx, face, tmp_path, size=(96, 96))
+    composites, notes = write_demo(ctx, face, tmp_path, size=(96, 96))
+    assert notes == []  # the embedded face's names are ARKit's
     assert [p.name for p in composites] == [
         "figure_eyelid.png",
         "figure_mouth.png",
@@ -206,21 +207,27 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
             "attenuated",
             "alpha",
             "weights",
-            "selected_motion_before",
-            "selected_motion_after",
+            "selected_motion_before_mm",
+            "selected_motion_after_mm",
             "unselected_deviation",
+            "held_motion_mm",
+            "free_motion_mm",
         }
     without, with_ = panels["eyelid_without"], panels["eyelid_with"]
     assert with_["attenuated"] and not without["attenuated"]
-    assert with_["selected_motion_after"] < 0.25 * without["selected_motion_after"]
+    assert with_["selected_motion_after_mm"] < 0.25 * without["selected_motion_after_mm"]
     assert with_["unselected_deviation"] < 0.15
+    # The demo corrects within the slider ranges.
+    for panel in panels.values():
+        weights = face.weight_vector(panel["weights"])
+        assert (weights >= face.ranges[:, 0]).all() and (weights <= face.ranges[:, 1]).all()
     # Fig. 5: a larger a holds the selection more and bends the rest more.
     small, default, large = (panels[f"alpha_{k}"] for k in ("small", "default", "large"))
     assert small["alpha"] < default["alpha"] < large["alpha"]
     assert (
-        small["selected_motion_after"]
-        > default["selected_motion_after"]
-        > large["selected_motion_after"]
+        small["selected_motion_after_mm"]
+        > default["selected_motion_after_mm"]
+        > large["selected_motion_after_mm"]
     )
     assert (
         small["unselected_deviation"]
@@ -237,7 +244,11 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
     assert np.abs(moved[:, 0]).mean() > 0.7 * np.abs(asked[:, 0]).mean()
     # Freezing holds the points exactly but tears them from their neighbours.
     frozen, attenuated = panels["freeze_frozen"], panels["freeze_attenuated"]
-    assert frozen["selected_motion_after"] == 0.0
+    assert frozen["selected_motion_after_mm"] == 0.0
+    # Fig. 4's held coordinates are the heights: they barely move, the free x/z motion stays.
+    held = panels["mouth_with"]
+    assert held["held_motion_mm"] < 0.1 * panels["mouth_without"]["held_motion_mm"]
+    assert held["free_motion_mm"] > 0.7 * panels["mouth_without"]["free_motion_mm"]
     assert frozen["selection_edge_strain"] > 1.5 * attenuated["selection_edge_strain"]
     from app.images import load_png as read
 

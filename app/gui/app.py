@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from blendatten_core import BlendshapeModel, Selection
+from blendatten_core.names import NameIndex
+from blendatten_core.units import UNIT_NAMES, from_mm, to_mm
 
-from ..camera import Camera
+from ..camera import Camera, framed_points
 from ..images import save_png
 from ..renderer import OffscreenTarget, Renderer, RenderOptions
 from . import panels
@@ -24,6 +26,7 @@ from .session import (
     Autosave,
     Source,
     autosave_path,
+    check_session_model,
     read_session_file,
     remember_recent,
     session_json,
@@ -36,6 +39,21 @@ from .state import History, PoseState, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
+#: The brush's default radius, as a fraction of the face (the region the targets move): about
+#: 8 mm on a 20 cm face, an eyelid's width.
+BRUSH_FACE_FRACTION = 0.04
+#: Parts whose names say they are shells over the skin (eyelashes, brows as cards, eyebrows
+#: hair, tear lines): not pickable by default, so clicks reach the skin under them.
+OVERLAY_PART_WORDS = ("lash", "brow_hair", "eyebrowhair", "tear", "cornea", "occlusion")
+
+
+def default_brush_radius_mm(model: BlendshapeModel) -> float:
+    return float(model.to_mm(BRUSH_FACE_FRACTION * model.moved_span))
+
+
+def is_overlay_part(name: str) -> bool:
+    lowered = name.lower().replace("-", "_")
+    return any(word in lowered for word in OVERLAY_PART_WORDS)
 
 
 class PosingApp:
@@ -70,7 +88,8 @@ class PosingApp:
         self.renderer = Renderer(ctx, model)
         # The uncorrected pose, for the split view and the ghost (made when first needed).
         self._uncorrected: Renderer | None = None
-        self._uncorrected_for: np.ndarray | None = None  # the sliders it shows
+        self._uncorrected_for: tuple | None = None  # the sliders and heat reference it shows
+        self._uncorrected_scale = 0.0
         self.split = False
         self.ghost = False
         self.show_uncorrected = False  # while the key is held
@@ -79,6 +98,7 @@ class PosingApp:
         self.size = size
         self.title = title
         self.groups = panels.slider_groups(model.names)
+        self.twins = NameIndex(model.names).mirror_map()
         self.filter_text = ""
         self.options = RenderOptions()
         self.show_help = False
@@ -87,7 +107,9 @@ class PosingApp:
         self.last_picked: int | None = None
         self.blend_seconds = 0.0
         self._shown: tuple | None = None
-        self.camera = self._framing(model.neutral, "front")
+        self._rest = np.zeros(model.n_targets)  # the heat map's reference when not engaged
+        self.camera = Camera(aspect=self.aspect)
+        self._adopt_model_view(model)
         #: Screen rectangles of named widgets from the last frame (for scripts and tests).
         self.item_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
         self.window_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
@@ -141,7 +163,7 @@ class PosingApp:
     def action_toggle_attenuation(self) -> None:
         applied = self.posing.applied()
         if self.posing.state.engaged:
-            self.edit(edits.release, applied)
+            self.edit(edits.release, applied, self.posing.model)
             self.message = "released: the corrected weights are now the sliders"
         elif not self.posing.state.selection:
             self.message = "select the points to hold before engaging"
@@ -149,27 +171,82 @@ class PosingApp:
             self.edit(edits.engage, applied)
             self.message = "engaged: slider moves are corrected to hold the selection"
 
-    def _framing(self, points: np.ndarray, view: str) -> Camera:
-        return Camera.framing(points.min(axis=0), points.max(axis=0), view=view, aspect=self.aspect)
-
     @property
     def aspect(self) -> float:
         return self.size[0] / max(self.size[1], 1)
 
+    def frame(self, which: str) -> None:
+        """Move the camera to show the face, everything, or the selection (camera.FRAMES),
+        keeping its direction."""
+        points = framed_points(
+            self.posing.model, self.renderer.positions, which, self.posing.state.selection
+        )
+        self.camera = self.camera.framing_points(points)
+
     def action_frame_selection(self) -> None:
-        vertices = self.posing.state.selection.vertices
-        if vertices.size == 0:
-            return self.action_frame_all()
-        points = self.renderer.positions[vertices].astype(np.float64)
-        centre = points.mean(axis=0)
-        radius = max(float(np.linalg.norm(points - centre, axis=1).max()), 0.01)
-        framed = self._framing(np.array([centre - radius, centre + radius]), "front")
-        self.camera = replace(framed, yaw=self.camera.yaw, pitch=self.camera.pitch)
-        return None
+        self.frame("selection")  # the face when nothing is selected
 
     def action_frame_all(self) -> None:
-        framed = self._framing(self.renderer.positions.astype(np.float64), "front")
-        self.camera = replace(framed, yaw=self.camera.yaw, pitch=self.camera.pitch)
+        self.frame("all")
+
+    def action_frame_face(self) -> None:
+        self.frame("face")
+
+    # -- what the model is: units, up axis, parts ---------------------------------------------
+
+    def _adopt_model_view(self, model: BlendshapeModel) -> None:
+        """View settings for a newly shown model: its units, y up, every part shown, lash-like
+        parts not pickable, the face framed from the front."""
+        self.units = model.units
+        self.units_source = model.units_source
+        self.viewport.brush_radius = model.from_mm(default_brush_radius_mm(model))
+        self.part_visible = [True] * len(model.parts)
+        self.part_pickable = [not is_overlay_part(part.name) for part in model.parts]
+        self.renderer.set_parts(self.part_visible, self.part_pickable)
+        self.camera = replace(self.camera, up="y", yaw=0.0, pitch=0.0)
+        self.frame("face")
+
+    def set_units(self, units: str) -> None:
+        """Say what the model's lengths are (a key of blendatten_core.units.UNITS)."""
+        if units == self.units:
+            return
+        self.units, self.units_source = units, "set by the user"
+        self.source = replace(self.source, units=units)
+        model = self.posing.model.with_units(units, "set by the user")
+        self.viewport.brush_radius = model.from_mm(default_brush_radius_mm(model))
+        self.message = f"lengths are now read as {UNIT_NAMES[units]}"
+
+    def set_up_axis(self, up: str) -> None:
+        if up != self.camera.up:
+            self.camera = replace(self.camera, up=up)
+            self.frame("face")
+
+    def set_part(self, index: int, *, visible: bool | None = None, pickable: bool | None = None):
+        if visible is not None:
+            self.part_visible[index] = visible
+        if pickable is not None:
+            self.part_pickable[index] = pickable
+        self._upload_parts()
+
+    def _upload_parts(self) -> None:
+        for renderer in (self.renderer, self._uncorrected):
+            if renderer is not None:
+                renderer.set_parts(self.part_visible, self.part_pickable)
+
+    def to_mm(self, length):
+        """A model-unit length in millimetres, in the units the view uses."""
+        return to_mm(length, self.units)
+
+    def from_mm(self, millimetres):
+        return from_mm(millimetres, self.units)
+
+    def action_mirror_pose(self) -> None:
+        paired = sum(twin is not None and twin != i for i, twin in enumerate(self.twins))
+        if not paired:
+            self.message = "no left/right slider pairs in this rig's names"
+            return
+        self.edit(edits.mirror_pose, self.posing.model, self.twins)
+        self.message = f"mirrored the pose ({paired // 2} left/right pairs swapped)"
 
     def action_view(self, view: str) -> None:
         """A named view (camera.VIEWS), keeping the target and the distance."""
@@ -261,7 +338,17 @@ class PosingApp:
 
     @property
     def view_options(self) -> dict:
-        return {"wireframe": self.options.wireframe, "heat_map": self.options.heat_map}
+        parts = [
+            {"name": part.name, "visible": visible, "pickable": pickable}
+            for part, visible, pickable in zip(
+                self.posing.model.parts, self.part_visible, self.part_pickable, strict=True
+            )
+        ]
+        return {
+            "wireframe": self.options.wireframe,
+            "heat_map": self.options.heat_map,
+            "parts": parts,
+        }
 
     def session(self) -> dict:
         return session_json(
@@ -293,10 +380,12 @@ class PosingApp:
         self.renderer = Renderer(self.ctx, model)
         self.source = source
         self.groups = panels.slider_groups(model.names)
+        self.twins = NameIndex(model.names).mirror_map()
         self.saved_state = self.posing.state
         self.last_picked = None
         self._shown = None
-        self.camera = self._framing(model.neutral, "front")
+        self._rest = np.zeros(model.n_targets)
+        self._adopt_model_view(model)
 
     def open_model(self, path: str | Path) -> bool:
         source = Source(str(Path(path).resolve()))
@@ -310,8 +399,9 @@ class PosingApp:
     def open_session(self, path: str | Path) -> bool:
         def load():
             obj = read_session_file(path)
-            source = session_source(obj)
+            source = session_source(obj, path)
             model = source.load()
+            check_session_model(obj, model, path)
             state, camera, view = session_state(obj, model, path)
             self.set_model(model, source, state)
             self._apply_camera(camera, view)
@@ -324,11 +414,12 @@ class PosingApp:
         return False
 
     def _apply_camera(self, camera: dict, view: dict) -> None:
-        """Camera fields already checked by :func:`session_state`."""
+        """Camera and view fields already checked by :func:`session_state`."""
         self.camera = replace(self.camera, **camera)
-        self.options = replace(
-            self.options, wireframe=bool(view.get("wireframe")), heat_map=bool(view.get("heat_map"))
-        )
+        self.options = replace(self.options, wireframe=view["wireframe"], heat_map=view["heat_map"])
+        if "part_visible" in view:
+            self.part_visible, self.part_pickable = view["part_visible"], view["part_pickable"]
+            self._upload_parts()
 
     def save_session(self, path: str | Path | None = None) -> bool:
         path = Path(path) if path is not None else self.session_path
@@ -495,8 +586,9 @@ class PosingApp:
             self.camera = self.viewport.navigate(io, self.camera, self.size)
         if selecting and (not io.want_capture_mouse or self.viewport.box is not None):
             picked = self.viewport.select(
-                io, imgui, self.camera, self.size, self.renderer.positions, self.posing.model.faces,
-                self.posing.state.selection, self.posing.state.new_axes, self.renderer.depth_image,
+                io, imgui, self.camera, self.size, self.renderer.positions,
+                self.renderer.pick_faces, self.posing.state.selection, self.posing.state.new_axes,
+                self.renderer.depth_image, pickable=self.renderer.pick_vertices,
             )  # fmt: skip
             if picked is not None:
                 before = set(self.posing.state.selection.vertices.tolist())
@@ -537,6 +629,7 @@ class PosingApp:
     def uncorrected_renderer(self) -> Renderer:
         if self._uncorrected is None:
             self._uncorrected = Renderer(self.ctx, self.posing.model)
+            self._uncorrected.set_parts(self.part_visible, self.part_pickable)
         return self._uncorrected
 
     def update_scene(self) -> None:
@@ -544,21 +637,30 @@ class PosingApp:
         posing = self.posing
         state = posing.state
         applied = state.sliders if self.show_uncorrected else posing.applied()
+        heat_reference = None  # motion since engaging (from the neutral face otherwise)
+        if self.options.heat_map:
+            heat_reference = state.reference if state.reference is not None else self._rest
+        heat_scale = None
         if (self.split or self.ghost) and state.engaged:
             uncorrected = self.uncorrected_renderer
-            if self._uncorrected_for is not state.sliders:  # edits replace the array
-                uncorrected.update_pose(state.sliders)
-                self._uncorrected_for = state.sliders
+            wanted = (state.sliders, heat_reference)  # edits replace the arrays
+            if self._uncorrected_for is None or any(
+                a is not b for a, b in zip(wanted, self._uncorrected_for, strict=True)
+            ):
+                self._uncorrected_scale = uncorrected.update_pose(
+                    state.sliders, reference_weights=heat_reference
+                )
+                self._uncorrected_for = wanted
             if uncorrected.selection is not state.selection:
                 uncorrected.set_selection(state.selection)
-        key = (applied, state.reference if self.options.heat_map else None, state.selection)
+            if self.split and heat_reference is not None:
+                # Both halves on the uncorrected motion's scale, so that less heat is less motion.
+                heat_scale = self._uncorrected_scale
+        key = (applied, heat_reference, state.selection, heat_scale)
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
         start = time.perf_counter()
-        reference = None
-        if self.options.heat_map:  # motion since engaging (from the neutral face otherwise)
-            reference = state.reference if state.reference is not None else np.zeros_like(applied)
-        self.renderer.update_pose(applied, reference_weights=reference)
+        self.renderer.update_pose(applied, reference_weights=heat_reference, heat_scale=heat_scale)
         if self._shown is None or state.selection is not self._shown[2]:
             self.renderer.set_selection(state.selection)
         self.blend_seconds = time.perf_counter() - start

@@ -11,13 +11,13 @@ import math
 import numpy as np
 
 from blendatten_core.model import AXES
+from blendatten_core.names import REGIONS, region_of
+from blendatten_core.units import UNIT_NAMES, UNITS
 
+from ..camera import UP_AXES
 from . import state as edits
 from .shortcuts import MOUSE_HELP, SHORTCUTS
 
-#: ARKit-style name prefixes and the region they belong to, in panel order.
-REGIONS = (("brow", "Brow"), ("eye", "Eyes"), ("cheek", "Cheeks"), ("nose", "Nose"),
-           ("mouth", "Mouth"), ("jaw", "Jaw"), ("tongue", "Tongue"))  # fmt: skip
 ALPHA_RANGE = (1e-2, 1e6)
 PANEL_WIDTH = 360.0
 SLIDER_WIDTH = 120.0
@@ -26,16 +26,16 @@ CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
 def slider_groups(names) -> list[tuple[str, list[int]]]:
-    """Targets grouped by facial region for ARKit-style names (else one alphabetical group)."""
+    """Targets grouped by facial region, whatever the naming convention (else one alphabetical
+    group)."""
     groups: dict[str, list[int]] = {title: [] for _, title in REGIONS}
     other = []
     for index, name in enumerate(names):
-        for prefix, title in REGIONS:
-            if name.startswith(prefix):
-                groups[title].append(index)
-                break
-        else:
+        region = region_of(name)
+        if region is None:
             other.append(index)
+        else:
+            groups[region].append(index)
     regional = [
         (title, sorted(members, key=lambda i: names[i]))
         for title, members in groups.items()
@@ -59,6 +59,12 @@ def sliders_panel(app, imgui) -> None:
     app.remember_window("Sliders", imgui)
     _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
     app.remember_item("filter", imgui)
+    imgui.same_line()
+    if imgui.small_button("mirror L/R"):
+        app.action_mirror_pose()
+    app.remember_item("mirror pose", imgui)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("swap the values of left and right sliders (Shift+M)")
     needle = app.filter_text.strip().lower()
     for title, members in app.groups:
         shown = [i for i in members if needle in model.names[i].lower()]
@@ -143,6 +149,12 @@ def attenuation_panel(app, imgui) -> None:
     imgui.new_line()
     if imgui.checkbox("keep within slider ranges", state.bounds)[0]:
         app.edit(edits.set_options, bounds=not state.bounds)
+    app.remember_item("bounds", imgui)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(
+            "on: corrected weights stay inside each slider's range (the default)\n"
+            "off: the paper's formula as written; corrections may leave the ranges"
+        )
     imgui.text_disabled(f"locked sliders: {len(state.locked)} (L beside a slider)")
     imgui.separator()
     metrics = posing.metrics
@@ -177,11 +189,18 @@ def selection_panel(app, imgui) -> None:
     if imgui.checkbox("brush (B)", app.viewport.brush)[0]:
         app.action_toggle_brush()
     if app.viewport.brush:
+        face_mm = float(app.to_mm(app.posing.model.moved_span))
         changed, radius_mm = imgui.slider_float(
-            "radius (mm)", 1000 * app.viewport.brush_radius, 1.0, 50.0, "%.1f"
+            "radius (mm)",
+            float(app.to_mm(app.viewport.brush_radius)),
+            max(0.005 * face_mm, 0.1),
+            0.3 * face_mm,
+            "%.1f",
+            imgui.SliderFlags_.logarithmic,
         )
+        app.remember_item("brush radius", imgui)
         if changed:
-            app.viewport.brush_radius = radius_mm / 1000
+            app.viewport.brush_radius = app.from_mm(radius_mm)
         _, app.viewport.brush_strength = imgui.slider_float(
             "strength", app.viewport.brush_strength, 0.05, 1.0, "%.2f"
         )
@@ -213,7 +232,7 @@ def view_panel(app, imgui) -> None:
     imgui.set_next_window_pos(
         (app.size[0] - PANEL_WIDTH - 8, TOP + 600), imgui.Cond_.first_use_ever
     )
-    imgui.set_next_window_size((PANEL_WIDTH, 140), imgui.Cond_.first_use_ever)
+    imgui.set_next_window_size((PANEL_WIDTH, 170), imgui.Cond_.first_use_ever)
     imgui.begin("View")
     app.remember_window("View", imgui)
     views = (
@@ -227,10 +246,13 @@ def view_panel(app, imgui) -> None:
             app.action_view(view)
         imgui.same_line()
     imgui.new_line()
-    if imgui.small_button("Frame all (A)"):
+    if imgui.small_button("Frame face (Shift+F)"):
+        app.action_frame_face()
+    imgui.same_line()
+    if imgui.small_button("all (A)"):
         app.action_frame_all()
     imgui.same_line()
-    if imgui.small_button("Frame selection (F)"):
+    if imgui.small_button("selection (F)"):
         app.action_frame_selection()
     if imgui.checkbox("wireframe (4)", app.options.wireframe)[0]:
         app.action_toggle_wireframe()
@@ -246,7 +268,47 @@ def view_panel(app, imgui) -> None:
     if imgui.checkbox("plots (I)", app.show_interference)[0]:
         app.action_toggle_interference()
     imgui.text_disabled("hold Space: the pose without correction")
+    imgui.separator()
+    imgui.set_next_item_width(90)
+    if imgui.begin_combo("up axis", app.camera.up):
+        for up in UP_AXES:
+            if imgui.selectable(up, up == app.camera.up)[0]:
+                app.set_up_axis(up)
+        imgui.end_combo()
+    app.remember_item("up axis", imgui)
+    imgui.same_line()
+    imgui.set_next_item_width(90)
+    if imgui.begin_combo("units", app.units):
+        for units in UNITS:
+            if imgui.selectable(f"{units} ({UNIT_NAMES[units]})", units == app.units)[0]:
+                app.set_units(units)
+        imgui.end_combo()
+    app.remember_item("units", imgui)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(f"what the model's lengths are: {app.units_source or 'as built'}")
+    parts_list(app, imgui)
     imgui.end()
+
+
+def parts_list(app, imgui) -> None:
+    """One row per mesh part: shown (drawn) and pickable (clicks, boxes and the brush reach it)."""
+    parts = app.posing.model.parts
+    if len(parts) < 2 or not imgui.collapsing_header(f"Parts ({len(parts)})"):
+        return
+    for index, part in enumerate(parts):
+        imgui.push_id(f"part{index}")
+        changed, visible = imgui.checkbox("shown", app.part_visible[index])
+        if changed:
+            app.set_part(index, visible=visible)
+        app.remember_item(f"part shown:{part.name}", imgui)
+        imgui.same_line()
+        changed, pickable = imgui.checkbox("pickable", app.part_pickable[index])
+        if changed:
+            app.set_part(index, pickable=pickable)
+        app.remember_item(f"part pickable:{part.name}", imgui)
+        imgui.same_line()
+        imgui.text(f"{part.name} ({part.vertex_count} vertices)")
+        imgui.pop_id()
 
 
 def status_bar(app, imgui) -> None:
@@ -264,7 +326,7 @@ def status_bar(app, imgui) -> None:
     fps = imgui.get_io().framerate
     selection = posing.state.selection
     timing = f"solve {1000 * posing.solve_seconds:.2f} ms   blend {1000 * app.blend_seconds:.2f} ms"
-    counts = f"{model.n_vertices} vertices   {model.n_targets} targets"
+    counts = f"{model.n_vertices} vertices   {model.n_targets} targets   lengths in {app.units}"
     held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
     engaged = "   ATTENUATION ON" if posing.state.engaged else ""
     imgui.text(f"{fps:5.1f} fps   {timing}   {counts}   {held}{engaged}")
@@ -447,7 +509,7 @@ def interference_window(app, imgui) -> None:
         )
         if selection and influence.max() > 0:
             order = np.argsort(-influence)[:INFLUENCE_BARS]
-            values = 1000.0 * influence[order]  # millimetres (the face's units are metres)
+            values = np.asarray(app.to_mm(influence[order]), dtype=np.float64)
             imgui.text("Sliders that move the selection, per unit weight")
             no_legend = implot.Flags_.no_legend
             if implot.begin_plot("##influence", imgui.ImVec2(-1, 24 + 18 * len(order)), no_legend):

@@ -3,12 +3,16 @@
 A session file is JSON::
 
     {"blendatten_session": 1, "model": "/path/face.glb" | null (the embedded face),
-     "targets": null, "delta": false,
+     "targets": null, "delta": false, "units": "cm", "vertices": 4842,
      "state": {"sliders": {name: w}, "reference": {name: w} | null, "selection": {...},
                "alpha": null | a | "inf", "free_mode": "all", "locked": [name, ...],
                "bounds": false, "new_axes": "xyz"},
-     "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg},
-     "view": {"wireframe": false, "heat_map": false, "split": false, "ghost": false}}
+     "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg, "up": "y"},
+     "view": {"wireframe": false, "heat_map": false,
+              "parts": [{"name": "head", "visible": true, "pickable": true}, ...]}}
+
+``vertices`` is the model's vertex count when the session was saved: a session never opens on a
+model that has changed under it.
 
 Writes are atomic.  The autosave lives in the user's state folder (``$BLENDATTEN_STATE_DIR``,
 else ``$XDG_STATE_HOME/blendatten``, else ``~/.local/state/blendatten``); a clean exit removes
@@ -28,7 +32,7 @@ import numpy as np
 from blendatten_core import BlendshapeModel, InputError, Selection
 from blendatten_core.io import read_json, write_json
 
-from ..camera import Camera
+from ..camera import UP_AXES, Camera
 from .state import FREE_MODES, PoseState
 
 FORMAT = 1
@@ -54,14 +58,16 @@ class Source:
     model: str | None = None  # None: the embedded face
     targets: str | None = None
     delta: bool = False
+    units: str | None = None  # None: as the file says, or guessed
 
     def load(self) -> BlendshapeModel:
         from blendatten_core.io import load_model
         from blendatten_core.resources import default_model
 
         if self.model is None:
-            return default_model()
-        return load_model(self.model, targets=self.targets, delta=self.delta)
+            model = default_model()
+            return model if self.units is None else model.with_units(self.units, "set by the user")
+        return load_model(self.model, targets=self.targets, delta=self.delta, units=self.units)
 
 
 def _weights(model: BlendshapeModel, weights: np.ndarray) -> dict[str, float]:
@@ -79,6 +85,8 @@ def session_json(
         "model": source.model,
         "targets": source.targets,
         "delta": source.delta,
+        "units": source.units,
+        "vertices": model.n_vertices,
         "state": {
             "sliders": _weights(model, state.sliders),
             "reference": None if state.reference is None else _weights(model, state.reference),
@@ -94,6 +102,7 @@ def session_json(
             "distance": camera.distance,
             "yaw": camera.yaw,
             "pitch": camera.pitch,
+            "up": camera.up,
         },
         "view": dict(view),
     }
@@ -106,8 +115,35 @@ def read_session_file(path: str | Path) -> dict:
     return obj
 
 
-def session_source(obj: dict) -> Source:
-    return Source(obj.get("model"), obj.get("targets"), bool(obj.get("delta", False)))
+def session_source(obj: dict, path) -> Source:
+    """Where the session's model comes from; InputError when the session says it wrongly."""
+    from blendatten_core.units import UNITS
+
+    fields = {"model": obj.get("model"), "targets": obj.get("targets")}
+    for key, value in fields.items():
+        if value is not None and (not isinstance(value, str) or not value):
+            raise InputError(path, f"malformed session: {key!r} must be a file name or null")
+    delta, units = obj.get("delta", False), obj.get("units")
+    if not isinstance(delta, bool):
+        raise InputError(path, "malformed session: 'delta' must be true or false")
+    if units is not None and units not in UNITS:
+        raise InputError(path, f"malformed session: 'units' must be one of {', '.join(UNITS)}")
+    return Source(fields["model"], fields["targets"], delta, units)
+
+
+def check_session_model(obj: dict, model: BlendshapeModel, path) -> None:
+    """InputError unless the session was saved on a model of this size."""
+    vertices = obj.get("vertices")
+    if vertices is None:
+        return  # sessions of the first release did not record it
+    if isinstance(vertices, bool) or not isinstance(vertices, int):
+        raise InputError(path, "malformed session: 'vertices' must be an integer")
+    if vertices != model.n_vertices:
+        raise InputError(
+            path,
+            f"the session was saved on a model of {vertices} vertices; the model it names now "
+            f"has {model.n_vertices}",
+        )
 
 
 def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, dict, dict]:
@@ -133,9 +169,7 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
             sliders, reference, selection, alpha, free_mode, locked, bool(saved.get("bounds")), axes
         )
         camera = _camera_fields(obj.get("camera", {}))
-        view = obj.get("view", {})
-        if not isinstance(view, dict):
-            raise ValueError("view must be an object")
+        view = _view_fields(obj.get("view", {}), model)
     except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(path, f"malformed session: {error}") from None
     return state, camera, view
@@ -151,6 +185,10 @@ def _camera_fields(camera) -> dict:
         if len(target) != 3 or not all(math.isfinite(v) for v in target):
             raise ValueError("camera target must be 3 finite numbers")
         fields["target"] = tuple(target)
+    if "up" in camera:
+        if camera["up"] not in UP_AXES:
+            raise ValueError(f"camera up must be one of {', '.join(UP_AXES)}")
+        fields["up"] = camera["up"]
     for key in ("distance", "yaw", "pitch"):
         if key in camera:
             value = float(camera[key])
@@ -159,6 +197,24 @@ def _camera_fields(camera) -> dict:
                     f"camera {key} must be finite{' and > 0' if key == 'distance' else ''}"
                 )
             fields[key] = value
+    return fields
+
+
+def _view_fields(view, model: BlendshapeModel) -> dict:
+    """The saved view options, checked: flags, and each part's visibility and pickability
+    (applied only when the saved parts are the model's, by name and in order)."""
+    if not isinstance(view, dict):
+        raise ValueError("view must be an object")
+    fields = {key: bool(view.get(key)) for key in ("wireframe", "heat_map")}
+    parts = view.get("parts")
+    if parts is not None:
+        if not isinstance(parts, list) or not all(
+            isinstance(p, dict) and isinstance(p.get("name"), str) for p in parts
+        ):
+            raise ValueError("view parts must be a list of {name, visible, pickable}")
+        if [p["name"] for p in parts] == [part.name for part in model.parts]:
+            fields["part_visible"] = [bool(p.get("visible", True)) for p in parts]
+            fields["part_pickable"] = [bool(p.get("pickable", True)) for p in parts]
     return fields
 
 

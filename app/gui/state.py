@@ -29,7 +29,8 @@ class PoseState:
     alpha: float | None = None  # None: the unselected/selected ratio, following the selection
     free_mode: str = "all"  # which sliders the correction may use: all, or those in use
     locked: frozenset[int] = frozenset()  # never corrected
-    bounds: bool = False  # keep corrected weights inside the slider ranges
+    bounds: bool = True  # keep corrected weights inside the slider ranges (False: the paper's
+    # formula as written)
     new_axes: str = "xyz"  # axes that newly selected vertices get
 
     @property
@@ -63,11 +64,26 @@ def engage(state: PoseState, applied: np.ndarray) -> PoseState:
     return replace(state, reference=np.array(applied, dtype=np.float64))
 
 
-def release(state: PoseState, applied: np.ndarray) -> PoseState:
-    """Stop attenuating; the applied weights become the sliders, so the face does not jump."""
+def release(state: PoseState, applied: np.ndarray, model: BlendshapeModel) -> PoseState:
+    """Stop attenuating; the applied weights become the sliders, so the face does not jump.
+    Within the slider ranges unless the animator chose the unbounded formula."""
     if not state.engaged:
         return state
-    return replace(state, sliders=np.array(applied, dtype=np.float64), reference=None)
+    sliders = np.array(applied, dtype=np.float64)
+    if state.bounds:
+        sliders = np.clip(sliders, model.ranges[:, 0], model.ranges[:, 1])
+    return replace(state, sliders=sliders, reference=None)
+
+
+def mirror_pose(state: PoseState, model: BlendshapeModel, twins) -> PoseState:
+    """Swap the values of left and right sliders (``twins[i]``: the index of slider i's other
+    side, i itself for a central one, None when it has none); others keep theirs."""
+    sliders = state.sliders.copy()
+    for index, twin in enumerate(twins):
+        if twin is not None:
+            sliders[index] = state.sliders[twin]
+    sliders = np.clip(sliders, model.ranges[:, 0], model.ranges[:, 1])
+    return replace(state, sliders=sliders)
 
 
 def set_selection(state: PoseState, selection: Selection) -> PoseState:

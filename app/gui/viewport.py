@@ -72,7 +72,7 @@ class Viewport:
     def __init__(self):
         self.box: BoxDrag | None = None
         self.brush = False
-        self.brush_radius = 0.01  # metres (model units)
+        self.brush_radius = 0.01  # model units (the app sets it from the face's size)
         self.brush_strength = 1.0
 
     def navigate(self, io, camera: Camera, size: tuple[float, float]) -> Camera:
@@ -105,10 +105,14 @@ class Viewport:
         selection: Selection,
         axes: str,
         depth_image_of,
+        *,
+        pickable: np.ndarray | None = None,
     ):
         """Click, box and brush selection.  Returns the new selection, or None if unchanged.
 
-        ``depth_image_of(camera, size)`` renders the depth buffer for the box's visibility test.
+        ``faces`` are the triangles that clicks and the brush hit; ``pickable`` ((n,) bool, default
+        all) the vertices that a box or a brush may select.  ``depth_image_of(camera, size)``
+        renders the depth buffer for the box's visibility test.
         """
         if io.key_alt:
             self.box = None
@@ -122,6 +126,9 @@ class Viewport:
             if hit is None:
                 return None
             vertices, weights = brush_weights(positions, hit.point, self.brush_radius)
+            if pickable is not None:
+                keep = pickable[vertices]
+                vertices, weights = vertices[keep], weights[keep]
             if remove:
                 erased = selection.remove(vertices, axes)
                 return None if erased == selection else erased
@@ -150,7 +157,10 @@ class Viewport:
                     selection, Selection.from_vertices([hit.vertex], axes), add=add, remove=remove
                 )
             pixels = camera.project(positions, size[0], size[1])
-            inside = np.flatnonzero(in_rectangle(pixels, box.start, box.end))
+            inside = in_rectangle(pixels, box.start, box.end)
+            if pickable is not None:
+                inside &= pickable
+            inside = np.flatnonzero(inside)
             if inside.size:
                 depth = depth_image_of(camera, (int(size[0]), int(size[1])))
                 seen = visible_vertices(

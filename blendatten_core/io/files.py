@@ -1,33 +1,59 @@
-"""The small text files shared by the CLI and the GUI: weights JSON, selection JSON, curve CSV."""
+"""The small text files shared by the CLI and the GUI (weights JSON, selection JSON, curve CSV),
+and the one way every file is read and written.
+
+Reading (:func:`read_file`, :func:`open_regular`): only regular files are read, opened without
+blocking (a FIFO or a device is refused, never waited on), their size known and checked against
+a cap (:data:`LIMITS`) before a byte is read.
+
+Writing (:func:`write_atomic`, :func:`staged_folder`): into a temporary file beside the target,
+fsynced, renamed over the target, then the folder fsynced: readers see the old file or the whole
+new one, and a failure leaves nothing behind.  A write killed half-way (power loss, SIGKILL)
+leaves its temporary, named ``.<name>.<8 random characters>.tmp`` after the file it was to
+become (:func:`temporary_files` finds them), so a later start can remove it.  Every read or write
+failure is an :class:`InputError` naming the path and the reason.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
+import glob
 import io
 import json
 import math
 import os
+import shutil
+import stat
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from ..errors import InputError
 from ..model import BlendshapeModel
 from ..selection import Selection
-from ..tolerances import TOL
+from ..tolerances import LIMITS, TOL
+
+#: Temporaries of atomic writes are ``.<name>.<random>`` + this, beside the file being written.
+TEMPORARY_SUFFIX = ".tmp"
 
 
 def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool = False) -> None:
-    """Write through ``write(file)`` into a temporary file beside ``path``, then rename it over
-    ``path``: readers never see a partial file, and a failure leaves nothing behind."""
+    """Write through ``write(file)`` into a temporary file beside ``path``, fsync it, rename it
+    over ``path`` and fsync the folder: readers never see a partial file, and a failure (a full
+    disk, a read-only folder) is an InputError that leaves nothing behind."""
     path = Path(path)
+    if _is_dir(path):
+        raise InputError(path, "is a directory; give a file name")
     try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+        handle, temporary = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, dir=path.parent or "."
+        )
     except OSError as error:
-        raise InputError(path, f"cannot write here: {error.strerror}") from None
+        raise InputError(path, f"cannot write here: {_reason(error)}") from None
     try:
         # mkstemp makes the file owner-only; give it the mode a plain open() would (or the one
         # of the file it replaces).
@@ -35,19 +61,116 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
         mode = {"mode": "wb"} if binary else {"mode": "w", "encoding": "utf-8", "newline": ""}
         with os.fdopen(handle, **mode) as file:
             write(file)
+            file.flush()
+            os.fsync(file.fileno())
         os.replace(temporary, path)
+    except OSError as error:
+        Path(temporary).unlink(missing_ok=True)
+        raise InputError(path, f"cannot write: {_reason(error)}") from None
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+    _fsync_folder(path.parent, path)
+
+
+def temporary_files(path: str | Path) -> list[Path]:
+    """The temporaries that killed writes of ``path`` left beside it (see :func:`write_atomic`)."""
+    path = Path(path)
+    return sorted(path.parent.glob(f".{glob.escape(path.name)}.*{TEMPORARY_SUFFIX}"))
+
+
+@contextlib.contextmanager
+def staged_folder(out: str | Path) -> Iterator[Path]:
+    """A temporary folder to write the files of ``out`` into; when the block succeeds they
+    become ``out`` (the folder renamed into place, or its files moved into an existing ``out``),
+    when it fails the temporary folder is removed: nothing partial is left.
+
+    The temporary folder is ``.<name>.<random>.tmp``, inside ``out`` when it exists (the same
+    file system), beside it otherwise.
+    """
+    out = Path(out)
+    existing = _is_dir(out)
+    name = out.absolute().name or "out"
+    try:
+        staging = Path(
+            tempfile.mkdtemp(
+                prefix=f".{name}.", suffix=TEMPORARY_SUFFIX, dir=out if existing else out.parent
+            )
+        )
+    except OSError as error:
+        raise InputError(out, f"cannot write here: {_reason(error)}") from None
+    try:
+        yield staging
+        try:
+            if existing:
+                for item in sorted(staging.iterdir()):
+                    os.replace(item, out / item.name)
+                staging.rmdir()
+            else:
+                os.chmod(staging, 0o777 & ~_umask())
+                os.rename(staging, out)
+        except OSError as error:
+            raise InputError(out, f"cannot write: {_reason(error)}") from None
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    _fsync_folder(out, out)
+    _fsync_folder(out.parent, out)
+
+
+def check_output_path(path: str | Path) -> None:
+    """Refuse, before any work, an output file that cannot be written where it is named."""
+    path = Path(path)
+    if _is_dir(path):
+        raise InputError(path, "is a directory; give a file name")
+    check_output_folder(path, path.parent)
+
+
+def check_output_folder(path: str | Path, folder: str | Path) -> None:
+    """Refuse, before any work, writing ``path`` into ``folder`` when that is missing or not
+    writable."""
+    if not _is_dir(Path(folder)):
+        raise InputError(path, "the output folder does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(path, "the output folder is not writable")
+
+
+def _fsync_folder(folder: Path, path: Path) -> None:
+    """Make a rename in ``folder`` durable (file systems that cannot sync folders are skipped)."""
+    try:
+        handle = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            os.fsync(handle)
+        finally:
+            os.close(handle)
+    except OSError as error:
+        if error.errno not in (errno.EINVAL, errno.ENOTSUP):
+            problem = f"written, but its folder cannot be synced: {_reason(error)}"
+            raise InputError(path, problem) from None
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:  # an unsearchable parent: not a folder we can use
+        return False
+
+
+def _reason(error: OSError) -> str:
+    return error.strerror or str(error)
+
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
 
 
 def _mode_for(path: Path) -> int:
     try:
         return path.stat().st_mode & 0o7777
     except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+        return 0o666 & ~_umask()
 
 
 def _strict_json(obj: Any) -> Any:
@@ -69,27 +192,82 @@ def write_json(path: str | Path, obj: Any) -> None:
     write_atomic(path, dump)
 
 
-def read_file(path: str | Path, kind: str) -> bytes:
-    """The bytes of a file, or an InputError naming it (``kind``: what it should be)."""
+def open_regular(path: str | Path, kind: str, *, limit: int = LIMITS.max_file_bytes) -> BinaryIO:
+    """``path`` opened for reading, once it is known to be a regular file of at most ``limit``
+    bytes; else an InputError naming it (``kind``: what it should be).  Never blocks: a FIFO or a
+    device is refused, not opened for a read that would wait or never end."""
     path = Path(path)
     try:
-        return path.read_bytes()
+        # Refuse what is not a regular file before opening it (opening a device can act), then
+        # open without blocking and check again what was opened.
+        _check_regular(path, os.stat(path), kind, limit)
+        handle = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
-    except IsADirectoryError:
-        raise InputError(path, f"is a directory, expected {kind}") from None
     except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
+        raise InputError(path, f"cannot read: {_reason(error)}") from None
+    try:
+        _check_regular(path, os.fstat(handle), kind, limit)
+        os.set_blocking(handle, True)
+    except BaseException:
+        os.close(handle)
+        raise
+    return os.fdopen(handle, "rb")
+
+
+def _check_regular(path: Path, status: os.stat_result, kind: str, limit: int) -> None:
+    mode = status.st_mode
+    if stat.S_ISDIR(mode):
+        raise InputError(path, f"is a directory, expected {kind}")
+    if not stat.S_ISREG(mode):
+        special = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
+        what = next((name for test, name in special if test(mode)), "a device")
+        raise InputError(path, f"is {what}, not a regular file (expected {kind})")
+    if status.st_size > limit:
+        raise InputError(
+            path, f"is {status.st_size} bytes, beyond the limit of {limit} bytes for {kind}"
+        )
+
+
+def read_file(
+    path: str | Path, kind: str, *, length: int | None = None, limit: int = LIMITS.max_file_bytes
+) -> bytes:
+    """The bytes of a regular file (see :func:`open_regular`), or its first ``length`` bytes,
+    refused before reading when the file is shorter; else an InputError naming it."""
+    path = Path(path)
+    with open_regular(path, kind, limit=limit) as file:
+        size = os.fstat(file.fileno()).st_size
+        if length is not None and size < length:
+            raise InputError(path, f"is truncated: {size} of {length} bytes")
+        wanted = size if length is None else length
+        try:
+            data = file.read(wanted)
+        except OSError as error:
+            raise InputError(path, f"cannot read: {_reason(error)}") from None
+    if len(data) != wanted:
+        raise InputError(path, f"changed while being read ({len(data)} of {wanted} bytes)")
+    return data
+
+
+def read_text(path: str | Path, kind: str) -> str:
+    """A UTF-8 text file (a byte-order mark is allowed), at most ``LIMITS.max_text_bytes``."""
+    try:
+        return read_file(path, kind, limit=LIMITS.max_text_bytes).decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(path, "not UTF-8 text") from None
+
+
+def _json_integer(text: str) -> int | float:
+    # Integers too long for a float would overflow wherever they are used (and Python refuses to
+    # parse ones of over 4300 digits): as floats they fail the usual range checks instead.
+    return int(text) if len(text) <= 18 else float(text)
 
 
 def read_json(path: str | Path) -> Any:
     path = Path(path)
+    text = read_text(path, "a JSON file")
     try:
-        text = read_file(path, "a JSON file").decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(path, "not UTF-8 text") from None
-    try:
-        return json.loads(text)
+        return json.loads(text, parse_int=_json_integer)
     except json.JSONDecodeError as error:
         raise InputError(path, f"malformed JSON: {error.msg} at line {error.lineno}") from None
     except RecursionError:
@@ -103,8 +281,10 @@ def weights_from_json(obj: Any, model: BlendshapeModel, source: str | Path) -> n
     for name, value in obj["weights"].items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(source, f"weight of {name!r} must be a number, got {value!r}")
-        if not math.isfinite(value):
+        if isinstance(value, float) and math.isnan(value):
             raise InputError(source, f"weight of {name!r} is not finite")
+        if abs(value) > TOL.max_weight:  # compared as given: a huge int does not fit a float
+            raise InputError(source, f"weight of {name!r} must lie within +-{TOL.max_weight:g}")
     try:
         return model.weight_vector(obj["weights"])
     except ValueError as error:
@@ -120,7 +300,7 @@ def read_selection(path: str | Path, model: BlendshapeModel) -> Selection:
         return Selection.from_json(read_json(path), n_vertices=model.n_vertices)
     except InputError:
         raise
-    except ValueError as error:
+    except (ValueError, OverflowError) as error:
         raise InputError(path, str(error)) from None
 
 
@@ -133,13 +313,11 @@ def read_frames_csv(
     weights, with targets that have no column at 0.
     """
     path = Path(path)
+    reader = csv.reader(io.StringIO(read_text(path, "a CSV file")))
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(path, f"cannot read: {error}") from None
-    rows = [row for row in csv.reader(io.StringIO(text)) if row]
+        rows = [row for row in reader if row]
+    except csv.Error as error:  # a field over csv.field_size_limit(), a NUL
+        raise InputError(path, f"line {reader.line_num}: {error}") from None
     if not rows:
         raise InputError(path, "empty CSV")
     header = [cell.strip() for cell in rows[0]]
@@ -155,6 +333,12 @@ def read_frames_csv(
     body = rows[1:]
     if not body:
         raise InputError(path, "no frames after the header")
+    if len(body) * model.n_targets > LIMITS.max_curve_values:
+        raise InputError(
+            path,
+            f"{len(body)} frames of {model.n_targets} targets exceed the limit of "
+            f"{LIMITS.max_curve_values} weights; split the curve",
+        )
     frames = np.zeros((len(body), model.n_targets))
     labels = []
     for line, row in enumerate(body, start=2):
@@ -165,10 +349,10 @@ def read_frames_csv(
             values = np.array([float(cell) for cell in row[1:]])
         except ValueError:
             raise InputError(path, f"line {line}: a weight is not a number") from None
+        if values.size and np.abs(values).max() > TOL.max_weight:  # 1e400 parses as inf
+            raise InputError(path, f"line {line}: a weight is beyond +-{TOL.max_weight:g}")
         if not np.isfinite(values).all():
             raise InputError(path, f"line {line}: a weight is not finite")
-        if values.size and np.abs(values).max() > TOL.max_weight:
-            raise InputError(path, f"line {line}: a weight is beyond +-{TOL.max_weight:g}")
         frames[line - 2, indices] = values
     return labels, columns, frames
 

@@ -17,6 +17,14 @@ and every malformed input ends in one :class:`InputError`.  What it reads:
   transform).
 
 Vertices keep the file's order within each primitive: nothing is merged or reordered.
+
+Hostile files are refused before they cost anything: external buffers resolve only to regular
+files inside the model's folder (after symlinks; never an absolute path, a URL or ``..`` out of
+it), their size checked against ``byteLength`` before reading; data URIs are decoded only up to
+``byteLength``; every accessor is backed by the file's bytes (only morph targets may be zeros
+plus sparse values, with their primitive's vertex count); vertex, triangle, target, non-zero and
+decoded-value counts are capped by :data:`blendatten_core.tolerances.LIMITS`; a mesh whose
+``extras.targetNames`` repeats a name is refused (its targets would silently merge).
 """
 
 from __future__ import annotations
@@ -36,7 +44,8 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..geometry import vertex_normals
 from ..model import BlendshapeModel, MeshPart
-from .files import write_atomic
+from ..tolerances import LIMITS
+from .files import read_file, write_atomic
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
@@ -52,8 +61,6 @@ COMPONENT_TYPES = {
 NORMALIZED_DIVISOR = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-#: An accessor with no buffer view is all zeros (plus its sparse values): cap what it may ask.
-MAX_UNBACKED_COUNT = 1 << 24
 POINTS, TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 0, 4, 5, 6
 
 #: Required extensions that leave geometry readable as it is.
@@ -102,6 +109,7 @@ class _Reader:
         self.document = document
         self.glb_buffer = glb_buffer
         self._buffers: dict[int, bytes] = {}
+        self._decoded = 0  # values decoded so far, against LIMITS.max_decoded_values
 
     # -- buffers and accessors -----------------------------------------------------------
 
@@ -118,22 +126,34 @@ class _Reader:
         elif not isinstance(uri, str):
             _fail(f"buffers[{index}].uri must be a string")
         elif uri.startswith("data:"):
-            try:
-                data = base64.b64decode(uri.split(",", 1)[1], validate=True)
-            except (IndexError, ValueError):
-                _fail(f"buffers[{index}] has a malformed data URI")
+            data = _data_uri(uri, length, f"buffers[{index}]")
         else:
-            file = self.path.parent / urllib.parse.unquote(uri)
+            file = self.external_file(uri, f"buffers[{index}]")
             try:
-                data = file.read_bytes()
-            except FileNotFoundError:
-                _fail(f"missing buffer file {file.name} (buffers[{index}])")
-            except OSError as error:
-                _fail(f"cannot read buffer file {file.name}: {error.strerror}")
+                data = read_file(file, "a glTF buffer", length=length)
+            except InputError as error:
+                if not file.exists():
+                    _fail(f"missing buffer file {file.name} (buffers[{index}])")
+                _fail(f"buffers[{index}] ({file.name}) {error.problem}")
         if len(data) < length:
             _fail(f"buffers[{index}] is truncated: {len(data)} of {length} bytes")
         self._buffers[index] = data
         return data
+
+    def external_file(self, uri: str, what: str) -> Path:
+        """The file a relative ``uri`` names, which must lie inside the model's folder."""
+        parts = urllib.parse.urlsplit(uri)
+        relative = urllib.parse.unquote(uri)
+        if parts.scheme or parts.netloc or relative.startswith("/") or "\0" in relative:
+            _fail(f"{what}.uri {uri!r}: only files in the model's folder (or data: URIs) are read")
+        folder = self.path.parent.resolve()
+        try:
+            file = (folder / relative).resolve()
+        except (OSError, RuntimeError):  # a symlink loop
+            _fail(f"{what}.uri {uri!r} cannot be resolved")
+        if not file.is_relative_to(folder):
+            _fail(f"{what}.uri {uri!r} points outside the model's folder")
+        return file
 
     def _view(self, index: Any) -> tuple[bytes, int, int, int | None]:
         view = _item(self.document, "bufferViews", index)
@@ -162,7 +182,12 @@ class _Reader:
             (count, width), dtype=dtype, buffer=data, offset=start, strides=(stride, dtype.itemsize)
         )
 
-    def accessor(self, index: Any, what: str, *, integers: bool = False) -> np.ndarray:
+    def accessor(
+        self, index: Any, what: str, *, integers: bool = False, count: int | None = None
+    ) -> np.ndarray:
+        """(count, width) float64 values (integers: (count,) int64).  ``count``: the number of
+        elements the accessor must have (a morph target's: its primitive's vertices); only such
+        an accessor may lack a buffer view (zeros plus its sparse values)."""
         spec = _item(self.document, "accessors", index)
         what = f"{what} (accessors[{index}])"
         kind = spec.get("componentType")
@@ -171,7 +196,15 @@ class _Reader:
         width = TYPE_WIDTHS.get(spec.get("type"))
         if width is None:
             _fail(f"{what}: unknown type {spec.get('type')!r}")
-        count = _int(spec.get("count"), f"{what}.count", 1)
+        expected, count = count, _int(spec.get("count"), f"{what}.count", 1)
+        if expected is not None and count != expected:
+            _fail(f"{what} has {count} elements, its primitive has {expected} vertices")
+        self._decoded += count * width
+        if self._decoded > LIMITS.max_decoded_values:
+            _fail(
+                f"{what}: the accessors decode to more than {LIMITS.max_decoded_values} values "
+                "(the limit; are accessors reused many times?)"
+            )
         dtype = COMPONENT_TYPES[kind]
         if "bufferView" in spec:
             raw = self._strided(
@@ -179,8 +212,9 @@ class _Reader:
             )
             values = raw.astype(np.int64 if integers else np.float64)
         else:
-            if count > MAX_UNBACKED_COUNT:
-                _fail(f"{what}: count {count} with no buffer view is implausibly large")
+            # Its size is not backed by the file's bytes: only a morph target's count is known.
+            if expected is None:
+                _fail(f"{what} has no buffer view (only morph targets may be sparse over zeros)")
             values = np.zeros((count, width), dtype=np.int64 if integers else np.float64)
         if "sparse" in spec:
             sparse = _obj(spec["sparse"], f"{what}.sparse")
@@ -258,6 +292,22 @@ class _Reader:
                 _fail(f"nodes[{index}].children must be a list")
             stack.extend((child, world) for child in reversed(children))
         return instances
+
+
+def _data_uri(uri: str, length: int, what: str) -> bytes:
+    """The first ``length`` bytes of a base64 data URI, refused before decoding when it holds
+    fewer (the URI's size is capped by the file it is in; only what the buffer needs is decoded)."""
+    header, comma, payload = uri.partition(",")
+    if not comma or not header.endswith(";base64"):
+        _fail(f"{what} has a malformed data URI (expected data:...;base64,...)")
+    needed = 4 * -(-length // 3)  # base64 characters that encode ``length`` bytes
+    holds = len(payload) * 3 // 4 - payload[-2:].count("=")
+    if holds < length:
+        _fail(f"{what} is truncated: its data URI holds {max(holds, 0)} of {length} bytes")
+    try:
+        return base64.b64decode(payload[:needed], validate=True)
+    except ValueError:
+        _fail(f"{what} has a malformed data URI")
 
 
 def _local_matrix(node: dict, index: int) -> np.ndarray:
@@ -365,12 +415,7 @@ def read_gltf(
 ) -> BlendshapeModel:
     """Load a ``.gltf`` or ``.glb`` file as one model (see the module docstring)."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except OSError as error:
-        raise InputError(path, error.strerror or str(error)) from None
+    data = read_file(path, "a glTF file")
     try:
         # Untrusted numbers (NaN bit patterns, overflowing transforms) are checked after
         # decoding, not trapped half-way.
@@ -409,8 +454,9 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
     listed = root_extras.get("targetNames") if isinstance(root_extras, dict) else None
     names: list[str] = []
     if isinstance(listed, list) and all(isinstance(t, str) and t for t in listed):
-        names = list(dict.fromkeys(listed))
+        names = list(dict.fromkeys(listed))  # only an order: repeats merge nothing
     name_index = {name: k for k, name in enumerate(names)}
+    nonzeros = 0
     defaults: dict[str, float] = {}
     positions, normals, faces, parts = [], [], [], []
     delta_rows, delta_cols, delta_vals = [], [], []
@@ -444,6 +490,10 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
             and all(isinstance(t, str) and t for t in target_names)
         ):
             target_names = [f"target_{k}" for k in range(count)]
+        if len(set(target_names)) != len(target_names):
+            # Two targets of one mesh would silently add up into one slider.
+            repeated = next(t for k, t in enumerate(target_names) if t in target_names[:k])
+            _fail(f"meshes[{mesh_index}].extras.targetNames lists {repeated!r} twice")
         weights = node.get("weights", mesh.get("weights", []))
         if isinstance(weights, list) and len(weights) == count:
             for name, value in zip(target_names, weights, strict=True):
@@ -453,6 +503,8 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
             if name not in name_index:
                 name_index[name] = len(names)
                 names.append(name)
+        if len(names) > LIMITS.max_targets:
+            _fail(f"more than {LIMITS.max_targets} targets (the limit)")
         mesh_name = mesh.get("name") or node.get("name") or f"mesh{mesh_index}"
         for p, primitive in enumerate(primitives):
             primitive = _obj(primitive, f"meshes[{mesh_index}].primitives[{p}]")
@@ -463,9 +515,12 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
             if local.shape[1] != 3:
                 _fail("POSITION must be VEC3")
             n = len(local)
+            if vertex_count + n > LIMITS.max_vertices:
+                _fail(f"the scene has more than {LIMITS.max_vertices} vertices (the limit)")
             positions.append(local @ linear.T + matrix[:3, 3])
             if "NORMAL" in attributes:
-                normal = reader.accessor(attributes["NORMAL"], "NORMAL")[:, :3] @ normal_matrix.T
+                normal = reader.accessor(attributes["NORMAL"], "NORMAL", count=n)
+                normal = normal[:, :3] @ normal_matrix.T
                 length = np.linalg.norm(normal, axis=1, keepdims=True)
                 normals.append(
                     np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
@@ -481,6 +536,8 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
                 _fail(f"meshes[{mesh_index}].primitives[{p}]: an index exceeds its {n} vertices")
             mode = primitive.get("mode", TRIANGLES)
             triangles = _triangles(mode, indices)
+            if face_count + len(triangles) > LIMITS.max_triangles:
+                _fail(f"the scene has more than {LIMITS.max_triangles} triangles (the limit)")
             if flip:
                 triangles = triangles[:, ::-1]
             faces.append(triangles + vertex_count)
@@ -491,14 +548,16 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
                 target = _obj(target, "morph target")
                 column = name_index[target_names[k]]
                 if "POSITION" in target:
-                    delta = reader.accessor(target["POSITION"], "target POSITION")
+                    delta = reader.accessor(target["POSITION"], "target POSITION", count=n)
                     if delta.shape != (n, 3):
                         _fail(f"a POSITION target has {len(delta)} vertices, its primitive has {n}")
-                    _collect(
-                        delta @ linear.T, vertex_count, column, delta_rows, delta_cols, delta_vals
-                    )
+                    delta = delta @ linear.T
+                    nonzeros += np.count_nonzero(delta)
+                    if nonzeros > LIMITS.max_delta_nonzeros:
+                        _fail(f"more than {LIMITS.max_delta_nonzeros} non-zero deltas (the limit)")
+                    _collect(delta, vertex_count, column, delta_rows, delta_cols, delta_vals)
                 if "NORMAL" in target:
-                    delta = reader.accessor(target["NORMAL"], "target NORMAL")
+                    delta = reader.accessor(target["NORMAL"], "target NORMAL", count=n)
                     if delta.shape != (n, 3):
                         _fail(f"a NORMAL target has {len(delta)} vertices, its primitive has {n}")
                     _collect(
@@ -541,6 +600,8 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
         normal_deltas=normal_deltas,
         default_weights=[defaults.get(name, 0.0) for name in names],
         parts=parts,
+        units="m",
+        units_source="glTF: metres by the specification",
     )
 
 

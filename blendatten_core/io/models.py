@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..model import BlendshapeModel
+from ..units import UNIT_NAMES, UNITS, guess_units
 from .gltf import read_gltf
 from .npz import read_npz
 from .obj import read_obj_targets
@@ -20,12 +21,38 @@ def load_model(
     targets: str | Path | None = None,
     delta: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    units: str | None = None,
 ) -> BlendshapeModel:
     """Read a model: glTF/GLB morph targets, NPZ, or a neutral OBJ with its target files
     (``targets``: a folder or glob of OBJs or MakeHuman ``.target`` files; ``delta``: the OBJs
     hold deltas rather than whole posed faces).  ``progress(done, total)`` is called as parts
-    load."""
-    path = Path(path)
+    load.
+
+    ``units`` (a key of :data:`blendatten_core.units.UNITS`) says what the file's lengths are;
+    by default glTF is in metres (its specification), an NPZ says in its ``units`` array, and
+    anything else is guessed from the size of the region the targets move."""
+    if units is not None and units not in UNITS:
+        raise InputError(None, f"unknown length unit {units!r}; expected one of {', '.join(UNITS)}")
+    model = _read(Path(path), targets, delta, progress)
+    if units is not None:
+        return model.with_units(units, "set by the user")
+    if not model.units_source:
+        return with_guessed_units(model)
+    return model
+
+
+def with_guessed_units(model: BlendshapeModel) -> BlendshapeModel:
+    """The model in the unit that makes the region its targets move the size of a face."""
+    span = model.moved_span
+    units = guess_units(span)
+    return model.with_units(
+        units,
+        f"guessed: the targets move a region {span:.4g} units across, "
+        f"a face if the units are {UNIT_NAMES[units]}",
+    )
+
+
+def _read(path: Path, targets, delta: bool, progress) -> BlendshapeModel:
     suffix = path.suffix.lower()
     if path.is_dir():
         raise InputError(path, "is a directory, expected a model file")

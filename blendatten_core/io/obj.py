@@ -19,7 +19,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..model import BlendshapeModel
-from ..tolerances import TOL
+from ..tolerances import LIMITS, TOL
 from .files import read_file, write_atomic
 
 _VERTEX = re.compile(rb"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
@@ -96,6 +96,15 @@ def read_obj_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 def target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
     """The target files for a neutral OBJ: ``targets`` as a folder or a glob, else a
     ``targets/`` folder beside the neutral.  OBJ files, or MakeHuman ``.target`` files."""
+    try:
+        return _target_files(model_path, targets)
+    except (OSError, RuntimeError) as error:  # an unlistable folder, a symlink loop
+        where = getattr(error, "filename", None) or targets or model_path.parent / "targets"
+        reason = getattr(error, "strerror", None) or str(error)
+        raise InputError(where, f"cannot list the target files: {reason}") from None
+
+
+def _target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
     if targets is None:
         folder = model_path.parent / "targets"
         if not folder.is_dir():
@@ -119,6 +128,9 @@ def target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
     kinds = {p.suffix.lower() for p in files}
     if len(kinds) > 1:
         raise InputError(where, "mixes .obj and .target files; give one kind")
+    if len(files) > LIMITS.max_targets:
+        limit = LIMITS.max_targets
+        raise InputError(where, f"{len(files)} target files, beyond the limit of {limit}")
     return files
 
 

@@ -1,0 +1,69 @@
+"""Length units of a model, and the guess for files that do not declare them.
+
+Every length the tool shows (legends, plots, captions, metrics, brush radius, framing limits) is in
+true millimetres, whatever the model's units.  glTF is in metres by its specification.  OBJ target
+sets, MakeHuman ``.target`` files and NPZ files without a stored unit say nothing, so the unit is
+guessed from the size of the region the targets move: blendshape rigs move a face, and a human
+face spans about 0.12-0.25 m.  The unit whose reading of that size is nearest (on a log scale)
+to :data:`TYPICAL_FACE_SPAN` wins; the user can always say otherwise (``--units``, the GUI's View
+panel, sessions, and the NPZ form, which stores it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Metres per unit, for the units a user may name.  Decimetres are what MakeHuman writes.
+UNITS: dict[str, float] = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+UNIT_NAMES: dict[str, str] = {
+    "m": "metres",
+    "dm": "decimetres",
+    "cm": "centimetres",
+    "mm": "millimetres",
+    "in": "inches",
+}
+#: The largest extent of the region a face rig's targets move, in metres (chin to brow or ear
+#: to ear: 0.12-0.25 m on adults; the geometric middle of that range).
+TYPICAL_FACE_SPAN = 0.18
+
+
+def check_units(units: str) -> str:
+    """``units`` if it is a known unit name, else a ValueError listing them."""
+    if units not in UNITS:
+        raise ValueError(f"unknown length unit {units!r}; expected one of {', '.join(UNITS)}")
+    return units
+
+
+def guess_units(span: float) -> str:
+    """The unit in which a face-rig region of largest extent ``span`` (model units) is most
+    plausibly a human face."""
+    if not (span > 0.0 and math.isfinite(span)):
+        return "m"
+    return min(UNITS, key=lambda name: abs(math.log(span * UNITS[name] / TYPICAL_FACE_SPAN)))
+
+
+def to_mm(length, units: str):
+    """A length (or an array of lengths) in model ``units``, in millimetres."""
+    factor = 1000.0 * UNITS[units]
+    if isinstance(length, np.ndarray):
+        return length * factor
+    return float(length) * factor
+
+
+def from_mm(millimetres, units: str):
+    """Millimetres in model ``units``."""
+    factor = 1.0 / (1000.0 * UNITS[units])
+    if isinstance(millimetres, np.ndarray):
+        return millimetres * factor
+    return float(millimetres) * factor
+
+
+def format_mm(length: float, units: str) -> str:
+    """A model-unit length as a short millimetre string: ``"14.5 mm"``, ``"0.031 mm"``."""
+    value = to_mm(length, units)
+    if value == 0.0:
+        return "0 mm"
+    digits = max(0, 2 - math.floor(math.log10(abs(value))))
+    return f"{value:.{min(digits, 4)}f} mm"

@@ -1,0 +1,359 @@
+"""Small synthetic rigs shaped like the ones users bring, for tests and for looking at output.
+
+* :func:`write_obj_rig`: a centimetre OBJ target set (a neutral plus one whole-face OBJ per
+  target) with ``eyeBlink_L``-style names, eyelash shells as their own ``o`` objects, text
+  rounding noise, and optionally Z up.
+* :func:`avatar_glb`: a full-body, skinned, textured glTF avatar whose face is a small part of
+  it, several meshes sharing ARKit targets and visemes, one mesh with targets that move nothing.
+* :func:`head_model`: the same face as a :class:`BlendshapeModel`, in any naming convention.
+
+The face is an ellipsoid head (metres, y up, facing +z, its left side at +x) with features as
+smooth bumps where a face has them, overlapping as real targets do: the brow, squint and cheek
+targets drag the upper eyelid, the eye-look targets move it too, and the visemes overlap the
+mouth targets.  Independent of blendatten's writers.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from gltf_builder import Builder
+
+from blendatten_core import BlendshapeModel
+from blendatten_core.model import MeshPart
+
+HEAD_RADII = np.array([0.075, 0.11, 0.095])  # metres: 15 cm wide, 22 cm tall, 19 cm deep
+SIDES = {"L": 1.0, "R": -1.0}  # the face's left is +x
+
+
+@dataclass(frozen=True)
+class Bump:
+    """A target: ``amplitude`` metres along ``direction`` at the front-surface point (x, y),
+    falling off as a Gaussian of width ``sigma``."""
+
+    x: float
+    y: float
+    sigma: float
+    direction: tuple[float, float, float]
+    amplitude: float
+
+
+def _sided(name, x, y, sigma, direction, amplitude):
+    """Left and right versions: x and the x direction mirrored."""
+    out = {}
+    for side, sign in SIDES.items():
+        dx, dy, dz = direction
+        out[(name, side)] = Bump(sign * x, y, sigma, (sign * dx, dy, dz), amplitude)
+    return out
+
+
+def face_targets(visemes: bool = False) -> dict[tuple[str, str], Bump]:
+    """(base name, side "L"/"R"/"") -> bump, in ARKit's vocabulary."""
+    targets: dict[tuple[str, str], Bump] = {}
+    targets.update(_sided("eyeBlink", 0.032, 0.030, 0.008, (0, -1, 0), 0.007))
+    targets.update(_sided("eyeSquint", 0.032, 0.018, 0.008, (0, 1, 0.2), 0.003))
+    targets.update(_sided("eyeWide", 0.032, 0.032, 0.008, (0, 1, 0), 0.003))
+    targets.update(_sided("eyeLookUp", 0.032, 0.027, 0.007, (0, 1, 0), 0.0025))
+    targets.update(_sided("eyeLookDown", 0.032, 0.027, 0.007, (0, -1, 0), 0.002))
+    targets.update(_sided("eyeLookIn", 0.032, 0.027, 0.007, (-1, 0, 0), 0.002))
+    targets.update(_sided("eyeLookOut", 0.032, 0.027, 0.007, (1, 0, 0), 0.002))
+    targets.update(_sided("browDown", 0.035, 0.048, 0.014, (0, -1, 0.1), 0.006))
+    targets.update(_sided("browOuterUp", 0.05, 0.048, 0.012, (0, 1, 0), 0.005))
+    targets.update(_sided("cheekSquint", 0.042, 0.002, 0.014, (0, 1, 0.3), 0.004))
+    targets.update(_sided("mouthSmile", 0.025, -0.045, 0.012, (0.5, 1, 0), 0.006))
+    targets.update(_sided("mouthStretch", 0.027, -0.048, 0.012, (1, -0.3, 0), 0.005))
+    targets.update(_sided("mouthFrown", 0.025, -0.05, 0.012, (0, -1, 0), 0.004))
+    targets[("browInnerUp", "")] = Bump(0.0, 0.05, 0.014, (0, 1, 0), 0.006)
+    targets[("jawOpen", "")] = Bump(0.0, -0.085, 0.03, (0, -1, -0.2), 0.015)
+    if visemes:
+        targets[("viseme_aa", "")] = Bump(0.0, -0.06, 0.02, (0, -1, 0), 0.008)
+        targets[("viseme_O", "")] = Bump(0.0, -0.047, 0.02, (0, 0.2, 1), 0.005)
+        targets[("viseme_E", "")] = Bump(0.0, -0.048, 0.025, (0, -0.5, -0.3), 0.005)
+        targets[("viseme_U", "")] = Bump(0.0, -0.046, 0.016, (0, 0.4, 1), 0.006)
+    return targets
+
+
+#: Naming conventions: base name and side -> the rig's slider name.
+CONVENTIONS = {
+    "arkit": lambda base, side: base + {"L": "Left", "R": "Right", "": ""}[side],
+    "lr": lambda base, side: f"{base}_{side}" if side else base,
+    "lower": lambda base, side: f"{base}_{side.lower()}" if side else base,
+    "dot": lambda base, side: f"{base}.{side}" if side else base,
+    "prefix": lambda base, side: f"{side}_{base}" if side else base,
+    "maya": lambda base, side: "blendShape1." + (f"{base}_{side}" if side else base),
+}
+
+
+def head_surface(lat: int = 40, lon: int = 56) -> tuple[np.ndarray, np.ndarray]:
+    """An ellipsoid head: (n, 3) positions (metres) and (f, 3) counter-clockwise triangles."""
+    theta = np.linspace(0.0, np.pi, lat)  # from the top (+y) to the bottom
+    phi = np.linspace(0.0, 2 * np.pi, lon, endpoint=False)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    unit = np.stack([np.sin(t) * np.sin(p), np.cos(t), np.sin(t) * np.cos(p)], axis=-1)
+    points = (unit * HEAD_RADII).reshape(-1, 3)
+    faces = []
+    for i in range(lat - 1):
+        for j in range(lon):
+            a, b = i * lon + j, i * lon + (j + 1) % lon
+            c, d = a + lon, b + lon
+            faces += [[a, c, b], [b, c, d]]
+    faces = np.array(faces)
+    # Drop the triangles that collapse at the poles.
+    corners = points[faces]
+    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    return points, faces[area > 1e-12]
+
+
+def lash_shell(side: str, count: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """A thin strip of quads just in front of the upper eyelid (an eyelash fitting shell)."""
+    sign = SIDES[side]
+    x = sign * 0.032 + np.linspace(-0.012, 0.012, count)
+    rows = []
+    for height, forward in ((0.031, 0.004), (0.034, 0.007)):
+        y = np.full(count, height)
+        z = _front_z(x, y) + forward
+        rows.append(np.column_stack([x, y, z]))
+    points = np.concatenate(rows)
+    faces = []
+    for j in range(count - 1):
+        a, b, c, d = j, j + 1, count + j, count + j + 1
+        faces += [[a, b, d], [a, d, c]] if sign > 0 else [[a, d, b], [a, c, d]]
+    return points, np.array(faces)
+
+
+def _front_z(x, y):
+    inside = np.clip(1 - (x / HEAD_RADII[0]) ** 2 - (y / HEAD_RADII[1]) ** 2, 0.0, 1.0)
+    return HEAD_RADII[2] * np.sqrt(inside)
+
+
+def bump_deltas(points: np.ndarray, bump: Bump) -> np.ndarray:
+    """(n, 3) deltas of one target on ``points`` (front of the head only, cut at 3 sigma)."""
+    centre = np.array([bump.x, bump.y, float(_front_z(np.array(bump.x), np.array(bump.y)))])
+    distance = np.linalg.norm(points - centre, axis=1)
+    falloff = np.exp(-0.5 * (distance / bump.sigma) ** 2)
+    falloff[(distance > 3 * bump.sigma) | (points[:, 2] < 0.02)] = 0.0
+    direction = np.asarray(bump.direction, float)
+    return falloff[:, None] * (bump.amplitude * direction / np.linalg.norm(direction))
+
+
+@dataclass(frozen=True)
+class Face:
+    """The synthetic face as plain arrays, metres, y up."""
+
+    positions: np.ndarray  # (n, 3)
+    faces: np.ndarray  # (f, 3)
+    parts: list[tuple[str, int, int, int, int]]  # name, vertex start/stop, face start/stop
+    names: list[str]
+    deltas: np.ndarray  # (m, n, 3)
+
+
+def build_face(*, naming: str = "arkit", lashes: bool = True, visemes: bool = False) -> Face:
+    head, head_faces = head_surface()
+    pieces = [("head", head, head_faces)]
+    if lashes:
+        pieces += [(f"lashes_{side}", *lash_shell(side)) for side in SIDES]
+    positions, faces, parts = [], [], []
+    vertex = face = 0
+    for name, points, triangles in pieces:
+        positions.append(points)
+        faces.append(triangles + vertex)
+        parts.append((name, vertex, vertex + len(points), face, face + len(triangles)))
+        vertex += len(points)
+        face += len(triangles)
+    positions = np.concatenate(positions)
+    targets = face_targets(visemes)
+    rename = CONVENTIONS[naming]
+    names = [rename(base, side) for base, side in targets]
+    deltas = np.stack([bump_deltas(positions, bump) for bump in targets.values()])
+    if lashes:
+        # Lashes ride on the eyelid: only the blinks (and nothing else) move them, as much as the
+        # lid under them.
+        head_count = parts[0][2]
+        for k, (base, _) in enumerate(targets):
+            if base != "eyeBlink":
+                deltas[k, head_count:] = 0.0
+    return Face(positions, np.concatenate(faces), parts, names, deltas)
+
+
+UP_AXES = {
+    "y": np.eye(3),
+    "z": np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float),  # y -> z, z -> -y
+}
+
+
+def head_model(*, naming: str = "arkit", lashes: bool = False, visemes: bool = False,
+               units: str = "m", scale: float = 1.0) -> BlendshapeModel:  # fmt: skip
+    """The synthetic face as a model (``scale`` units per metre, e.g. 100 with ``units="cm"``)."""
+    face = build_face(naming=naming, lashes=lashes, visemes=visemes)
+    return BlendshapeModel(
+        face.positions * scale,
+        face.deltas * scale,
+        face.names,
+        faces=face.faces,
+        parts=[MeshPart(*part) for part in face.parts],
+        units=units,
+        units_source="synthetic",
+    )
+
+
+def write_obj_rig(
+    folder: Path,
+    *,
+    scale: float = 100.0,
+    naming: str = "lr",
+    lashes: bool = True,
+    up: str = "y",
+    decimals: int = 4,
+    jitter: bool = True,
+) -> Path:
+    """Write ``folder/neutral.obj`` and ``folder/targets/<name>.obj`` (whole faces), positions
+    ``scale`` units per metre (100: centimetres) printed with ``decimals`` digits.  ``jitter``
+    adds exporter noise below half a printed digit, so that text rounding makes unmoved
+    vertices differ by one digit in some target files, as in real exports.  Returns the neutral."""
+    face = build_face(naming=naming, lashes=lashes)
+    rotation = UP_AXES[up]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "targets").mkdir(exist_ok=True)
+    rng = np.random.default_rng(7)
+    quantum = 10.0**-decimals
+
+    def write(path: Path, positions: np.ndarray) -> None:
+        lines = [f"# synthetic rig, {scale:g} units per metre", "mtllib rig.mtl"]
+        for name, v0, v1, f0, f1 in face.parts:
+            lines.append(f"o {name}")
+            lines += [f"v {x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}" for x, y, z in positions[v0:v1]]
+            lines += [f"vt {u:.4f} {v:.4f}" for u, v in positions[v0:v1, :2] % 1.0]
+            lines.append(f"usemtl {name.split('_')[0]}")
+            lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in tri) for tri in face.faces[f0:f1]]
+        path.write_text("\n".join(lines) + "\n")
+
+    def placed(positions):
+        return (positions @ rotation.T) * scale
+
+    write(folder / "neutral.obj", placed(face.positions))
+    for name, delta in zip(face.names, face.deltas, strict=True):
+        posed = placed(face.positions + delta)
+        if jitter:
+            posed = posed + rng.uniform(-0.45, 0.45, size=posed.shape) * quantum
+        write(folder / "targets" / f"{name}.obj", posed)
+    return folder / "neutral.obj"
+
+
+def _skinned_body() -> tuple[np.ndarray, np.ndarray]:
+    """A 1.5 m tall box body below the head (y from 0 to 1.5), 0.4 m wide."""
+    height, width, depth = 1.5, 0.4, 0.25
+    corners = np.array([[x, y, z] for y in (0.0, height) for z in (-depth / 2, depth / 2)
+                        for x in (-width / 2, width / 2)], float)  # fmt: skip
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    faces = [tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))]
+    return corners, np.array(faces)
+
+
+def tiny_png() -> bytes:
+    """A valid 2x2 red PNG (the avatar's texture)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", 2, 2, 8, 2, 0, 0, 0)
+    rows = b"".join(b"\0" + b"\xff\x00\x00" * 2 for _ in range(2))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b"")
+
+
+def avatar_glb(path: Path, *, visemes: bool = True) -> Path:
+    """A full-body glTF avatar: a skinned body, a head whose targets make the face, teeth sharing
+    some of the head's targets (one of which moves nothing), a material with a texture, a
+    skeleton, an animation and extras.  The face is about 1/10 of the height."""
+    face = build_face(naming="arkit", lashes=False, visemes=visemes)
+    head_offset = np.array([0.0, 1.6, 0.0])
+    b = Builder()
+    doc = b.doc
+    body, body_faces = _skinned_body()
+
+    # Skeleton: a root joint and a neck joint; every vertex bound to the root.
+    inverse_bind = np.stack([np.eye(4), np.linalg.inv(_translation(1.5))]).astype("<f4")
+    b.doc["accessors"].append({"bufferView": b.view(inverse_bind.transpose(0, 2, 1).tobytes()),
+                               "componentType": 5126, "count": 2, "type": "MAT4"})  # fmt: skip
+    inverse_bind_accessor = len(doc["accessors"]) - 1
+
+    image_view = b.view(tiny_png())
+    doc["images"] = [{"bufferView": image_view, "mimeType": "image/png", "name": "skin"}]
+    doc["samplers"] = [{"magFilter": 9729, "minFilter": 9729}]
+    doc["textures"] = [{"source": 0, "sampler": 0}]
+    doc["materials"] = [
+        {"name": "skin", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}},
+        {"name": "teeth", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 0.9, 1]}},
+    ]
+
+    def skinned_primitive(points, triangles, material, targets=None):
+        n = len(points)
+        attributes = {
+            "POSITION": b.accessor(points),
+            "NORMAL": b.accessor(points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-9), minmax=False),
+            "TEXCOORD_0": b.accessor(points[:, :2] % 1.0, minmax=False),
+            "JOINTS_0": b.accessor(np.zeros((n, 4)), dtype="<u1", minmax=False),
+            "WEIGHTS_0": b.accessor(np.tile([1.0, 0, 0, 0], (n, 1)), minmax=False),
+        }
+        primitive = {"attributes": attributes, "indices": b.accessor(triangles.reshape(-1), dtype="<u2", minmax=False),
+                     "material": material}  # fmt: skip
+        if targets is not None:
+            primitive["targets"] = [{"POSITION": b.accessor(t)} for t in targets]
+        return primitive
+
+    head_points = face.positions + head_offset
+    body_mesh = b.mesh([skinned_primitive(body, body_faces, 0)], name="Body")
+    head_mesh = b.mesh([skinned_primitive(head_points, face.faces, 0, face.deltas)],
+                       names=face.names, name="Head")  # fmt: skip
+    # Teeth: a small quad strip inside the mouth, moved by jawOpen and the visemes; the smile
+    # targets are listed on it too but move nothing there (exporters keep full lists).
+    teeth = np.array([[-0.02, -0.05, 0.07], [0.02, -0.05, 0.07], [0.02, -0.04, 0.075],
+                      [-0.02, -0.04, 0.075]]) + head_offset  # fmt: skip
+    teeth_faces = np.array([[0, 1, 2], [0, 2, 3]])
+    teeth_names = [name for name in face.names if name.startswith(("jaw", "viseme", "mouthSmile"))]
+    teeth_targets = []
+    for name in teeth_names:
+        delta = np.zeros((4, 3))
+        if name.startswith(("jaw", "viseme_aa")):
+            delta[:] = (0.0, -0.01, 0.0)
+        teeth_targets.append(delta)
+    teeth_mesh = b.mesh([skinned_primitive(teeth, teeth_faces, 1, teeth_targets)],
+                        names=teeth_names, name="Teeth")  # fmt: skip
+
+    root_joint = b.node(root=False, name="root")
+    neck_joint = b.node(root=False, name="neck", translation=[0.0, 1.5, 0.0])
+    doc["nodes"][root_joint]["children"] = [neck_joint]
+    skin = {"joints": [root_joint, neck_joint], "inverseBindMatrices": inverse_bind_accessor,
+            "skeleton": root_joint}  # fmt: skip
+    doc["skins"] = [skin]
+    meshes = [b.node(root=False, name=name, mesh=mesh, skin=0)
+              for name, mesh in (("Body", body_mesh), ("Head", head_mesh), ("Teeth", teeth_mesh))]  # fmt: skip
+    avatar = b.node(name="Avatar", children=[root_joint, *meshes], extras={"author": "tests"})
+    del avatar
+
+    # An animation: the neck nods.
+    times = b.accessor(np.array([0.0, 1.0]), minmax=True)
+    rotations = b.accessor(np.array([[0, 0, 0, 1], [0.13, 0, 0, 0.99]]), minmax=False)
+    doc["animations"] = [{"name": "nod", "samplers": [{"input": times, "output": rotations}],
+                          "channels": [{"sampler": 0, "target": {"node": neck_joint, "path": "rotation"}}]}]  # fmt: skip
+    doc["asset"]["generator"] = "synthetic avatar"
+    doc["extras"] = {"rig": "synthetic"}
+    path.write_bytes(b.glb())
+    return path
+
+
+def _translation(y: float) -> np.ndarray:
+    matrix = np.eye(4)
+    matrix[1, 3] = y
+    return matrix
+
+
+def read_glb_json(path: Path) -> dict:
+    """The JSON chunk of a GLB."""
+    data = path.read_bytes()
+    length = int.from_bytes(data[12:16], "little")
+    return json.loads(data[20 : 20 + length])
