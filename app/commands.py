@@ -34,7 +34,7 @@ def render_command(args, model) -> int:
     width, height = args.size
     points = framed_points(model, renderer.positions, args.frame, selection)
     camera = Camera.framing(
-        points.min(axis=0), points.max(axis=0), view=args.view, aspect=width / height, up=args.up
+        points.min(axis=0), points.max(axis=0), view=args.view, aspect=width / height, up=model.up
     )
     target = OffscreenTarget(ctx, args.size)
     target.use()
@@ -48,7 +48,8 @@ def render_command(args, model) -> int:
         if reference is not None
         else ""
     )
-    print(f"wrote {out} ({width}x{height}, {args.view} view of the {args.frame}{note})")
+    framing = {"face": "the face", "all": "the whole model", "selection": "the selection"}
+    print(f"wrote {out} ({width}x{height}, {args.view} view of {framing[args.frame]}{note})")
     return 0
 
 
@@ -66,7 +67,7 @@ def demo_command(args, model) -> int:
     with staged_folder(out) as staging:
         try:
             composites, notes = write_demo(
-                ctx, model, staging, size=args.size, up=args.up, bounds=not args.unbounded
+                ctx, model, staging, size=args.size, up=model.up, bounds=not args.unbounded
             )
         except InputError:  # a write failure, not a rig without a case
             raise

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, SetupError
-from .units import UNIT_NAMES, UNITS, format_mm
+from .units import UNIT_NAMES, UNITS, UP_AXES, format_mm
 
 EXIT_BAD_INPUT = 2
 EXIT_SETUP = 3  # the machine cannot do it (no EGL, missing extras): one line says what to install
@@ -36,6 +36,17 @@ def _alpha(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be >= 0 (inf allowed), got {text}")
     return value
 
+
+#: The commands besides the posing tool, with their one-line help.
+COMMANDS = {
+    "info": "describe a model: meshes, units, bounds, targets",
+    "convert": "write a model as GLB (morph targets) or NPZ",
+    "export": "write the mesh posed at given weights",
+    "render": "render one pose offscreen to a PNG (EGL, no display)",
+    "demo": "reproduce the paper's figures (interference before and after) as PNGs",
+    "attenuate": "correct a pose or an animation curve so that selected coordinates stay put",
+    "example": "show interference and its correction on a rig, in numbers",
+}
 
 MODEL_HELP = "model file (.glb, .gltf, .npz, or a neutral .obj); default: the embedded face"
 
@@ -66,9 +77,9 @@ def _view_options() -> argparse.ArgumentParser:
     options = argparse.ArgumentParser(add_help=False)
     options.add_argument(
         "--up",
-        default="y",
-        choices=("y", "z", "-y", "-z"),
-        help="the model's up axis (default y, as glTF; z for Blender-style Z-up files)",
+        choices=UP_AXES,
+        help="the model's up axis (default: y for glTF, else guessed from the targets that move "
+        "the face down; z for Z-up files)",
     )
     return options
 
@@ -83,19 +94,19 @@ def _parser() -> argparse.ArgumentParser:
     view_options = _view_options()
 
     info = commands.add_parser(
-        "info", parents=[model_options], help="describe a model: meshes, bounds, targets"
+        "info", parents=[model_options], help=COMMANDS["info"]
     )
     info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(handler=_info)
 
     convert = commands.add_parser(
-        "convert", parents=[model_options], help="write a model as GLB (morph targets) or NPZ"
+        "convert", parents=[model_options], help=COMMANDS["convert"]
     )
     convert.add_argument("out", metavar="OUT.glb|OUT.npz")
     convert.set_defaults(handler=_convert)
 
     export = commands.add_parser(
-        "export", parents=[model_options], help="write the mesh posed at given weights"
+        "export", parents=[model_options], help=COMMANDS["export"]
     )
     export.add_argument("--weights", required=True, metavar="W.json", help="the pose")
     export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb")
@@ -104,7 +115,7 @@ def _parser() -> argparse.ArgumentParser:
     render = commands.add_parser(
         "render",
         parents=[model_options, view_options],
-        help="render one pose offscreen to a PNG (EGL, no display)",
+        help=COMMANDS["render"],
     )
     render.add_argument("--weights", required=True, metavar="W.json", help="the pose")
     render.add_argument("--select", metavar="SEL.json", help="draw these selected coordinates")
@@ -130,7 +141,7 @@ def _parser() -> argparse.ArgumentParser:
     demo = commands.add_parser(
         "demo",
         parents=[model_options, view_options],
-        help="reproduce the paper's figures (interference before and after) as PNGs",
+        help=COMMANDS["demo"],
     )
     demo.add_argument("--out", required=True, metavar="DIR")
     demo.add_argument(
@@ -146,7 +157,7 @@ def _parser() -> argparse.ArgumentParser:
     attenuate = commands.add_parser(
         "attenuate",
         parents=[model_options],
-        help="correct a pose or an animation curve so that selected coordinates stay put",
+        help=COMMANDS["attenuate"],
         description=(
             "Correct the slider move from REF to WEIGHTS so that the selected coordinates move as "
             "little as possible while the rest of the face moves as asked."
@@ -185,7 +196,7 @@ def _parser() -> argparse.ArgumentParser:
     example = commands.add_parser(
         "example",
         parents=[model_options],
-        help="show interference and its correction on the embedded face, in numbers",
+        help=COMMANDS["example"],
         description=(
             "Place the left upper eyelid, move three sliders that disturb it, and compare the "
             "result without and with attenuation.  With --out, also write the selection and "
@@ -249,19 +260,20 @@ class _Progress:
 
 def _load(args: argparse.Namespace):
     from .io import load_model
+    from .io.models import with_chosen_axes
     from .resources import default_model
 
     if args.model is None:
         if args.targets or args.delta:
             raise InputError(None, "--targets and --delta need a MODEL (a neutral .obj)")
-        model = default_model()
-        return model if args.units is None else model.with_units(args.units, "set by the user")
+        return with_chosen_axes(default_model(), units=args.units, up=getattr(args, "up", None))
     return load_model(
         args.model,
         targets=args.targets,
         delta=args.delta,
         progress=_Progress(args.model),
         units=args.units,
+        up=getattr(args, "up", None),
     )
 
 
@@ -287,10 +299,17 @@ def _info(args: argparse.Namespace) -> int:
         ],
         "units": model.units,
         "units_source": model.units_source,
+        "up": model.up,
+        "up_source": model.up_source,
         "bounds": {"min": low.tolist(), "max": high.tolist()},
         "size_mm": model.to_mm(high - low).tolist(),
         "moved_region": {"min": moved_low.tolist(), "max": moved_high.tolist()},
         "moved_region_size_mm": model.to_mm(moved_high - moved_low).tolist(),
+        "delta_threshold": {
+            "value": model.delta_threshold,
+            "mm": model.to_mm(model.delta_threshold),
+            "source": model.delta_threshold_source,
+        },
         "targets": [
             {
                 "name": name,
@@ -317,9 +336,14 @@ def _info(args: argparse.Namespace) -> int:
         + ", ".join(f"{m['name']} ({m['vertices']} vertices)" for m in summary["meshes"])
     )
     print(f"  units      {UNIT_NAMES[model.units]} ({model.units_source}; --units to change)")
+    print(f"  up axis    {model.up} ({model.up_source}; --up to change)")
     print(f"  bounds     {np.round(low, 4).tolist()} .. {np.round(high, 4).tolist()}")
     print(f"  size       {millimetres(summary['size_mm'])}")
     print(f"  face       {millimetres(summary['moved_region_size_mm'])} (the region targets move)")
+    print(
+        f"  noise      deltas <= {model.to_mm(model.delta_threshold):.3g} mm are zero "
+        f"({model.delta_threshold_source})"
+    )
     print(f"  targets    {model.n_targets}")
     width = max(len(name) for name in model.names)
     for target in summary["targets"]:
@@ -479,9 +503,11 @@ def _example(args: argparse.Namespace) -> int:
 
     from .examples import POLICIES, held_case, held_motion, sliders_changed
     from .io import write_json
-    from .io.files import staged_folder
+    from .io.files import check_output_folder, staged_folder
     from .solver import AttenuationSolver
 
+    if args.out:  # before the work
+        check_output_folder(args.out, args.out)
     model = _load(args)
     try:
         case = held_case(model)
@@ -530,8 +556,6 @@ def _example(args: argparse.Namespace) -> int:
         )
     if args.out:
         out = Path(args.out)
-        if not out.is_dir():
-            raise InputError(out, "no such folder")
         nonzero = lambda w: {k: v for k, v in model.weight_mapping(w).items() if v}  # noqa: E731
         with staged_folder(out) as staging:  # all three files, or none
             write_json(staging / "sel.json", case.selection.to_json())
@@ -562,13 +586,15 @@ def _model_arguments(args: argparse.Namespace) -> list[str]:
 
 
 def _window_parser() -> argparse.ArgumentParser:
+    listing = "\n".join(f"  {name:<10} {text}" for name, text in COMMANDS.items())
     parser = argparse.ArgumentParser(
         prog="blendatten",
-        parents=[_model_options()],
-        description=(
-            "Open the posing tool (with no MODEL, on the embedded face).  Other commands: "
-            "blendatten {info,convert,export,render,demo,attenuate,example} --help"
-        ),
+        usage="blendatten [MODEL] [options]\n       blendatten COMMAND [options] (below)",
+        parents=[_model_options(), _view_options()],
+        description="Pose blendshape faces without interference: open the posing tool (with no "
+        "MODEL, on the embedded face).",
+        epilog=f"commands (blendatten COMMAND --help for each):\n{listing}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--session", metavar="FILE", help="reopen a saved session")
     parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
@@ -623,8 +649,7 @@ def _window(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     argv = sys.argv[1:] if argv is None else list(argv)
-    commands = {"info", "convert", "export", "render", "demo", "attenuate", "example"}
-    if argv[:1] and (argv[0] in commands or argv[0] in ("-h", "--help")):
+    if argv[:1] and argv[0] in COMMANDS:
         args = parser.parse_args(argv)
     else:
         args = _window_parser().parse_args(argv)

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .tolerances import LIMITS, TOL
-from .units import check_units, from_mm, to_mm
+from .units import check_units, check_up, from_mm, to_mm
 
 AXES = "xyz"
 
@@ -80,6 +80,15 @@ class BlendshapeModel:
     units_source : str, optional
         How the unit was determined, for ``info`` and the GUI ("glTF: metres by the
         specification", "guessed from ...", "--units").
+    up, up_source : str, optional
+        The model's up axis ("y", "z", "-y", "-z"; default y, glTF's convention) and how it was
+        determined.
+    delta_threshold : float, optional
+        The |delta| (model units) at and below which the reader treated delta coordinates as
+        noise, zero; default ``TOL.active_rtol`` of the largest |delta|.  A record for ``info``:
+        the deltas given are kept as they are.
+    delta_threshold_source : str, optional
+        Why that threshold ("the OBJs print 4 decimals ...").
     """
 
     def __init__(
@@ -96,6 +105,10 @@ class BlendshapeModel:
         parts: Sequence[MeshPart] | None = None,
         units: str = "m",
         units_source: str = "",
+        up: str = "y",
+        up_source: str = "",
+        delta_threshold: float | None = None,
+        delta_threshold_source: str = "",
     ):
         neutral = np.array(neutral, dtype=np.float64)
         if neutral.ndim != 2 or neutral.shape[1] != 3:
@@ -149,6 +162,12 @@ class BlendshapeModel:
         self._parts = _check_parts(parts, n, face_count, self._faces)
         self._units = check_units(units)
         self._units_source = units_source
+        self._up = check_up(up)
+        self._up_source = up_source
+        if delta_threshold is not None and not 0.0 <= float(delta_threshold) < np.inf:
+            raise ValueError(f"delta_threshold must be finite and >= 0, got {delta_threshold}")
+        self._delta_threshold = None if delta_threshold is None else float(delta_threshold)
+        self._delta_threshold_source = delta_threshold_source
 
     @classmethod
     def from_whole_face(cls, neutral, shapes, names, **kwargs) -> BlendshapeModel:
@@ -228,6 +247,38 @@ class BlendshapeModel:
         other._units = check_units(units)
         other._units_source = source
         return other
+
+    @property
+    def up(self) -> str:
+        """The model's up axis: "y", "z", "-y" or "-z"."""
+        return self._up
+
+    @property
+    def up_source(self) -> str:
+        """How :attr:`up` was determined (empty when the model was built in code)."""
+        return self._up_source
+
+    def with_up(self, up: str, source: str) -> BlendshapeModel:
+        """The same model with another up axis (positions are not rotated: the axis says how to
+        look at them).  Shares every array and cached quantity."""
+        other = copy.copy(self)
+        other._up = check_up(up)
+        other._up_source = source
+        return other
+
+    @property
+    def delta_threshold(self) -> float:
+        """|delta| (model units) at and below which the reader treated deltas as zero."""
+        if self._delta_threshold is None:
+            return TOL.active_rtol * self.max_abs_delta
+        return self._delta_threshold
+
+    @property
+    def delta_threshold_source(self) -> str:
+        """Why :attr:`delta_threshold` is what it is."""
+        if self._delta_threshold is None:
+            return f"{TOL.active_rtol:g} of the largest delta (float noise)"
+        return self._delta_threshold_source or "given when the model was built"
 
     def to_mm(self, length):
         """A length (or array of lengths) in model units, in millimetres."""
@@ -375,10 +426,22 @@ class BlendshapeModel:
     # -- names ----------------------------------------------------------------------------------
 
     def target_index(self, name: str) -> int:
-        try:
-            return self._index[name]
-        except KeyError:
-            raise ValueError(_unknown_name_message(name, self._names)) from None
+        """The index of target ``name``: its exact name, else the one target that reads the same
+        in another naming convention (``eyeBlinkLeft`` finds ``eyeBlink_L``; see
+        :mod:`blendatten_core.names`), so poses and curves carry between rigs."""
+        index = self._index.get(name)
+        if index is None:
+            index = self.name_index.find_unique(name)
+        if index is None:
+            raise ValueError(_unknown_name_message(name, self._names))
+        return index
+
+    @cached_property
+    def name_index(self):
+        """The targets by normalised name (:class:`blendatten_core.names.NameIndex`)."""
+        from .names import NameIndex
+
+        return NameIndex(self._names)
 
     def weight_vector(self, mapping: Mapping[str, float]) -> np.ndarray:
         """(m,) float64 weights from ``{name: value}``; missing names are 0."""

@@ -146,6 +146,13 @@ class NameIndex:
         """Index of the target that stands for the ARKit name ``arkit``, or None."""
         return self._by_key.get(parse_name(arkit).key)
 
+    def find_unique(self, name: str) -> int | None:
+        """Index of the one target that reads like ``name`` in any convention; None when none or
+        several do (then only an exact name can choose)."""
+        key = parse_name(name).key
+        found = [index for index, parsed in enumerate(self.parsed) if parsed.key == key]
+        return found[0] if len(found) == 1 else None
+
     def find_all(self, arkit_names: Iterable[str]) -> list[int] | None:
         """Indices for every name, or None if any is missing."""
         found = [self.find(name) for name in arkit_names]

@@ -1,4 +1,4 @@
-"""Length units of a model, and the guess for files that do not declare them.
+"""Length units and the up axis of a model, and the guesses for files that do not declare them.
 
 Every length the tool shows (legends, plots, captions, metrics, brush radius, framing limits) is in
 true millimetres, whatever the model's units.  glTF is in metres by its specification.  OBJ target
@@ -27,6 +27,45 @@ UNIT_NAMES: dict[str, str] = {
 #: The largest extent of the region a face rig's targets move, in metres (chin to brow or ear
 #: to ear: 0.12-0.25 m on adults; the geometric middle of that range).
 TYPICAL_FACE_SPAN = 0.18
+
+
+#: Up axes a model may have; the display turns each to the screen's up.
+UP_AXES = ("y", "z", "-y", "-z")
+#: Targets that move the face down (in ARKit's names, matched in any convention): their mean
+#: motion points against the up axis.
+DOWNWARD_TARGETS = ("jawOpen", "eyeBlinkLeft", "eyeBlinkRight", "browDownLeft", "browDownRight")
+
+
+def check_up(up: str) -> str:
+    if up not in UP_AXES:
+        raise ValueError(f"unknown up axis {up!r}; expected one of {', '.join(UP_AXES)}")
+    return up
+
+
+def guess_up(model) -> tuple[str, str] | None:
+    """(up axis, reason) from the targets that move the face down (jaw open, blinks, brows
+    down), or None when the rig has none of them or they do not agree on an axis."""
+    found = [(name, model.name_index.find(name)) for name in DOWNWARD_TARGETS]
+    found = [(name, index) for name, index in found if index is not None]
+    if not found:
+        return None
+    total = np.zeros(3)
+    for _, index in found:
+        column = model.deltas[:, index].toarray().reshape(-1, 3).sum(axis=0)
+        length = np.linalg.norm(column)
+        if length > 0:
+            total += column / length
+    length = np.linalg.norm(total)
+    if length == 0:
+        return None
+    axis = int(np.argmax(np.abs(total)))
+    if abs(total[axis]) < 0.8 * length:  # no clear direction
+        return None
+    up = ("" if total[axis] < 0 else "-") + "xyz"[axis]
+    if up not in UP_AXES:
+        return None  # an x-up face: say nothing rather than guess
+    names = ", ".join(model.names[index] for _, index in found[:2])
+    return up, f"guessed: {names} move the face along {'-' if up[0] != '-' else '+'}{up[-1]}"
 
 
 def check_units(units: str) -> str:

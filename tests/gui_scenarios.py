@@ -139,7 +139,7 @@ def every_shortcut_does_something(driver, face):
     def fingerprint():
         state = app.posing.state
         return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.options,
-                app.camera, app.show_help, app.viewport.brush, app.prompt, app.confirm_quit, app.should_exit, app.split, app.ghost, app.show_interference)  # fmt: skip
+                app.camera, app.show_help, app.viewport.brush, app.prompt, app.question, app.should_exit, app.split, app.ghost, app.show_interference)  # fmt: skip
 
     seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
     for shortcut in SHORTCUTS:
@@ -154,7 +154,7 @@ def every_shortcut_does_something(driver, face):
         if shortcut.action == "redo":  # something to redo
             app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
             app.action_undo()
-        app.prompt, app.confirm_quit, app.should_exit = None, False, False  # close any dialog
+        app.prompt, app.question, app.should_exit = None, None, False  # close any dialog
         driver.frames(2)
         before = fingerprint()
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
@@ -336,9 +336,12 @@ def recover(driver, face, expected):
     app = driver.app
     assert app.restore_offer is not None  # offered at start-up
     driver.frames(2)
+    crashed = app.restore_offer.path
     driver.click(*driver.centre_of("restore"))
     assert app.restore_offer is None and app.unsaved
     assert app.session()["state"] == json.loads(Path(expected).read_text())["state"]
+    # The crashed run's autosave is gone only now that this run autosaved the work itself.
+    assert not crashed.exists() and app.autosave.path.exists()
 
 
 def unsaved_quit(driver, face):
@@ -347,11 +350,11 @@ def unsaved_quit(driver, face):
     host.glfw.set_window_should_close(host.window, True)  # the window's close button
     assert host.open and app.confirm_quit  # asks instead of closing
     driver.frames(2)
-    driver.click(*driver.centre_of("cancel quit"))
+    driver.click(*driver.centre_of("cancel question"))
     assert host.open and not app.confirm_quit
     driver.key("q", ctrl=True)
     driver.frames(2)
-    driver.click(*driver.centre_of("quit without saving"))
+    driver.click(*driver.centre_of("proceed without saving"))
     assert not host.open
 
 

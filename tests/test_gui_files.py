@@ -90,6 +90,8 @@ def test_bad_session_files_show_an_error_and_keep_the_work(host, tmp_path):
         ("z.json", "no such file"),
     ):
         assert not app.open_session(tmp_path / name)
+        assert app.question is not None  # unsaved work: asks first
+        app.answer("discard")
         assert message in app.error
         assert app.posing.state is state  # nothing lost
         host.frame()  # the error popup draws
@@ -134,6 +136,8 @@ def test_dropped_files_open_by_kind(host, tmp_path):
     app.dropped([str(tmp_path / "sel.json")])
     assert app.posing.state.selection.vertices.size == 7
     app.dropped([str(tmp_path / "rig.glb")])
+    assert app.question is not None and app.source.model is None  # unsaved: asks first
+    app.answer("discard")
     assert (
         app.source.model == str((tmp_path / "rig.glb").resolve()) and not app.posing.state.selection
     )
@@ -208,12 +212,11 @@ def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
     assert app.posing.state is after
 
 
-def test_autosave_is_debounced_and_removed_on_a_clean_exit(tmp_path, monkeypatch):
-    from app.gui.session import Autosave
+def test_autosave_is_debounced_and_removed_on_a_clean_exit(tmp_path):
+    from app.gui.autosave import Autosave
 
-    monkeypatch.setenv("BLENDATTEN_STATE_DIR", str(tmp_path))
     first, second = object(), object()
-    autosave = Autosave(first, delay=0.0)
+    autosave = Autosave(first, folder=tmp_path, delay=0.0)
     autosave.changed(first)
     assert not autosave.due()  # nothing changed yet
     autosave.changed(second)
@@ -222,8 +225,8 @@ def test_autosave_is_debounced_and_removed_on_a_clean_exit(tmp_path, monkeypatch
     assert autosave.path.exists() and not autosave.due()
     autosave.changed(second)
     assert not autosave.due()
-    autosave.discard()
-    assert not autosave.path.exists()
+    autosave.close(keep=False)
+    assert not autosave.path.exists() and not list(tmp_path.iterdir())
 
 
 def window(scenario, display, state_dir, *extra):
@@ -241,7 +244,7 @@ def test_save_quit_relaunch_reload(xvfb_display, tmp_path):
     session = tmp_path / "work.json"
     first = window("save_and_quit", xvfb_display, tmp_path, session)
     assert first.returncode == 0 and "scenario passed" in first.stdout, first.stderr[-3000:]
-    assert not (tmp_path / "autosave.json").exists()  # a clean exit leaves nothing to recover
+    assert not list((tmp_path / "autosave").glob("*.json"))  # saved: nothing to recover
     second = window("reload", xvfb_display, tmp_path, session)
     assert second.returncode == 0 and "scenario passed" in second.stdout, second.stderr[-3000:]
 
@@ -250,7 +253,7 @@ def test_a_killed_process_leaves_an_autosave_that_reloads(xvfb_display, tmp_path
     expected = tmp_path / "expected.json"
     crashed = window("crash", xvfb_display, tmp_path, expected)
     assert crashed.returncode == -signal.SIGKILL, crashed.stderr[-3000:]
-    assert (tmp_path / "autosave.json").exists()
+    assert len(list((tmp_path / "autosave").glob("*.json"))) == 1
     recovered = window("recover", xvfb_display, tmp_path, expected)
     assert recovered.returncode == 0 and "scenario passed" in recovered.stdout, recovered.stderr[
         -3000:

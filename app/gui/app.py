@@ -8,7 +8,8 @@ only if the state changed, draw the scene (which sets its own GL state), draw im
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +23,9 @@ from ..images import save_png
 from ..renderer import OffscreenTarget, Renderer, RenderOptions
 from . import panels
 from . import state as edits
+from .autosave import Autosave, Orphan, find_orphans
 from .session import (
-    Autosave,
     Source,
-    autosave_path,
     check_session_model,
     read_session_file,
     remember_recent,
@@ -39,6 +39,16 @@ from .state import History, PoseState, Posing
 from .viewport import Viewport
 
 TITLE = "blendatten"
+
+
+@dataclass(frozen=True)
+class Question:
+    """Unsaved work is about to be replaced or dropped ("quit", "open face.glb"): the user
+    answers save / discard / cancel first."""
+
+    verb: str
+    proceed: Callable[[], object]
+
 #: The brush's default radius, as a fraction of the face (the region the targets move): about
 #: 8 mm on a 20 cm face, an eyelid's width.
 BRUSH_FACE_FRACTION = 0.04
@@ -79,9 +89,15 @@ class PosingApp:
         self.history = History()
         self.saved_state = self.posing.state  # unsaved changes: the state is not this one
         self.autosave = Autosave(self.posing.state) if autosave else None
-        self.restore_offer: Path | None = None
-        self.quit_requested = False  # the window closes once this is True and nothing is unsaved
-        self.confirm_quit = False
+        #: Autosaves of runs that did not end cleanly, offered one at a time (each claimed).
+        self.orphans: list[Orphan] = []
+        #: Unsaved work is about to be replaced or dropped: the question asked first.
+        self.question: Question | None = None
+        #: The user chose to drop the unsaved work (quit without saving).
+        self.discarded = False
+        #: Files dropped while a question was open, opened once it is answered.
+        self.pending_drops: list[str] = []
+        self.warning = ""  # a problem that protects nothing until fixed (autosave failing)
         self.should_exit = False
         self.prompt: tuple[str, str, object] | None = None  # (title, path text, action(path))
         self.pending_screenshot: Path | None = None
@@ -195,15 +211,15 @@ class PosingApp:
     # -- what the model is: units, up axis, parts ---------------------------------------------
 
     def _adopt_model_view(self, model: BlendshapeModel) -> None:
-        """View settings for a newly shown model: its units, y up, every part shown, lash-like
-        parts not pickable, the face framed from the front."""
+        """View settings for a newly shown model: its units and up axis, every part shown,
+        lash-like parts not pickable, the face framed from the front."""
         self.units = model.units
         self.units_source = model.units_source
         self.viewport.brush_radius = model.from_mm(default_brush_radius_mm(model))
         self.part_visible = [True] * len(model.parts)
         self.part_pickable = [not is_overlay_part(part.name) for part in model.parts]
         self.renderer.set_parts(self.part_visible, self.part_pickable)
-        self.camera = replace(self.camera, up="y", yaw=0.0, pitch=0.0)
+        self.camera = replace(self.camera, up=model.up, yaw=0.0, pitch=0.0)
         self.frame("face")
 
     def set_units(self, units: str) -> None:
@@ -382,21 +398,70 @@ class PosingApp:
         self.groups = panels.slider_groups(model.names)
         self.twins = NameIndex(model.names).mirror_map()
         self.saved_state = self.posing.state
+        if self.autosave is not None:
+            self.autosave.mark_safe(self.posing.state)  # the old work was saved or discarded
         self.last_picked = None
         self._shown = None
         self._rest = np.zeros(model.n_targets)
         self._adopt_model_view(model)
 
+    def ask_before(self, verb: str, proceed: Callable[[], object]):
+        """Run ``proceed`` (which replaces or drops the document: "quit", "open face.glb") now
+        when nothing is unsaved, and return what it returns; else ask save / discard / cancel
+        first, run it once answered, and return False."""
+        if self.unsaved:
+            self.question = Question(verb, proceed)
+            return False
+        return proceed()
+
+    def answer(self, choice: str) -> None:
+        """The user's answer to :attr:`question`: "save", "discard" or "cancel"."""
+        question, self.question = self.question, None
+        if question is None or choice == "cancel":
+            return
+        if choice == "save":
+            self.save_session(then=question.proceed)
+        elif choice == "discard":
+            question.proceed()
+        else:
+            raise ValueError(f"unknown answer {choice!r}")
+
+    @property
+    def confirm_quit(self) -> bool:
+        return self.question is not None and self.question.verb == "quit"
+
+    @property
+    def modal_open(self) -> bool:
+        """A question is on screen: nothing may change the document until it is answered."""
+        return bool(self.question or self.orphans or self.prompt or self.error)
+
     def open_model(self, path: str | Path) -> bool:
+        """Open a model (asking first when the current work is not saved); True once open."""
+        return self.ask_before(f"open {Path(path).name}", lambda: self._open_model(path))
+
+    def _open_model(self, path: str | Path) -> bool:
         source = Source(str(Path(path).resolve()))
         if self._guard(lambda: self.set_model(source.load(), source)):
             self.session_path = None
             self.title = str(path)
-            self._guard(remember_recent, path)
+            self._remember(path)
             return True
         return False
 
+    def _remember(self, path) -> None:
+        """Add to the recent files; a state folder that cannot be written costs only the list."""
+        from blendatten_core import InputError
+
+        try:
+            remember_recent(path)
+        except (InputError, OSError):
+            pass
+
     def open_session(self, path: str | Path) -> bool:
+        """Open a session (asking first when the current work is not saved); True once open."""
+        return self.ask_before(f"open {Path(path).name}", lambda: self._open_session(path))
+
+    def _open_session(self, path: str | Path) -> bool:
         def load():
             obj = read_session_file(path)
             source = session_source(obj, path)
@@ -409,7 +474,7 @@ class PosingApp:
             self.title = str(path)
 
         if self._guard(load):
-            self._guard(remember_recent, path)
+            self._remember(path)
             return True
         return False
 
@@ -421,16 +486,21 @@ class PosingApp:
             self.part_visible, self.part_pickable = view["part_visible"], view["part_pickable"]
             self._upload_parts()
 
-    def save_session(self, path: str | Path | None = None) -> bool:
+    def save_session(self, path: str | Path | None = None, *, then=None) -> bool:
+        """Save the session (asking for a file name when it has none yet), then run ``then``."""
         path = Path(path) if path is not None else self.session_path
         if path is None:
-            self.ask_path("Save session", "session.json", self.save_session)
+            self.ask_path("Save session", "session.json", lambda p: self.save_session(p, then=then))
             return False
         if self._guard(write_session, path, self.session()):
             self.session_path = path
             self.saved_state = self.posing.state
             self.message = f"saved {path}"
-            self._guard(remember_recent, path)
+            if self.autosave is not None:
+                self.autosave.mark_safe(self.posing.state)  # the work is in the session now
+            self._remember(path)
+            if then is not None:
+                then()
             return True
         return False
 
@@ -491,11 +561,17 @@ class PosingApp:
             action(chosen)
 
     def dropped(self, paths) -> None:
-        """Files dropped on the window: a model, a session, a pose or a selection set."""
+        """Files dropped on the window: a model, a session, a pose or a selection set.  While a
+        question is open they wait, so that nothing changes the document under it."""
         from blendatten_core import InputError
         from blendatten_core.io import read_json
 
-        for path in paths:
+        paths = list(paths)
+        while paths:
+            if self.modal_open:
+                self.pending_drops.extend(str(path) for path in paths)
+                return
+            path = paths.pop(0)
             if Path(path).suffix.lower() != ".json":
                 self.open_model(path)
                 continue
@@ -528,28 +604,59 @@ class PosingApp:
 
     def request_quit(self) -> None:
         """Quit, asking first when there are unsaved changes."""
-        if self.unsaved:
-            self.confirm_quit = True
-        else:
-            self.should_exit = True
+        self.ask_before("quit", self._quit)
+
+    def _quit(self) -> None:
+        self.discarded = True  # the work was saved, or the user chose to drop it
+        self.should_exit = True
 
     def finish(self) -> None:
-        """A clean exit: nothing to recover next time."""
+        """The window closes.  Orphans not answered stay for the next start; this instance's
+        autosave goes only when its work is safe (saved, or discarded by choice)."""
+        for orphan in self.orphans:
+            orphan.release()
+        self.orphans = []
         if self.autosave is not None:
-            self.autosave.discard()
+            keep = self.unsaved and not self.discarded
+            if keep and self.autosave.behind(self.posing.state):
+                self.autosave.save(self.session(), self.posing.state)  # the latest, not the last
+            self.autosave.close(keep=keep)
 
     def offer_restore(self) -> None:
-        """At start-up: a leftover autosave means the last run did not end cleanly."""
-        path = autosave_path()
-        if path.exists():
-            self.restore_offer = path
+        """At start-up: offer the autosaves of runs that did not end cleanly."""
+        self.orphans = find_orphans()
+
+    @property
+    def restore_offer(self) -> Orphan | None:
+        return self.orphans[0] if self.orphans else None
 
     def restore(self) -> None:
-        path, self.restore_offer = self.restore_offer, None
-        if path is not None and self.open_session(path):
-            self.session_path = None
-            self.saved_state = None  # restored work is not saved anywhere yet
+        """Open the offered autosave; it is removed once this instance has autosaved the work."""
+        orphan = self.orphans.pop(0)
+        if not self._open_session(orphan.path):
+            orphan.release()  # kept: the next start offers it again, to discard if it is broken
+            return
+        self.session_path = None
+        self.saved_state = None  # restored work is not saved anywhere yet
+        self.title = f"restored work ({orphan.describe()})"
+        safe = self.autosave is None or (
+            self.autosave.save(self.session(), self.posing.state) is None
+            and not self.autosave.failing
+        )
+        if safe:
+            orphan.remove()
             self.message = "restored the autosaved session"
+        else:
+            orphan.release()
+            self.message = "restored; the autosave is kept until this work can be autosaved"
+
+    def discard_orphan(self) -> None:
+        """The user does not want the offered autosave: delete it."""
+        self.orphans.pop(0).remove()
+
+    def restore_later(self) -> None:
+        """Keep the offered autosave for a later start."""
+        self.orphans.pop(0).release()
 
     # -- the frame ------------------------------------------------------------------------------
 
@@ -573,7 +680,14 @@ class PosingApp:
         if self.autosave is not None:
             self.autosave.changed(self.posing.state)
             if self.autosave.due():
-                self._guard(self.autosave.save, self.session(), self.posing.state)
+                problem = self.autosave.save(self.session(), self.posing.state)
+                if problem:
+                    self.warning = problem
+                elif not self.autosave.failing:
+                    self.warning = ""
+        if self.pending_drops and not self.modal_open:
+            drops, self.pending_drops = self.pending_drops, []
+            self.dropped(drops)
         if not io.want_capture_keyboard:
             self._shortcuts(imgui, io)
         # Hold Space to see the pose the sliders ask for, without the correction.

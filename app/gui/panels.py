@@ -330,6 +330,9 @@ def status_bar(app, imgui) -> None:
     held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
     engaged = "   ATTENUATION ON" if posing.state.engaged else ""
     imgui.text(f"{fps:5.1f} fps   {timing}   {counts}   {held}{engaged}")
+    if app.warning:
+        imgui.same_line()
+        imgui.text_colored(CHANGED_COLOUR, f"   {app.warning}")
     imgui.end()
 
 
@@ -408,7 +411,8 @@ def menu_bar(app, imgui) -> None:
 
 
 def dialogs(app, imgui) -> None:
-    """The modal prompts: a file name, unsaved changes on quit, restoring an autosave."""
+    """The modal prompts: a file name, unsaved changes before quitting or opening another file,
+    restoring an autosave."""
     if app.prompt is not None:
         title, text, action = app.prompt
         imgui.open_popup(title)
@@ -432,44 +436,47 @@ def dialogs(app, imgui) -> None:
                 app.prompt = None
                 imgui.close_current_popup()
             imgui.end_popup()
-    if app.confirm_quit:
+    question = app.question
+    if question is not None:
         imgui.open_popup("Unsaved changes")
         if imgui.begin_popup_modal("Unsaved changes", None, imgui.WindowFlags_.always_auto_resize)[
             0
         ]:
             imgui.text("The session has changes that are not saved.")
-            if imgui.button("Save and quit"):
-                if app.save_session():
-                    app.should_exit = True
-                app.confirm_quit = False
-                imgui.close_current_popup()
-            app.remember_item("save and quit", imgui)
-            imgui.same_line()
-            if imgui.button("Quit without saving"):
-                app.should_exit = True
-                app.confirm_quit = False
-                imgui.close_current_popup()
-            app.remember_item("quit without saving", imgui)
-            imgui.same_line()
-            if imgui.button("Cancel"):
-                app.confirm_quit = False
-                imgui.close_current_popup()
-            app.remember_item("cancel quit", imgui)
+            verb = question.verb
+            proceed = f"{verb[0].upper()}{verb[1:]} without saving"
+            for label, choice, item in (
+                (f"Save and {verb}", "save", "save and proceed"),
+                (proceed, "discard", "proceed without saving"),
+                ("Cancel", "cancel", "cancel question"),
+            ):
+                if imgui.button(label):
+                    imgui.close_current_popup()
+                    app.answer(choice)
+                app.remember_item(item, imgui)
+                imgui.same_line()
+            imgui.new_line()
             imgui.end_popup()
-    if app.restore_offer is not None:
-        imgui.open_popup("Restore the autosaved session?")
-        if imgui.begin_popup_modal(
-            "Restore the autosaved session?", None, imgui.WindowFlags_.always_auto_resize
-        )[0]:
-            imgui.text("blendatten did not close cleanly last time. Restore the work it autosaved?")
-            if imgui.button("Restore"):
-                imgui.close_current_popup()
-                app.restore()
-            app.remember_item("restore", imgui)
-            imgui.same_line()
-            if imgui.button("Discard"):
-                imgui.close_current_popup()
-                app.restore_offer = None
+    orphan = app.restore_offer
+    if orphan is not None:
+        title = "Restore the autosaved session?"
+        imgui.open_popup(title)
+        if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+            more = f" ({len(app.orphans)} to look at)" if len(app.orphans) > 1 else ""
+            imgui.text(f"A blendatten window did not close cleanly{more}.")
+            imgui.text(f"Restore the work it {orphan.describe()}?")
+            imgui.text_disabled("Later keeps it for the next start; Discard deletes it.")
+            for label, action, item in (
+                ("Restore", app.restore, "restore"),
+                ("Later", app.restore_later, "restore later"),
+                ("Discard", app.discard_orphan, "discard autosave"),
+            ):
+                if imgui.button(label):
+                    imgui.close_current_popup()
+                    action()
+                app.remember_item(item, imgui)
+                imgui.same_line()
+            imgui.new_line()
             imgui.end_popup()
 
 

@@ -14,16 +14,15 @@ A session file is JSON::
 ``vertices`` is the model's vertex count when the session was saved: a session never opens on a
 model that has changed under it.
 
-Writes are atomic.  The autosave lives in the user's state folder (``$BLENDATTEN_STATE_DIR``,
-else ``$XDG_STATE_HOME/blendatten``, else ``~/.local/state/blendatten``); a clean exit removes
-it, so finding one at start-up means the last run did not end cleanly.
+Writes are atomic.  Autosaves (see :mod:`app.gui.autosave`) and the recent-files list live in
+the user's state folder (``$BLENDATTEN_STATE_DIR``, else ``$XDG_STATE_HOME/blendatten``, else
+``~/.local/state/blendatten``).
 """
 
 from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,7 +35,6 @@ from ..camera import UP_AXES, Camera
 from .state import FREE_MODES, PoseState
 
 FORMAT = 1
-AUTOSAVE_DELAY = 2.0  # seconds after the last change
 RECENT_LIMIT = 10
 
 
@@ -45,10 +43,6 @@ def state_dir() -> Path:
         return Path(os.environ["BLENDATTEN_STATE_DIR"])
     base = os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state"
     return Path(base) / "blendatten"
-
-
-def autosave_path() -> Path:
-    return state_dir() / "autosave.json"
 
 
 @dataclass(frozen=True)
@@ -222,47 +216,21 @@ def write_session(path: str | Path, obj: dict) -> None:
     write_json(path, obj)
 
 
-class Autosave:
-    """Writes the session a little after the last change (never every frame)."""
-
-    def __init__(self, current, path: Path | None = None, delay: float | None = None):
-        self.path = autosave_path() if path is None else path
-        if delay is None:
-            delay = float(os.environ.get("BLENDATTEN_AUTOSAVE_DELAY", AUTOSAVE_DELAY))
-        self.delay = delay
-        self._changed_at: float | None = None
-        self._saved_key = current
-
-    def changed(self, key) -> None:
-        """Call every frame with the document (compared by identity: edits replace it)."""
-        if key is self._saved_key:
-            self._changed_at = None
-        elif self._changed_at is None:
-            self._changed_at = time.monotonic()
-
-    def due(self) -> bool:
-        return self._changed_at is not None and time.monotonic() - self._changed_at >= self.delay
-
-    def save(self, obj: dict, key) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        write_session(self.path, obj)
-        self._saved_key = key
-        self._changed_at = None
-
-    def discard(self) -> None:
-        self.path.unlink(missing_ok=True)
-        self._changed_at = None
-
-
 def recent_files() -> list[str]:
+    """The recently opened files, newest first; an unreadable or malformed list is empty."""
     try:
-        items = read_json(state_dir() / "recent.json").get("recent", [])
-    except (InputError, AttributeError):
+        obj = read_json(state_dir() / "recent.json")
+    except InputError:
         return []
-    return [item for item in items if isinstance(item, str)]
+    items = obj.get("recent") if isinstance(obj, dict) else None
+    if not isinstance(items, list):
+        return []
+    return [item for item in items if isinstance(item, str) and item][:RECENT_LIMIT]
 
 
 def remember_recent(path: str | Path) -> None:
+    """Put ``path`` first in the recent files (OSError or InputError when that cannot be
+    written; callers treat it as a note, never as a failure of what they did)."""
     path = str(Path(path).resolve())
     items = [path, *(item for item in recent_files() if item != path)][:RECENT_LIMIT]
     folder = state_dir()

@@ -17,6 +17,23 @@ from .session import Source
 
 #: Renderers that rasterise on the CPU, where multisampling would double the frame time.
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+#: What the window needs beyond the core (the "gui" extras).
+GUI_MODULES = ("moderngl", "imgui_bundle", "glfw")
+
+
+def require_gui_extras() -> None:
+    """SetupError (one line saying what to install) unless the GUI extras import."""
+    import importlib
+
+    from blendatten_core.errors import SetupError
+
+    for name in GUI_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError as error:
+            raise SetupError(
+                f"the GUI extras are missing ({error}); pip install 'blendatten[gui]'"
+            ) from None
 
 
 def _imgui_context(imgui):
@@ -42,7 +59,10 @@ class WindowHost:
         size=(1280, 800),
         samples: int | None = None,
         source: Source | None = None,
+        interactive: bool = True,
     ):
+        """``interactive``: a person uses the window, so it autosaves and offers the autosaves
+        of runs that did not end cleanly; a scripted run (``--frames``) does neither."""
         import importlib
 
         import moderngl
@@ -84,9 +104,11 @@ class WindowHost:
         software = any(name in self.ctx.info["GL_RENDERER"].lower() for name in SOFTWARE_RENDERERS)
         samples = (0 if software else 4) if samples is None else samples
         self.app = PosingApp(
-            self.ctx, model, size=size, title=title, samples=samples, source=source, autosave=True
-        )
-        self.app.offer_restore()
+            self.ctx, model, size=size, title=title, samples=samples, source=source,
+            autosave=interactive,
+        )  # fmt: skip
+        if interactive:
+            self.app.offer_restore()
         self._title = title
         glfw.set_drop_callback(self.window, lambda window, paths: self.app.dropped(paths))
 
@@ -147,11 +169,13 @@ def run_window(
     session: Path | None = None,
 ) -> int:
     """Open the posing window and run until it closes (or for ``frames`` frames)."""
-    host = WindowHost(model, title=title, size=size, samples=samples, source=source)
+    require_gui_extras()
+    host = WindowHost(
+        model, title=title, size=size, samples=samples, source=source, interactive=frames is None
+    )
     host.app.error = error
     if session is not None:
-        host.app.restore_offer = None  # asked for a session: that is what to show
-        host.app.open_session(session)
+        host.app.open_session(session)  # orphaned autosaves are still offered, over it
     try:
         count = 0
         while host.open:
@@ -162,7 +186,7 @@ def run_window(
                 if screenshot is not None:
                     save_png(screenshot, host.image())
                 break
-        host.app.finish()  # a clean exit: no autosave left to recover
+        host.app.finish()  # autosaves whose work is safe go; the others stay for the next start
     finally:
         host.close()
     return 0
@@ -172,7 +196,8 @@ class HeadlessHost:
     """The app on an EGL context with no window: imgui drawn by its OpenGL3 backend into an
     offscreen framebuffer, input fed by the caller.  Used by the tests."""
 
-    def __init__(self, model: BlendshapeModel, size=(1280, 800)):
+    def __init__(self, model: BlendshapeModel, size=(1280, 800), *, interactive: bool = False):
+        """``interactive`` as for :class:`WindowHost` (autosave and orphan offers)."""
         from imgui_bundle import imgui
 
         from ..renderer import create_offscreen_context
@@ -186,7 +211,9 @@ class HeadlessHost:
         io.display_size = size
         io.delta_time = 1 / 60
         imgui.backends.opengl3_init("#version 330")
-        self.app = PosingApp(self.ctx, model, size=size)
+        self.app = PosingApp(self.ctx, model, size=size, autosave=interactive)
+        if interactive:
+            self.app.offer_restore()
 
     def frame(self, inject=None) -> None:
         """One frame; ``inject(io)`` queues the synthetic input for it."""

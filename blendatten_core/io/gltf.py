@@ -602,6 +602,8 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
         parts=parts,
         units="m",
         units_source="glTF: metres by the specification",
+        up="y",
+        up_source="glTF: y up by the specification",
     )
 
 

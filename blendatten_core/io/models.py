@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..model import BlendshapeModel
-from ..units import UNIT_NAMES, UNITS, guess_units
+from ..units import UNIT_NAMES, UNITS, UP_AXES, guess_units, guess_up
 from .gltf import read_gltf
 from .npz import read_npz
 from .obj import read_obj_targets
@@ -22,6 +22,7 @@ def load_model(
     delta: bool = False,
     progress: Callable[[int, int], None] | None = None,
     units: str | None = None,
+    up: str | None = None,
 ) -> BlendshapeModel:
     """Read a model: glTF/GLB morph targets, NPZ, or a neutral OBJ with its target files
     (``targets``: a folder or glob of OBJs or MakeHuman ``.target`` files; ``delta``: the OBJs
@@ -30,14 +31,29 @@ def load_model(
 
     ``units`` (a key of :data:`blendatten_core.units.UNITS`) says what the file's lengths are;
     by default glTF is in metres (its specification), an NPZ says in its ``units`` array, and
-    anything else is guessed from the size of the region the targets move."""
+    anything else is guessed from the size of the region the targets move.  ``up`` likewise: glTF
+    is y up, anything else is guessed from the targets that move the face down (else y)."""
     if units is not None and units not in UNITS:
         raise InputError(None, f"unknown length unit {units!r}; expected one of {', '.join(UNITS)}")
+    if up is not None and up not in UP_AXES:
+        raise InputError(None, f"unknown up axis {up!r}; expected one of {', '.join(UP_AXES)}")
     model = _read(Path(path), targets, delta, progress)
+    return with_chosen_axes(model, units=units, up=up)
+
+
+def with_chosen_axes(
+    model: BlendshapeModel, *, units: str | None = None, up: str | None = None
+) -> BlendshapeModel:
+    """The model with the user's units and up axis where given, else the file's, else guesses."""
     if units is not None:
-        return model.with_units(units, "set by the user")
-    if not model.units_source:
-        return with_guessed_units(model)
+        model = model.with_units(units, "set by the user")
+    elif not model.units_source:
+        model = with_guessed_units(model)
+    if up is not None:
+        model = model.with_up(up, "set by the user")
+    elif not model.up_source:
+        guessed = guess_up(model)
+        model = model.with_up(*guessed) if guessed else model.with_up("y", "the default")
     return model
 
 

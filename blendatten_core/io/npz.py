@@ -2,11 +2,14 @@
 
 Arrays: ``neutral (n, 3)``, ``names (m,)`` (a string array), optional ``faces (f, 3)``,
 ``ranges (m, 2)``, ``default_weights (m,)`` and the mesh parts ``part_names (p,)`` with
-``part_bounds (p, 4)`` (vertex start, stop, triangle start, stop) and ``units ()`` (the length
-unit, a string such as "cm"; without it the unit is guessed).  The deltas are either dense,
-``deltas (m, n, 3)``, or sparse, the CSC arrays ``delta_data``, ``delta_indices``,
+``part_bounds (p, 4)`` (vertex start, stop, triangle start, stop), ``units ()`` (the length
+unit, a string such as "cm") and ``up ()`` (the up axis, "y" or "z" ...); without them both are
+guessed.  The deltas are either dense, ``deltas (m, n, 3)``, or sparse, the CSC arrays
+``delta_data``, ``delta_indices``,
 ``delta_indptr`` of the (3n, m) matrix (what :func:`write_npz` writes: real targets move a few
-percent of the vertices).
+percent of the vertices).  Optional ``delta_threshold ()`` and ``delta_threshold_source ()`` (a
+string) keep the record of the noise threshold the model was read with
+(:attr:`BlendshapeModel.delta_threshold`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..model import BlendshapeModel, MeshPart
 from ..tolerances import LIMITS
-from ..units import UNITS
+from ..units import UNITS, UP_AXES
 from .files import open_regular, write_atomic
 
 _SPARSE = ("delta_data", "delta_indices", "delta_indptr")
@@ -42,6 +45,9 @@ _KINDS = {
     "part_names": "US",
     "part_bounds": "iu",
     "units": "biufUS",
+    "up": "US",
+    "delta_threshold": "f",
+    "delta_threshold_source": "US",
 }
 #: Deflate expands data at most about 1032 times: a member declaring more is forged.
 _DEFLATE_RATIO = 1100
@@ -113,6 +119,20 @@ def read_npz(path: str | Path) -> BlendshapeModel:
         if stored.dtype.kind not in "US" or stored.shape != () or str(stored) not in UNITS:
             raise InputError(path, f"'units' must be one of {', '.join(UNITS)}")
         units, units_source = str(stored), "stored in the NPZ file"
+    up, up_source = "y", ""  # no stored axis: load_model guesses it
+    if "up" in arrays:
+        stored = arrays["up"]
+        if stored.dtype.kind not in "US" or stored.shape != () or str(stored) not in UP_AXES:
+            raise InputError(path, f"'up' must be one of {', '.join(UP_AXES)}")
+        up, up_source = str(stored), "stored in the NPZ file"
+    threshold, threshold_source = None, ""  # none stored: the model's default rule
+    if "delta_threshold" in arrays:
+        stored = arrays["delta_threshold"]
+        if stored.shape != () or not 0.0 <= float(stored) < math.inf:
+            raise InputError(path, "'delta_threshold' must be one number >= 0")
+        threshold = float(stored)
+        if "delta_threshold_source" in arrays and arrays["delta_threshold_source"].shape == ():
+            threshold_source = str(arrays["delta_threshold_source"])
     try:
         return BlendshapeModel(
             neutral,
@@ -124,6 +144,10 @@ def read_npz(path: str | Path) -> BlendshapeModel:
             parts=parts,
             units=units,
             units_source=units_source,
+            up=up,
+            up_source=up_source,
+            delta_threshold=threshold,
+            delta_threshold_source=threshold_source,
         )
     except ValueError as error:
         raise InputError(path, str(error)) from None
@@ -158,7 +182,7 @@ def _members(path: Path, archive: zipfile.ZipFile) -> dict[str, _Member]:
         if dtype.hasobject:
             raise InputError(path, f"array {key!r} holds Python objects, which are never loaded")
         if dtype.kind not in _KINDS[key] or dtype.fields is not None or dtype.subdtype:
-            kind = "string" if _KINDS[key] == "US" else "numeric"
+            kind = {"US": "string", "iu": "integer"}.get(_KINDS[key], "numeric")
             raise InputError(path, f"array {key!r} must be {kind}, got {dtype}")
         if dtype.kind in "US" and dtype.itemsize > 4 * LIMITS.max_name_length:
             raise InputError(
@@ -293,6 +317,12 @@ def _sparse_deltas(path: Path, arrays: dict[str, np.ndarray], n: int, m: int) ->
 
 def write_npz(path: str | Path, model: BlendshapeModel) -> None:
     """Write the sparse NPZ form atomically."""
+    arrays = npz_arrays(model)
+    write_atomic(path, lambda file: np.savez_compressed(file, **arrays), binary=True)
+
+
+def npz_arrays(model: BlendshapeModel) -> dict[str, np.ndarray]:
+    """The arrays of the sparse NPZ form of ``model``."""
     D = model.deltas
     arrays = {
         "neutral": model.neutral,
@@ -303,6 +333,9 @@ def write_npz(path: str | Path, model: BlendshapeModel) -> None:
         "delta_indptr": D.indptr.astype(np.int64),
         "default_weights": model.default_weights,
         "units": np.array(model.units),
+        "up": np.array(model.up),
+        "delta_threshold": np.array(model.delta_threshold),
+        "delta_threshold_source": np.array(model.delta_threshold_source),
         "part_names": np.array([part.name for part in model.parts]),
         "part_bounds": np.array(
             [[p.vertex_start, p.vertex_stop, p.face_start, p.face_stop] for p in model.parts]
@@ -310,4 +343,4 @@ def write_npz(path: str | Path, model: BlendshapeModel) -> None:
     }
     if model.faces is not None:
         arrays["faces"] = model.faces
-    write_atomic(path, lambda file: np.savez_compressed(file, **arrays), binary=True)
+    return arrays

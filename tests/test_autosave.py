@@ -1,0 +1,290 @@
+"""Nothing lost: per-instance autosaves, orphans offered until answered, questions before
+unsaved work is replaced, and failures that say so once.
+
+A crashed instance is simulated in-process by dropping its lock without removing its files, as
+the kernel does for a killed process; tests/test_gui_files.py kills real windows too.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from app.gui import state as edits
+from app.gui.autosave import Autosave, InstanceLock, find_orphans
+from blendatten_core.resources import default_model
+
+
+@pytest.fixture
+def state_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("BLENDATTEN_STATE_DIR", str(tmp_path / "state"))
+    monkeypatch.setenv("BLENDATTEN_AUTOSAVE_DELAY", "0")
+    return tmp_path / "state"
+
+
+@pytest.fixture
+def hosts():
+    """Posing tools that autosave and offer orphans, as a person's window does."""
+    from app.gui.window import HeadlessHost
+
+    made = []
+
+    def make(model=None):
+        host = HeadlessHost(model or default_model(), size=(1280, 800), interactive=True)
+        made.append(host)
+        return host
+
+    yield make
+    for host in made:
+        host.close()
+
+
+def edit_and_autosave(host, value=0.5, slider=3):
+    app = host.app
+    app.edit(edits.set_slider, app.posing.model, slider, value)
+    host.frame()  # the autosave is due at once (delay 0)
+    assert app.autosave.path.exists()
+    return json.loads(app.autosave.path.read_text())
+
+
+def crash(host):
+    """The process dies: its locks go (its own and those of orphans it was offering), its files
+    stay."""
+    host.app.autosave._lock.release()
+    for orphan in host.app.orphans:
+        orphan.release()
+    host.app.autosave, host.app.orphans = None, []  # nothing of it runs again
+
+
+def autosaves(state_dir):
+    return sorted((state_dir / "autosave").glob("*.json"))
+
+
+def test_closing_the_restore_question_unanswered_keeps_the_work(state_dir, hosts):
+    first = hosts()
+    saved = edit_and_autosave(first)
+    crash(first)
+    second = hosts()
+    assert second.app.restore_offer is not None
+    for _ in range(3):
+        second.frame()  # the question is on screen
+    second.app.finish()  # the window is closed without an answer
+    assert len(autosaves(state_dir)) == 1
+    third = hosts()
+    assert third.app.restore_offer is not None  # offered again
+    third.app.restore()
+    assert third.app.session()["state"] == saved["state"]
+    # The crashed run's file is gone; the restored work is in the new run's own autosave.
+    assert autosaves(state_dir) == [third.app.autosave.path]
+
+
+def test_two_instances_never_share_or_delete_each_others_autosave(state_dir, hosts):
+    a, b = hosts(), hosts()
+    b_saved = edit_and_autosave(b, value=0.9, slider=5)
+    a.app.finish()  # a opens and closes, changing nothing
+    assert b.app.autosave.path.exists()
+    c = hosts()
+    assert c.app.restore_offer is None  # b is alive: its work is not an orphan
+    edit_and_autosave(c, value=0.1, slider=7)
+    assert c.app.autosave.path != b.app.autosave.path
+    assert json.loads(b.app.autosave.path.read_text()) == b_saved  # c never wrote it
+    b_path = b.app.autosave.path
+    crash(b)
+    d = hosts()
+    assert [orphan.path for orphan in d.app.orphans] == [b_path]  # not c's
+    e = hosts()
+    assert e.app.restore_offer is None  # d holds the orphan while it offers it
+    d.app.restore()
+    assert d.app.session()["state"] == b_saved["state"]
+
+
+def test_a_start_offers_every_orphan_one_at_a_time(state_dir, hosts):
+    crashed = []
+    for value in (0.2, 0.4):
+        host = hosts()
+        crashed.append(edit_and_autosave(host, value=value))
+        crash(host)
+    host = hosts()
+    assert len(host.app.orphans) == 2
+    host.app.restore_later()
+    host.app.discard_orphan()
+    assert len(autosaves(state_dir)) == 1 and not host.app.orphans
+
+
+def test_nothing_changes_the_document_while_the_question_is_open(state_dir, hosts, tmp_path):
+    from blendatten_core.io import write_glb
+
+    first = hosts()
+    saved = edit_and_autosave(first)
+    orphan_path = first.app.autosave.path
+    crash(first)
+    write_glb(tmp_path / "other.glb", default_model())
+    second = hosts()
+    document = second.app.posing.state
+    second.app.dropped([str(tmp_path / "other.glb")])  # while Restore? is open
+    for _ in range(3):
+        second.frame()
+    assert second.app.posing.state is document and second.app.source.model is None
+    assert json.loads(orphan_path.read_text()) == saved  # the crashed work, untouched
+    second.app.restore()
+    assert second.app.session()["state"] == saved["state"]
+    second.frame()  # the drop waits no more: the restored work is unsaved, so it asks
+    assert second.app.question is not None and second.app.question.verb == "open other.glb"
+    second.app.answer("cancel")
+    assert second.app.session()["state"] == saved["state"]
+
+
+def test_opening_over_unsaved_work_asks_save_discard_or_cancel(state_dir, hosts, tmp_path):
+    from blendatten_core.io import write_glb
+
+    write_glb(tmp_path / "other.glb", default_model())
+    host = hosts()
+    app = host.app
+    app.edit(edits.set_slider, app.posing.model, 2, 0.7)
+    work = app.posing.state
+    assert not app.open_model(tmp_path / "other.glb")
+    host.frame()
+    assert app.question.verb == "open other.glb"
+    app.answer("cancel")
+    assert app.posing.state is work and app.unsaved  # nothing replaced, still unsaved
+    app.open_model(tmp_path / "other.glb")
+    app.answer("save")  # never saved: asks where first
+    assert app.prompt is not None and app.source.model is None
+    title, _, action = app.prompt
+    app.prompt = None
+    action(str(tmp_path / "work.json"))
+    assert (tmp_path / "work.json").exists()
+    assert app.source.model == str((tmp_path / "other.glb").resolve())
+    app.edit(edits.set_slider, app.posing.model, 2, 0.3)
+    app.open_session(tmp_path / "work.json")
+    app.answer("discard")
+    assert app.session_path == tmp_path / "work.json"
+    assert app.posing.state.sliders[2] == pytest.approx(0.7)
+
+
+def test_quitting_without_saving_is_a_choice_and_removes_the_autosave(state_dir, hosts):
+    host = hosts()
+    edit_and_autosave(host)
+    host.app.request_quit()
+    assert host.app.confirm_quit and not host.app.should_exit
+    host.app.answer("discard")
+    assert host.app.should_exit
+    host.app.finish()
+    assert autosaves(state_dir) == []
+
+
+def test_saved_work_needs_no_autosave(state_dir, hosts, tmp_path):
+    host = hosts()
+    edit_and_autosave(host)
+    assert host.app.save_session(tmp_path / "s.json")
+    assert not host.app.autosave.path.exists()  # the session has it
+    host.app.finish()
+    assert autosaves(state_dir) == [] and not list((state_dir / "autosave").glob("*.lock"))
+
+
+def test_temporaries_of_killed_writes_are_cleaned_up_at_the_next_start(state_dir):
+    folder = state_dir / "autosave"
+    folder.mkdir(parents=True)
+    for k in range(16):
+        (folder / f".1234-dead{k:02d}.json.abc{k}").write_text("{half")
+    live = Autosave(None, folder=folder, delay=0)
+    live.save({"blendatten_session": 1}, object())
+    in_flight = folder / f".{live.path.name}.xyz"
+    in_flight.write_text("{being written")
+    orphans = find_orphans(folder)
+    assert orphans == []
+    assert [path.name for path in folder.glob(".*")] == [in_flight.name]  # the live owner's
+    live.close(keep=False)
+
+
+def test_a_failing_autosave_says_so_once_and_backs_off(tmp_path):
+    blocked = tmp_path / "not-a-folder"
+    blocked.write_text("a file where the folder should be")
+    autosave = Autosave(None, folder=blocked / "autosave", delay=0)
+    key = object()
+    autosave.changed(key)
+    assert autosave.due()
+    message = autosave.save({"blendatten_session": 1}, key)
+    assert message and str(blocked / "autosave") in message
+    assert not autosave.due()  # waits before trying again
+    autosave._retry_at = 0.0
+    assert autosave.save({"blendatten_session": 1}, key) is None  # said once
+    assert autosave.failing
+    tries = 0
+    start = time.monotonic()
+    while time.monotonic() - start < 0.2:
+        if autosave.due():
+            tries += 1
+            autosave.save({"blendatten_session": 1}, key)
+    assert tries == 0  # not every frame
+
+
+def test_the_tool_keeps_working_when_the_state_folder_is_a_file(tmp_path, monkeypatch, hosts):
+    blocked = tmp_path / "state-file"
+    blocked.write_text("not a folder")
+    monkeypatch.setenv("BLENDATTEN_STATE_DIR", str(blocked))
+    monkeypatch.setenv("BLENDATTEN_AUTOSAVE_DELAY", "0")
+    host = hosts()
+    app = host.app
+    app.edit(edits.set_slider, app.posing.model, 1, 0.5)
+    host.frame()
+    assert "cannot autosave into" in app.warning
+    assert app.save_session(tmp_path / "s.json")  # the recent list cannot be written: no matter
+    assert app.error == ""
+    app.finish()
+
+
+def test_recent_files_survive_a_malformed_list(state_dir, tmp_path):
+    from app.gui.session import recent_files, remember_recent
+
+    state_dir.mkdir(parents=True)
+    for content in ('{"recent": null}', "[1, 2]", '{"recent": [3, "", null]}', "{bad"):
+        (state_dir / "recent.json").write_text(content)
+        assert recent_files() == []
+        remember_recent(tmp_path / "a.json")
+        assert recent_files() == [str((tmp_path / "a.json").resolve())]
+
+
+def test_autosaves_are_written_with_fsync(state_dir, monkeypatch):
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(fd), real(fd))[1])
+    autosave = Autosave(None, folder=state_dir / "autosave", delay=0)
+    autosave.save({"blendatten_session": 1}, object())
+    assert len(calls) >= 2  # the file, then its folder
+    autosave.close(keep=False)
+
+
+def test_the_lock_is_the_owner(tmp_path):
+    path = tmp_path / "x.lock"
+    first, second = InstanceLock(path), InstanceLock(path)
+    assert first.acquire() and not second.acquire()
+    first.release()
+    assert second.acquire()
+    second.release(remove=True)
+    assert not path.exists()
+
+
+def test_scripted_runs_never_touch_other_autosaves(state_dir, xvfb_display, hosts, tmp_path):
+    first = hosts()
+    saved = edit_and_autosave(first)
+    orphan = first.app.autosave.path
+    crash(first)
+    before = orphan.stat().st_mtime_ns
+    env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(state_dir)}
+    for extra in ([], ["--session", str(tmp_path / "none.json")]):
+        result = subprocess.run(
+            [sys.executable, "-m", "blendatten_core.cli", "--frames", "3", "--screenshot",
+             str(tmp_path / "x.png"), *extra],
+            capture_output=True, text=True, env=env, timeout=120,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        assert autosaves(state_dir) == [orphan] and orphan.stat().st_mtime_ns == before
+    assert json.loads(orphan.read_text()) == saved
+    third = hosts()
+    assert third.app.restore_offer is not None  # still offered to a person
+    np.testing.assert_equal(third.app.restore_offer.path, orphan)
