@@ -154,7 +154,7 @@ def test_opening_over_unsaved_work_asks_save_discard_or_cancel(state_dir, hosts,
     app.open_model(tmp_path / "other.glb")
     app.answer("save")  # never saved: asks where first
     assert app.prompt is not None and app.source.model is None
-    title, _, action = app.prompt
+    _, _, action = app.prompt
     app.prompt = None
     action(str(tmp_path / "work.json"))
     assert (tmp_path / "work.json").exists()
