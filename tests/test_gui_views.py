@@ -95,8 +95,9 @@ def test_interference_plots_and_posing_a_pair(engaged):
     app, driver = host.app, Driver(host)
     face = app.posing.model
     influence = selection_influence(face, case.selection)
-    S = face.deltas.toarray()[case.selection.coordinates]
-    assert np.allclose(influence, np.linalg.norm(S, axis=0))
+    # The furthest selected vertex's motion per slider at weight 1 (all axes held here).
+    dense = face.dense_deltas()[:, case.selection.vertices]  # (m, k, 3)
+    assert np.allclose(influence, np.linalg.norm(dense, axis=2).max(axis=1))
     assert face.names[int(np.argmax(influence))] == "eyeBlinkLeft"  # what moves an eyelid most
     overlap = target_overlap(face)
     assert np.allclose(np.diag(overlap), 1.0) and np.abs(overlap).max() <= 1 + 1e-12

@@ -115,10 +115,29 @@ def sliders_panel(app, imgui) -> None:
     imgui.end()
 
 
+#: The right-hand column's panels, top to bottom, with their first heights (the last one takes
+#: what is left above the status bar).
+RIGHT_COLUMN = (("Attenuation", 250.0), ("Selection", 236.0), ("View", None))
+STATUS_BAR_HEIGHT = 32.0
+
+
+def _right_column(app, imgui, name: str) -> None:
+    """Where a right-hand panel first appears (the user may move and dock it after)."""
+    top = TOP
+    for panel, height in RIGHT_COLUMN:
+        if height is None:
+            height = max(app.size[1] - top - STATUS_BAR_HEIGHT, 120.0)
+        if panel == name:
+            first = imgui.Cond_.first_use_ever
+            imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, top), first)
+            imgui.set_next_window_size((PANEL_WIDTH, height), first)
+            return
+        top += height + 4
+
+
 def attenuation_panel(app, imgui) -> None:
     posing, state = app.posing, app.posing.state
-    imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, TOP), imgui.Cond_.first_use_ever)
-    imgui.set_next_window_size((PANEL_WIDTH, 330), imgui.Cond_.first_use_ever)
+    _right_column(app, imgui, "Attenuation")
     imgui.begin("Attenuation")
     app.remember_window("Attenuation", imgui)
     engaged = state.engaged
@@ -170,10 +189,7 @@ def attenuation_panel(app, imgui) -> None:
 
 def selection_panel(app, imgui) -> None:
     state = app.posing.state
-    imgui.set_next_window_pos(
-        (app.size[0] - PANEL_WIDTH - 8, TOP + 338), imgui.Cond_.first_use_ever
-    )
-    imgui.set_next_window_size((PANEL_WIDTH, 254), imgui.Cond_.first_use_ever)
+    _right_column(app, imgui, "Selection")
     imgui.begin("Selection")
     app.remember_window("Selection", imgui)
     selection = state.selection
@@ -229,10 +245,7 @@ def selection_panel(app, imgui) -> None:
 
 
 def view_panel(app, imgui) -> None:
-    imgui.set_next_window_pos(
-        (app.size[0] - PANEL_WIDTH - 8, TOP + 600), imgui.Cond_.first_use_ever
-    )
-    imgui.set_next_window_size((PANEL_WIDTH, 170), imgui.Cond_.first_use_ever)
+    _right_column(app, imgui, "View")
     imgui.begin("View")
     app.remember_window("View", imgui)
     views = (
@@ -484,10 +497,14 @@ INFLUENCE_BARS = 12
 
 
 def selection_influence(model, selection) -> np.ndarray:
-    """(m,) how far each slider moves the selected coordinates per unit weight: the norm of
-    each column of ``S``."""
-    rows = model.selected_rows(selection.coordinates)
-    return np.linalg.norm(rows, axis=0)
+    """(m,) how far each slider at weight 1 moves the selected vertex it moves most, counting
+    only the held axes of each vertex (model units)."""
+    rows = model.selected_rows(selection.coordinates)  # (k, m)
+    vertex = selection.coordinates // 3
+    slots = np.searchsorted(np.unique(vertex), vertex)
+    squared = np.zeros((slots.max(initial=-1) + 1, model.n_targets))
+    np.add.at(squared, slots, rows**2)
+    return np.sqrt(squared.max(axis=0, initial=0.0))
 
 
 def target_overlap(model) -> np.ndarray:
@@ -517,10 +534,10 @@ def interference_window(app, imgui) -> None:
         if selection and influence.max() > 0:
             order = np.argsort(-influence)[:INFLUENCE_BARS]
             values = np.asarray(app.to_mm(influence[order]), dtype=np.float64)
-            imgui.text("Sliders that move the selection, per unit weight")
+            imgui.text("Sliders that move the selection: its furthest point at weight 1")
             no_legend = implot.Flags_.no_legend
             if implot.begin_plot("##influence", imgui.ImVec2(-1, 24 + 18 * len(order)), no_legend):
-                implot.setup_axes("mm per unit weight", "", 0, implot.AxisFlags_.invert)
+                implot.setup_axes("mm", "", 0, implot.AxisFlags_.invert)
                 ticks = [float(i) for i in range(len(order))]
                 implot.setup_axis_ticks(implot.ImAxis_.y1, ticks, [model.names[i] for i in order])
                 top = float(values.max()) * 1.1
