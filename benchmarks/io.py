@@ -4,8 +4,10 @@
     python benchmarks/io.py [--vertices 26719] [--targets 57] [--repeat 3]
 
 The OBJ set is written the way ICT-FaceKit-style exports are: a neutral plus one whole-face OBJ
-per expression, each with ``v``, ``vt``, ``vn`` and quad ``f v/vt/vn`` lines (about 140 MB of
-text at the default size).  Medians of ``--repeat`` loads.
+per expression, each with ``v``, ``vt``, ``vn`` and quad ``f v/vt/vn`` lines (about 230 MB of
+text at the default size).  Medians of ``--repeat`` loads.  The OBJ set's first load parses the
+files (and writes the cache entry; the cache is emptied before each), its cached load reads the
+entry; the cache is a folder of the run, never the user's.
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -72,13 +76,27 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
+        cache = folder / "cache"
+        os.environ["BLENDATTEN_CACHE_DIR"] = str(cache)
         neutral = write_obj_set(folder, args.vertices, args.targets)
         text_bytes = sum(p.stat().st_size for p in folder.rglob("*.obj"))
-        model = load_model(neutral)
+        # Dated a minute back, as a set exported earlier is: files changed within the last
+        # seconds are not cached (their times could still miss a change).
+        stamp = time.time() - 60
+        for path in folder.rglob("*.obj"):
+            os.utime(path, (stamp, stamp))
+
+        def first_load():
+            shutil.rmtree(cache, ignore_errors=True)
+            return load_model(neutral)
+
+        model = first_load()
+        entry_bytes = sum(p.stat().st_size for p in cache.glob("*.npz"))
         write_glb(folder / "rig.glb", model)
         write_npz(folder / "rig.npz", model)
         rows = [
-            (f"OBJ set ({args.targets + 1} files)", text_bytes, lambda: load_model(neutral)),
+            (f"OBJ set ({args.targets + 1} files)", text_bytes, first_load),
+            ("OBJ set, cached", entry_bytes, lambda: load_model(neutral)),
             (
                 "the same rig as GLB",
                 (folder / "rig.glb").stat().st_size,

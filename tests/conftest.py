@@ -6,6 +6,8 @@ import tempfile
 
 # The posing tool's autosave and recent files go to a folder of the test run, never the user's.
 os.environ["BLENDATTEN_STATE_DIR"] = tempfile.mkdtemp(prefix="blendatten-state-")
+# The cache of parsed OBJ target sets too.
+os.environ["BLENDATTEN_CACHE_DIR"] = tempfile.mkdtemp(prefix="blendatten-cache-")
 
 import numpy as np
 import pytest

@@ -1,12 +1,16 @@
-"""OBJ target sets, MakeHuman targets and the posed-mesh writers."""
+"""OBJ target sets (their parts and noise), MakeHuman targets and the posed-mesh writers."""
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from rigs import build_face, write_obj_rig
 
 from blendatten_core import InputError
-from blendatten_core.io import load_model, write_obj, write_ply
+from blendatten_core.io import load_model, obj, write_glb, write_npz, write_obj, write_ply
 from blendatten_core.io.obj import read_obj_mesh, read_obj_targets
 
 NEUTRAL = """# a quad and a triangle, with the usual extras
@@ -204,3 +208,194 @@ def test_written_files_get_the_usual_permissions(tmp_path):
         assert (tmp_path / "a.obj").stat().st_mode & 0o777 == 0o600
     finally:
         os.umask(umask)
+
+
+# -- parts -----------------------------------------------------------------------------------
+
+
+def part_triangles_stay_inside(model):
+    for part in model.parts:
+        own = model.faces[part.face_start : part.face_stop]
+        assert own.size == 0 or (own.min() >= part.vertex_start and own.max() < part.vertex_stop)
+
+
+def test_obj_objects_become_parts(tmp_path):
+    face = build_face(naming="lr")
+    model = load_model(write_obj_rig(tmp_path))
+    assert [tuple(vars(part).values()) for part in model.parts] == face.parts
+    assert [part.name for part in model.parts] == ["head", "lashes_L", "lashes_R"]
+    part_triangles_stay_inside(model)
+    assert np.array_equal(model.faces, face.faces)  # grouped already: nothing reordered
+    # The file's vertex order, whatever the parts.
+    assert np.allclose(model.neutral, face.positions * 100, atol=0.5e-4)
+
+
+def strip(count):
+    return [f"v {i}.0 {i % 2}.0 0.0" for i in range(count)]
+
+
+def load_lines(folder, lines):
+    """The model of a neutral of ``lines`` (in ``folder``) with one target, and its parts as
+    tuples."""
+    folder.mkdir(exist_ok=True)
+    path = folder / "m.obj"
+    path.write_text("\n".join(lines) + "\n")
+    write_set(folder / "targets", [read_obj_mesh(path)[0] + 0.5])
+    model = load_model(path)
+    return model, [tuple(vars(part).values()) for part in model.parts]
+
+
+def test_material_groups_sharing_vertices_merge(tmp_path):
+    # No o or g lines: the materials group the faces.  skin and lips share vertices 4-5 (and
+    # skin comes back after lips), lash uses its own; vertex 12 is used by no face.
+    lines = [*strip(12), "usemtl skin", "f 1 2 3", "f 2 3 4", "usemtl lash", "f 9 10 11"]
+    lines += ["usemtl lips", "f 4 5 6", "f 6 7 8", "usemtl skin", "f 3 4 5"]
+    model, parts = load_lines(tmp_path, lines)
+    assert parts == [("skin+lips", 0, 8, 0, 5), ("lash", 8, 12, 5, 6)]
+    assert model.faces.tolist() == [
+        [0, 1, 2], [1, 2, 3], [3, 4, 5], [5, 6, 7], [2, 3, 4], [8, 9, 10]
+    ]  # fmt: skip
+    part_triangles_stay_inside(model)
+
+
+def test_groups_name_parts_and_keep_their_unused_vertices(tmp_path):
+    # Vertex 4 (declared under head) and 5 (under lashes) are used by no face: each goes with
+    # its own group.  Materials are ignored where o/g lines group the faces.
+    lines = ["o head", *strip(5), "usemtl skin", "f 1 2 3", "f 2 3 4"]
+    lines += ["g lashes", *strip(4), "usemtl skin", "f 7 8 9", "o head", "f 1 3 4"]
+    model, parts = load_lines(tmp_path, lines)
+    assert parts == [("head", 0, 5, 0, 3), ("lashes", 5, 9, 3, 4)]
+    assert model.faces.tolist() == [[0, 1, 2], [1, 2, 3], [0, 2, 3], [6, 7, 8]]
+
+
+def test_maya_style_groups(tmp_path):
+    # Maya declares the vertices under "g default" and the faces under the object's group.
+    lines = ["g default", *strip(4), "g pSphere1", "f 1 2 3"]
+    lines += ["g default", *strip(4), "g pSphere2 lashes", "f 5 6 7", "f 6 7 8"]
+    parts = [("pSphere1", 0, 4, 0, 1), ("pSphere2 lashes", 4, 8, 1, 3)]
+    assert load_lines(tmp_path, lines)[1] == parts
+
+
+def test_interleaved_groups_merge_into_one(tmp_path):
+    lines = [*strip(6), "g a", "f 1 3 5", "g b", "f 2 4 6", "g c", "f 6 5 4"]
+    assert load_lines(tmp_path, lines)[1] == [("a+b+c", 0, 6, 0, 3)]
+
+
+def test_one_group_or_none(rig, tmp_path):
+    assert [tuple(vars(p).values()) for p in load_model(rig / "face.obj").parts] == [
+        ("skin", 0, 5, 0, 3)
+    ]
+    assert load_lines(tmp_path / "plain", [*strip(3), "f 1 2 3"])[1] == [("mesh", 0, 3, 0, 1)]
+
+
+def test_parts_survive_npz_and_glb(tmp_path):
+    model = load_model(write_obj_rig(tmp_path))
+    write_npz(tmp_path / "rig.npz", model)
+    write_glb(tmp_path / "rig.glb", model)
+    for path in (tmp_path / "rig.npz", tmp_path / "rig.glb"):
+        back = load_model(path)
+        assert back.parts == model.parts
+        part_triangles_stay_inside(back)
+    back = load_model(tmp_path / "rig.npz")
+    assert back.delta_threshold == model.delta_threshold
+    assert back.delta_threshold_source == model.delta_threshold_source
+
+
+# -- noise -----------------------------------------------------------------------------------
+
+
+def test_rounding_noise_is_not_motion(tmp_path):
+    face = build_face(naming="lr")
+    neutral = write_obj_rig(tmp_path)  # centimetres, 4 decimals, unmoved vertices jittered
+    model = load_model(neutral)
+    true = {name: d * 100 for name, d in zip(face.names, face.deltas, strict=True)}
+    base = read_obj_mesh(neutral)[0]
+    for k, name in enumerate(model.names):
+        assert model.moved_vertices[k] == np.count_nonzero(np.abs(true[name]).max(axis=1))
+        raw = read_obj_mesh(tmp_path / "targets" / f"{name}.obj")[0] - base
+        largest = np.abs(model.dense_deltas()[k]).max()
+        assert largest == np.abs(raw).max()  # the largest deltas are the files'
+        assert abs(largest - np.abs(true[name]).max()) < 1.5e-4  # and the truth, when printed
+    assert model.deltas.nnz == sum(np.count_nonzero(d) for d in true.values())
+    # The files do hold the noise: one printed digit on many unmoved coordinates.
+    raw = read_obj_mesh(tmp_path / "targets" / "eyeBlink_L.obj")[0] - base
+    noisy = np.count_nonzero(np.abs(raw) > 1e-6 * np.abs(raw).max())
+    assert noisy > 10 * np.count_nonzero(true["eyeBlink_L"])
+    # The record: the larger of 1.5 printed steps and 1e-5 of the 19 cm face.
+    assert model.delta_threshold == pytest.approx(max(1.5e-4, 1e-5 * model.moved_span), 0.01)
+    assert "face size" in model.delta_threshold_source
+
+
+def test_the_printed_precision_sets_the_threshold(tmp_path):
+    model = load_model(write_obj_rig(tmp_path, decimals=3))
+    assert model.delta_threshold == pytest.approx(1.5e-3)
+    assert model.delta_threshold_source.startswith("1.5 printed steps of 0.001: the OBJs print 3")
+    assert model.n_targets == 28 and model.max_abs_delta > 1.0
+
+
+def test_shortest_exact_printing_has_no_step(rig):
+    # repr() floats (0.5, 1.000000001): no fixed precision, so the face-size floor.
+    model = load_model(rig / "face.obj")
+    assert model.delta_threshold == pytest.approx(1e-5 * model.moved_span)
+    assert model.delta_threshold_source.startswith("1e-05 of the face size")
+
+
+def test_makehuman_targets_print_their_precision(rig, tmp_path):
+    folder = tmp_path / "mh"
+    folder.mkdir()
+    (folder / "a.target").write_text("1 0.001 -0.020 0.000\n3 0.250 0.000 0.013\n")
+    model = load_model(rig / "face.obj", targets=folder)
+    assert model.delta_threshold == pytest.approx(0.5e-3)
+    assert "the deltas print 3 decimals" in model.delta_threshold_source
+    assert model.dense_deltas()[0, 1].tolist() == [0.001, -0.02, 0.0]  # one step is kept
+
+
+def test_info_prints_the_threshold(tmp_path, capsys):
+    from blendatten_core import cli
+
+    neutral = write_obj_rig(tmp_path)
+    assert cli.main(["info", str(neutral)]) == 0
+    assert "  noise      deltas <= 0.00189 mm are zero (1e-05 of the face size" in (
+        capsys.readouterr().out
+    )
+    assert cli.main(["info", "--json", str(neutral)]) == 0
+    threshold = json.loads(capsys.readouterr().out)["delta_threshold"]
+    assert threshold["value"] == pytest.approx(1.891e-4, 0.01)
+    assert threshold["mm"] == pytest.approx(1.891e-3, 0.01)
+
+
+# -- the fast parser reads what the regular expressions read -----------------------------------
+
+NUMBER = st.one_of(
+    st.floats(-1e3, 1e3).map(repr),
+    st.floats(-1e3, 1e3).map(lambda x: f"{x:.4f}"),
+    st.integers(-9, 9).map(str),
+    st.sampled_from(["1e-3", "-0.0", "nan", "x", "1.2.3", "1-2", "+4", "", "#", "1/2"]),
+)
+FORMS = st.sampled_from(["{}", "{}/1", "{}//2", "{}/1/2", "/{}"])
+CORNER = st.builds(lambda v, form: form.format(v), st.integers(-4, 9), FORMS)
+LINE = st.one_of(
+    st.lists(NUMBER, min_size=1, max_size=5).map(lambda xs: "v " + " ".join(xs)),
+    st.lists(CORNER, min_size=1, max_size=5).map(lambda cs: "f " + " ".join(cs)),
+    st.sampled_from(["vt 0 0", "vn 0 0 1", "# v 1 2 3", "", " v 1 2 3", "v\t1\t2\t3", "o a", "g"]),
+)
+
+
+@given(st.lists(LINE, max_size=12), st.sampled_from(["\n", "\r\n"]))
+def test_fast_and_regular_expression_parsers_agree(lines, newline):
+    data = newline.join(lines).encode()
+    parsed = obj._Lines.of(data)
+    fast = obj._fast_vertices(parsed)
+    if fast is not None:
+        regex = obj._regex_vertices(Path("m.obj"), data)
+        assert np.array_equal(fast[0], regex[0], equal_nan=True)
+        assert np.array_equal(fast[1], regex[1])
+    polygons = obj._fast_polygons(parsed)
+    if polygons is not None:
+        try:
+            regex = obj._regex_polygons(Path("m.obj"), data)
+        except InputError:
+            assert not polygons[0].size
+            return
+        for a, b in zip(polygons, regex, strict=True):
+            assert np.array_equal(a, b)

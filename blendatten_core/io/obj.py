@@ -1,30 +1,66 @@
 """Wavefront OBJ: target sets (a neutral plus one OBJ per target), MakeHuman ``.target`` files,
 and the posed mesh.
 
-Parsing is vectorized (regular expressions over the whole file, then numpy), so a set of 57
-targets of 26,719 vertices (about 140 MB of text) loads in seconds.  Vertex order is the file's;
-``vt``, ``vn``, groups, materials and the like are accepted and ignored; quads and n-gons are
-split into triangle fans for display.
+Parsing is vectorized (numpy finds the ``v`` and ``f`` lines and reads their numbers; regular
+expressions read files numpy cannot, indented or malformed ones, and name the problem), so a
+set of 57 targets of 26,719 vertices (about 230 MB of text) parses in about a second, and a set
+read before comes from the cache (:mod:`.cache`) in a fraction of that.  Vertex order is the
+file's and never changes (selections index vertices); ``vt``, ``vn`` and the like are accepted
+and ignored; quads and n-gons are split into triangle fans for display.
+
+Parts: the neutral's objects and groups (``o`` and ``g`` lines, named by them; ``usemtl``
+materials where the o and g lines group no faces apart) become mesh parts.  A group's range is
+the vertices its faces use, from the lowest to the highest; groups whose ranges overlap (the
+materials of one surface, groups sharing or interleaving vertices) merge into one part, named
+"head+mouth".  Vertices no face uses go with the part around them, or, between two parts, with
+the next when their v lines are declared under its groups, else with the one before.  Parts
+tile the vertices in order, and the triangles are reordered (stably) so that each part's are
+contiguous and use its vertices only.
+
+Noise: whole-face targets minus the neutral, both printed as rounded text, differ by up to one
+printed step where nothing moved, and exporters add float noise.  A delta coordinate (each of
+x, y, z on its own: the noise is per printed number, and a selection is of coordinates) is zero
+when its magnitude is at or below the largest of
+
+* 1.5 printed steps, where every number of the files that count is printed with a fixed number
+  of decimals (``%.4f``: step 0.0001; the neutral and the targets of whole-face sets, the target
+  files of ``--delta`` and MakeHuman sets, whose deltas are rounded once: there half a step);
+  shortest-exact, ``%g`` and exponent printing has no fixed step and adds no rule;
+* :data:`NOISE_FLOOR` of the face size, the largest extent of the region the targets move
+  (above the first rule);
+* ``TOL.active_rtol`` of the largest |delta| (the rule of the other formats).
+
+The model records the threshold and the rule that set it (:attr:`BlendshapeModel.delta_threshold`,
+printed by ``info``).
 """
 
 from __future__ import annotations
 
 import glob as globbing
+import itertools
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
-from ..model import BlendshapeModel
+from ..model import BlendshapeModel, MeshPart
 from ..tolerances import LIMITS, TOL
+from .cache import cache_key, load_cached, store
 from .files import read_file, write_atomic
 
 _VERTEX = re.compile(rb"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _VERTEX_LINE = re.compile(rb"^[ \t]*v[ \t]", re.M)  # every v line, well formed or not
 _FACE = re.compile(rb"^[ \t]*f[ \t]+([^\r\n#]*)", re.M)
+_GROUPING = re.compile(rb"^[ \t]*(o|g|usemtl)(?:[ \t]+([^\r\n]*))?[ \t\r]*$", re.M)
+
+#: Delta coordinates at or below this fraction of the face size (the largest extent of the region
+#: the targets move) are noise in text target sets: 2 micrometres on a 20 cm face, 50 times below
+#: 0.1 mm and nothing a screen shows, yet 100 float32 steps of the face's coordinates.
+NOISE_FLOOR = 1e-5
 
 Progress = Callable[[int, int], None]
 
@@ -33,35 +69,175 @@ def _read_bytes(path: Path) -> bytes:
     return read_file(path, "an OBJ file")
 
 
+#: The bytes ``bytes.split()`` splits on (ASCII whitespace).
+_SPACE = np.zeros(256, dtype=bool)
+_SPACE[[9, 10, 11, 12, 13, 32]] = True
+
+
+@dataclass(frozen=True)
+class _Lines:
+    """Where each line of an OBJ file starts and ends, and its first two bytes: the fast
+    parsers find the ``v`` and ``f`` lines from these, without a regular expression."""
+
+    data: bytes
+    starts: np.ndarray  # byte offset of each line
+    ends: np.ndarray  # offset of its newline (or of the end of the file)
+    head: np.ndarray  # (lines, 2) uint8: its first two bytes (0 past the end)
+
+    @classmethod
+    def of(cls, data: bytes) -> _Lines:
+        codes = np.frombuffer(data + b"\0\0", dtype=np.uint8)
+        breaks = np.flatnonzero(codes[: len(data)] == 10)
+        starts = np.concatenate(([0], breaks + 1))
+        ends = np.append(breaks, len(data))
+        return cls(data, starts, ends, np.column_stack([codes[starts], codes[starts + 1]]))
+
+    @property
+    def indented(self) -> bool:
+        """Some v or f line starts with a space or tab (the regular expressions read such
+        files)."""
+        for line in np.flatnonzero(np.isin(self.head[:, 0], (9, 32))):
+            if self.data[self.starts[line] : self.ends[line]].lstrip()[:1] in (b"v", b"f"):
+                return True
+        return False
+
+    def keyword(self, letter: bytes) -> np.ndarray:
+        """The lines that start with ``letter`` and a space or tab."""
+        return np.flatnonzero((self.head[:, 0] == letter[0]) & np.isin(self.head[:, 1], (9, 32)))
+
+    def text(self, lines: np.ndarray, letter: bytes) -> bytes:
+        """What follows the keyword ``letter`` on each of ``lines``, one line each."""
+        cut = np.flatnonzero(np.diff(lines) != 1) + 1
+        first = self.starts[lines[np.concatenate(([0], cut))]] + 1
+        last = self.ends[lines[np.append(cut - 1, len(lines) - 1)]]
+        runs = b"\n".join([self.data[a:b] for a, b in zip(first, last, strict=True)])
+        return runs.replace(b"\n" + letter, b"\n")
+
+
+def _layout(text: bytes, lines: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the whitespace-separated tokens of ``text`` start and end, and how many each of
+    its ``lines`` lines holds."""
+    codes = np.frombuffer(text, dtype=np.uint8)
+    edges = np.diff(np.concatenate(([True], _SPACE[codes], [True])).astype(np.int8))
+    starts, ends = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
+    line = np.searchsorted(np.flatnonzero(codes == 10), starts)
+    return starts, ends, np.bincount(line, minlength=lines)
+
+
+def _fixed_decimals(text: bytes, starts: np.ndarray, ends: np.ndarray) -> int | None:
+    """The number of decimals every number in ``text`` is printed with, where they are printed
+    fixed-point (``%.6f``); None for shortest-exact, ``%g`` or exponent printing, which has no
+    fixed step.  Fixed-point is recognised by two or more decimals on every number and a trailing
+    zero on some, which shortest-exact printing never writes."""
+    if not starts.size or any(letter in text for letter in (b"e", b"E", b"n", b"N")):
+        return None
+    codes = np.frombuffer(text, dtype=np.uint8)
+    dots = np.flatnonzero(codes == 46)
+    if dots.size != starts.size or (dots < starts).any() or (dots >= ends).any():
+        return None  # not one point in each number
+    decimals = ends - dots - 1
+    if decimals.min() != decimals.max():
+        return None
+    if decimals[0] < 2 or not (codes[ends - 1] == 48).any():
+        return None
+    return int(decimals[0])
+
+
+def _fast_vertices(lines: _Lines) -> tuple[np.ndarray, np.ndarray, int | None] | None:
+    """What :func:`_vertices` returns, or None where the regular expressions must read the
+    file (indented lines, comments, anything malformed: they name the problem)."""
+    index = lines.keyword(b"v")
+    if not index.size or lines.indented:
+        return None
+    text = lines.text(index, b"v")
+    if b"#" in text:
+        return None
+    starts, ends, counts = _layout(text, index.size)
+    if counts.min() < 3:
+        return None
+    try:
+        values = np.array(text.split(), dtype=np.float64)
+    except ValueError:
+        return None
+    if values.size != starts.size:
+        return None
+    if counts.max() > 3:  # w or vertex colours follow the position
+        within = np.arange(values.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        values = values[within < 3]
+    return values.reshape(-1, 3), lines.starts[index], _fixed_decimals(text, starts, ends)
+
+
+def _regex_vertices(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray, None]:
+    matches = list(_VERTEX.finditer(data))
+    if not matches:
+        raise InputError(path, "no vertices (v lines): not an OBJ mesh")
+    lines = len(_VERTEX_LINE.findall(data))
+    if lines != len(matches):  # a short v line would shift every later index
+        raise InputError(path, f"{lines - len(matches)} v lines have fewer than 3 coordinates")
+    try:
+        vertices = np.array([match.groups() for match in matches], dtype=np.float64)
+    except ValueError:
+        raise InputError(path, "a vertex coordinate is not a number") from None
+    return vertices, np.array([match.start() for match in matches], dtype=np.int64), None
+
+
+def _vertices(
+    path: Path, data: bytes, lines: _Lines | None = None
+) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """(n, 3) float64 ``v`` positions in file order, the byte offsets of their lines, and the
+    number of decimals they are printed with (None: no fixed precision)."""
+    found = _fast_vertices(lines or _Lines.of(data))
+    vertices, offsets, decimals = _regex_vertices(path, data) if found is None else found
+    if not np.isfinite(vertices).all():
+        raise InputError(path, "a vertex coordinate is NaN or Inf")
+    return vertices, offsets, decimals
+
+
 def obj_vertices(path: Path, data: bytes | None = None) -> np.ndarray:
     """(n, 3) float64 ``v`` positions in file order."""
     data = _read_bytes(path) if data is None else data
-    found = _VERTEX.findall(data)
-    if not found:
-        raise InputError(path, "no vertices (v lines): not an OBJ mesh")
-    lines = len(_VERTEX_LINE.findall(data))
-    if lines != len(found):  # a short v line would shift every later index
-        raise InputError(path, f"{lines - len(found)} v lines have fewer than 3 coordinates")
+    return _vertices(path, data)[0]
+
+
+def _fast_polygons(lines: _Lines) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Each polygon's corners (vertex numbers as written: 1-based, or negative), corners per
+    polygon and the byte offsets of the f lines; None where the regular expressions must read
+    the file."""
+    index = lines.keyword(b"f")
+    if lines.indented:
+        return None
+    if not index.size:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    text = lines.text(index, b"f")
+    if b"#" in text:
+        return None
+    codes = np.frombuffer(text, dtype=np.uint8).copy()
+    space, slash = _SPACE[codes], codes == 47
+    if (slash & np.concatenate(([True], space[:-1]))).any():
+        return None  # a corner without a vertex number
+    # Keep the vertex number of each v/vt/vn corner: blank from its first "/" to its end.
+    at = np.arange(codes.size)
+    tail = np.maximum.accumulate(np.where(slash, at, -1))
+    codes[tail > np.maximum.accumulate(np.where(space, at, -1))] = 32
+    text = codes.tobytes()
+    starts, _, counts = _layout(text, index.size)
+    if counts.min() < 3:
+        return None
     try:
-        vertices = np.array(found, dtype=np.float64)
-    except ValueError:
-        raise InputError(path, "a vertex coordinate is not a number") from None
-    if not np.isfinite(vertices).all():
-        raise InputError(path, "a vertex coordinate is NaN or Inf")
-    return vertices
+        corners = np.array(text.split()).astype(np.int64)
+    except (ValueError, OverflowError):
+        return None
+    if corners.size != starts.size:
+        return None
+    return corners, counts, lines.starts[index]
 
 
-def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
-    """(f, 3) int64 triangles (n-gons as fans), 0-based; negative OBJ indices resolved."""
+def _regex_polygons(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     matches = list(_FACE.finditer(data))
     polygons = [match.group(1).split() for match in matches]
-    if not polygons:
-        return np.zeros((0, 3), dtype=np.int64)
-    # Negative indices count back from the last vertex read before the face, not the file's.
-    vertex_offsets = np.array([m.start() for m in _VERTEX.finditer(data)], dtype=np.int64)
-    before = np.searchsorted(vertex_offsets, np.array([m.start() for m in matches]))
-    counts = np.array([len(corners) for corners in polygons])
-    if counts.min() < 3:
+    offsets = np.array([match.start() for match in matches], dtype=np.int64)
+    counts = np.array([len(corners) for corners in polygons], dtype=np.int64)
+    if counts.size and counts.min() < 3:
         number = int(np.argmax(counts < 3)) + 1
         raise InputError(path, f"face {number} has fewer than 3 vertices")
     tokens = [corner.split(b"/", 1)[0] for corners in polygons for corner in corners]
@@ -71,6 +247,26 @@ def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
         raise InputError(
             path, "a face vertex index is not an integer (or is far too large)"
         ) from None
+    return corners, counts, offsets
+
+
+def _triangles(
+    path: Path,
+    data: bytes,
+    n: int,
+    vertex_offsets: np.ndarray | None = None,
+    lines: _Lines | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(f, 3) int64 triangles (n-gons as fans), 0-based, negative OBJ indices resolved; and the
+    byte offset of each triangle's f line."""
+    found = _fast_polygons(lines or _Lines.of(data))
+    corners, counts, offsets = _regex_polygons(path, data) if found is None else found
+    if not counts.size:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    # Negative indices count back from the last vertex read before the face, not the file's.
+    if vertex_offsets is None:
+        vertex_offsets = np.array([m.start() for m in _VERTEX.finditer(data)], dtype=np.int64)
+    before = np.searchsorted(vertex_offsets, offsets)
     corners = np.where(corners < 0, corners + np.repeat(before, counts), corners - 1)
     if corners.min() < 0 or corners.max() >= n:
         bad = int(
@@ -83,14 +279,22 @@ def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
     polygon = np.repeat(np.arange(len(counts)), fans)
     step = np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans) + 1
     first = starts[polygon]
-    return np.column_stack([corners[first], corners[first + step], corners[first + step + 1]])
+    triangles = np.column_stack([corners[first], corners[first + step], corners[first + step + 1]])
+    return triangles, offsets[polygon]
+
+
+def obj_faces(path: Path, data: bytes, n: int) -> np.ndarray:
+    """(f, 3) int64 triangles (n-gons as fans), 0-based; negative OBJ indices resolved."""
+    return _triangles(path, data, n)[0]
 
 
 def read_obj_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The positions and triangles of an OBJ, both in file order."""
     path = Path(path)
     data = _read_bytes(path)
-    vertices = obj_vertices(path, data)
-    return vertices, obj_faces(path, data, len(vertices))
+    lines = _Lines.of(data)
+    vertices, offsets, _ = _vertices(path, data, lines)
+    return vertices, _triangles(path, data, len(vertices), offsets, lines)[0]
 
 
 def target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
@@ -134,8 +338,9 @@ def _target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
     return files
 
 
-def read_makehuman_target(path: Path, n: int) -> np.ndarray:
-    """(n, 3) deltas from ``vertex dx dy dz`` lines (0-based vertices of the base mesh)."""
+def read_makehuman_target(path: Path, n: int) -> tuple[np.ndarray, int | None]:
+    """(n, 3) deltas from ``vertex dx dy dz`` lines (0-based vertices of the base mesh), and the
+    decimals they are printed with (None: no fixed precision)."""
     text = _read_bytes(path)
     rows = [
         line.split()
@@ -159,7 +364,8 @@ def read_makehuman_target(path: Path, n: int) -> np.ndarray:
         raise InputError(path, "a delta is NaN or Inf")
     deltas = np.zeros((n, 3))
     deltas[vertex.astype(np.int64)] = data[:, 1:]
-    return deltas
+    printed = b" ".join(token for row in rows for token in row[1:])
+    return deltas, _fixed_decimals(printed, *_layout(printed, 1)[:2])
 
 
 def read_obj_targets(
@@ -168,41 +374,107 @@ def read_obj_targets(
     *,
     delta: bool = False,
     progress: Progress | None = None,
+    cache: bool = True,
 ) -> BlendshapeModel:
     """A neutral OBJ plus its targets: whole-face OBJs (same vertex count and order), delta OBJs
-    (``delta=True``), or MakeHuman ``.target`` files.  Each target is named by its file stem."""
+    (``delta=True``), or MakeHuman ``.target`` files.  Each target is named by its file stem.
+
+    With ``cache`` a set read before, whose files have not changed since, comes from the cache
+    (:mod:`blendatten_core.io.cache`), and a set parsed is stored there."""
     path = Path(path)
-    neutral, faces = read_obj_mesh(path)
     files = target_files(path, targets)
+    key = cache_key("obj", [path, *files], {"delta": delta}) if cache else None
+    model = None if key is None else load_cached(key)
+    if model is not None and model.names == tuple(file.stem for file in files):
+        if progress:
+            progress(len(files), len(files))
+        return model
+    model = _parse_targets(path, files, delta, progress)
+    if key is not None and cache_key("obj", [path, *files], {"delta": delta}) == key:
+        store(key, model)  # (unless a file changed while it was read)
+    return model
+
+
+def _parse_targets(
+    path: Path, files: list[Path], delta: bool, progress: Progress | None
+) -> BlendshapeModel:
+    data = _read_bytes(path)
+    lines = _Lines.of(data)
+    neutral, offsets, neutral_decimals = _vertices(path, data, lines)
     n = len(neutral)
+    triangles, triangle_offsets = _triangles(path, data, n, offsets, lines)
+    order, parts = _mesh_parts(data, offsets, triangles, triangle_offsets)
+    del data, lines
     makehuman = files[0].suffix.lower() == ".target"
     columns = []
+    decimals = [] if delta or makehuman else [neutral_decimals]  # of the files that count
     for number, file in enumerate(files):
         if progress:
             progress(number, len(files))
         if makehuman:
-            d = read_makehuman_target(file, n)
+            d, printed = read_makehuman_target(file, n)
         else:
-            shape = obj_vertices(file)
+            data = _read_bytes(file)
+            shape, _, printed = _vertices(file, data)
             if len(shape) != n:
                 raise InputError(
                     file, f"has {len(shape)} vertices, the neutral {path.name} has {n}"
                 )
             d = shape if delta else shape - neutral
         columns.append(d.reshape(-1))
+        decimals.append(printed)
     if progress:
         progress(len(files), len(files))
     names = [file.stem for file in files]
     if len(set(names)) != len(names):
         raise InputError(files[0].parent, "two target files share a name")
-    return BlendshapeModel(neutral, _drop_noise(columns, 3 * n), names, faces=faces)
+    threshold, source = _noise_threshold(neutral, columns, decimals, delta or makehuman)
+    try:
+        return BlendshapeModel(
+            neutral,
+            _drop_noise(columns, 3 * n, threshold),
+            names,
+            faces=triangles[order],
+            parts=parts,
+            delta_threshold=threshold,
+            delta_threshold_source=source,
+        )
+    except ValueError as error:  # magnitudes beyond the limit, odd names
+        raise InputError(path, str(error)) from None
 
 
-def _drop_noise(columns: list[np.ndarray], rows: int) -> sp.csc_matrix:
-    """Sparse (rows, m) deltas without float noise below ``TOL.active_rtol`` of the largest
-    |delta| (whole-face targets minus the neutral leave rounding everywhere)."""
+def _noise_threshold(
+    neutral: np.ndarray, columns: list[np.ndarray], decimals: list[int | None], delta: bool
+) -> tuple[float, str]:
+    """The |delta| at and below which a text target set's delta coordinates are noise, and
+    why: the largest of the rules in the module documentation.  ``decimals``: the printed
+    decimals of each file that counts (None: no fixed precision)."""
     largest = max((float(np.abs(c).max(initial=0.0)) for c in columns), default=0.0)
-    threshold = TOL.active_rtol * largest
+    rules = [(TOL.active_rtol * largest, f"{TOL.active_rtol:g} of the largest delta")]
+    printed = sorted({d for d in decimals if d is not None})
+    if printed:
+        step = 10.0 ** -printed[0]
+        what = "/".join(map(str, printed))
+        if delta:
+            why = f"the deltas print {what} decimals, rounded once: smaller ones print as 0"
+            rules.append((0.5 * step, f"half the printed step of {step:g}: {why}"))
+        else:
+            why = f"the OBJs print {what} decimals, and a target and the neutral, both rounded"
+            why += ", differ by one step where nothing moved"
+            rules.append((1.5 * step, f"1.5 printed steps of {step:g}: {why}"))
+    level = max(rule[0] for rule in rules)
+    moved = np.zeros(len(neutral), dtype=bool)
+    for column in columns:
+        moved |= (np.abs(column) > level).reshape(-1, 3).any(axis=1)
+    points = neutral[moved] if moved.any() else neutral
+    span = float((points.max(axis=0) - points.min(axis=0)).max())
+    face = f"{span:.4g} units across the region the targets move"
+    rules.append((NOISE_FLOOR * span, f"{NOISE_FLOOR:g} of the face size, {face}"))
+    return max(rules, key=lambda rule: rule[0])
+
+
+def _drop_noise(columns: list[np.ndarray], rows: int, threshold: float) -> sp.csc_matrix:
+    """Sparse (rows, m) deltas without the coordinates of |delta| <= ``threshold``."""
     data, indices, indptr = [], [], [0]
     for column in columns:
         keep = np.flatnonzero(np.abs(column) > threshold)
@@ -213,6 +485,86 @@ def _drop_noise(columns: list[np.ndarray], rows: int) -> sp.csc_matrix:
         (np.concatenate(data), np.concatenate(indices), np.array(indptr)),
         shape=(rows, len(columns)),
     )
+
+
+def _mesh_parts(
+    data: bytes, vertex_offsets: np.ndarray, triangles: np.ndarray, triangle_offsets: np.ndarray
+) -> tuple[np.ndarray, list[MeshPart]]:
+    """The file's objects and groups as mesh parts (see the module documentation), and the
+    order of the triangles that makes each part's triangles contiguous."""
+    n, count = len(vertex_offsets), len(triangles)
+    lines: dict[str, tuple[list[int], list[str]]] = {"o": ([], []), "usemtl": ([], [])}
+    for match in _GROUPING.finditer(data):
+        offsets, names = lines["usemtl" if match.group(1) == b"usemtl" else "o"]
+        offsets.append(match.start())
+        names.append((match.group(2) or b"").strip().decode("utf-8", "replace") or "default")
+
+    def labels(kind: str, at: np.ndarray) -> tuple[np.ndarray, list[str]]:
+        """The group (an index into the names returned) of the items at byte offsets ``at``:
+        the name on the last ``kind`` line before each, "default" before the first."""
+        offsets, names = lines[kind]
+        number = {name: k for k, name in enumerate(dict.fromkeys([*names, "default"]))}
+        ids = np.array([number[name] for name in [*names, "default"]])
+        line = np.searchsorted(np.array(offsets, dtype=np.int64), at, side="right") - 1
+        return ids[line], list(number)  # line -1, before any: the last id, "default"
+
+    def sole_name(kind: str) -> str:
+        """The one name (not "default") of every triangle, or of the file where it has none."""
+        if count:
+            label, names = labels(kind, triangle_offsets)
+            return names[label[0]] if np.unique(label).size == 1 else "default"
+        return lines[kind][1][0] if len(set(lines[kind][1])) == 1 else "default"
+
+    # o/g names first; materials only where the o and g lines group nothing apart.
+    grouping = [k for k in ("o", "usemtl") if np.unique(labels(k, triangle_offsets)[0]).size > 1]
+    kind = grouping[0] if grouping else None
+    whole = next((name for name in map(sole_name, ("o", "usemtl")) if name != "default"), "mesh")
+    if kind is None:
+        return np.arange(count), [MeshPart(whole, 0, n, 0, count)]
+
+    label, names = labels(kind, triangle_offsets)
+    low, high = np.full(len(names), n), np.full(len(names), -1)
+    first = np.full(len(names), count)
+    np.minimum.at(low, label, triangles.min(axis=1))
+    np.maximum.at(high, label, triangles.max(axis=1))
+    np.minimum.at(first, label, np.arange(count))
+    # Groups in vertex order; one that reaches into the range of those before merges with them.
+    clusters: list[list[int]] = []
+    reach = -1  # the highest vertex of the last cluster
+    for group in sorted(np.flatnonzero(high >= 0), key=lambda g: (low[g], first[g])):
+        if clusters and low[group] <= reach:
+            clusters[-1].append(group)
+        else:
+            clusters.append([group])
+        reach = max(reach, int(high[group]))
+    # Vertices no face uses go with the part around them.  Between two parts, the last of them
+    # declared (their v lines) under the next part's groups go with it, the rest with the part
+    # before; those before the first part go with it, those after the last with it.
+    declared = labels(kind, vertex_offsets)[0]
+    stops = []
+    for before, after in itertools.pairwise(clusters):
+        start = int(max(high[before])) + 1
+        outside = np.flatnonzero(~np.isin(declared[start : min(low[after])], after))
+        stops.append(start + int(outside[-1]) + 1 if outside.size else start)
+    stops.append(n)
+    part_of = np.zeros(len(names), dtype=np.int64)
+    for number, cluster in enumerate(clusters):
+        part_of[cluster] = number
+    part = part_of[label]
+    face_stops = np.cumsum(np.bincount(part, minlength=len(clusters)))
+    parts, vertex, face = [], 0, 0
+    for cluster, stop, face_stop in zip(clusters, stops, face_stops.tolist(), strict=True):
+        name = _part_name([names[g] for g in cluster])
+        if len(clusters) == 1 and kind == "usemtl" and sole_name("o") != "default":
+            name = sole_name("o")  # the materials of one object: the object
+        parts.append(MeshPart(name, vertex, stop, face, face_stop))
+        vertex, face = stop, face_stop
+    return np.argsort(part, kind="stable"), parts
+
+
+def _part_name(names: list[str]) -> str:
+    """A merged part's name: its groups' names joined by "+" (the first three and a count)."""
+    return "+".join(names) if len(names) <= 4 else "+".join(names[:3]) + f"+{len(names) - 3} more"
 
 
 def write_obj(path: str | Path, positions: np.ndarray, faces: np.ndarray | None) -> None:
