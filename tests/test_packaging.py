@@ -90,7 +90,7 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     assert result.returncode == 0, result.stderr
     out = json.loads((work / "out.json").read_text())
     assert len(out["weights"]) == 52
-    assert out["metrics"]["selected_motion_after"] < out["metrics"]["selected_motion_before"]
+    assert out["metrics"]["selected_motion_after_mm"] < out["metrics"]["selected_motion_before_mm"]
     # The offscreen demo, from the installed shaders and assets.
     demo = subprocess.run(
         [blendatten, "demo", "--out", "demo", "--size", "64x64"],
