@@ -28,7 +28,7 @@ def run(*args, cwd=None, env=None, timeout=300):
 _BATCH = r"""
 import contextlib, io, json, sys, time, traceback
 import numpy as np
-import blendatten_core.io, blendatten_core.solver  # loaded before the clocks start
+import blendatten_core.io  # loaded before the clocks start
 from blendatten_core import InputError
 from blendatten_core.cli import main
 
@@ -61,6 +61,10 @@ for argv in json.loads(sys.argv[1]):
     seconds = time.perf_counter() - start
     record = {"rc": rc, "stdout": out.getvalue(), "stderr": err.getvalue(), "seconds": seconds}
     print(json.dumps(record), flush=True)
+
+# This process's own peak (the rusage of a forked child starts from its parent's size).
+status = open("/proc/self/status").read()
+print(json.dumps({"peak_kb": int(status.split("VmHWM:")[1].split()[0])}), flush=True)
 """
 
 
@@ -114,8 +118,11 @@ def run_batch(argvs, *, timeout=120, memory=None, file_size=None, cwd=None) -> B
         err.seek(0)
         records = [json.loads(line) for line in out if line.startswith("{")]
         stderr = err.read()
+    peak_kb = usage.ru_maxrss  # an upper bound, where the child did not get to say
+    if records and "peak_kb" in records[-1]:
+        peak_kb = records.pop()["peak_kb"]
     results = [None] * len(argvs)
     for k in range(len(argvs)):
         if 2 * k + 1 < len(records):
             results[k] = records[2 * k + 1]
-    return Batch(argvs, results, usage.ru_maxrss / 1024, child.returncode, timed_out, stderr)
+    return Batch(argvs, results, peak_kb / 1024, child.returncode, timed_out, stderr)

@@ -100,7 +100,13 @@ def staged_folder(out: str | Path) -> Iterator[Path]:
     except OSError as error:
         raise InputError(out, f"cannot write here: {_reason(error)}") from None
     try:
-        yield staging
+        try:
+            yield staging
+        except InputError as error:  # name the file it was to become, not the temporary
+            source = Path(error.source or "")
+            if not source.is_relative_to(staging):
+                raise
+            raise InputError(out / source.relative_to(staging), error.problem) from None
         try:
             if existing:
                 for item in sorted(staging.iterdir()):

@@ -551,11 +551,12 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
                     delta = reader.accessor(target["POSITION"], "target POSITION", count=n)
                     if delta.shape != (n, 3):
                         _fail(f"a POSITION target has {len(delta)} vertices, its primitive has {n}")
-                    delta = delta @ linear.T
-                    nonzeros += np.count_nonzero(delta)
+                    _collect(
+                        delta @ linear.T, vertex_count, column, delta_rows, delta_cols, delta_vals
+                    )
+                    nonzeros += delta_vals[-1].size
                     if nonzeros > LIMITS.max_delta_nonzeros:
                         _fail(f"more than {LIMITS.max_delta_nonzeros} non-zero deltas (the limit)")
-                    _collect(delta, vertex_count, column, delta_rows, delta_cols, delta_vals)
                 if "NORMAL" in target:
                     delta = reader.accessor(target["NORMAL"], "target NORMAL", count=n)
                     if delta.shape != (n, 3):

@@ -51,6 +51,7 @@ _KINDS = {
 }
 #: Deflate expands data at most about 1032 times: a member declaring more is forged.
 _DEFLATE_RATIO = 1100
+_CHUNK = 1 << 20  # bytes read from a member at a time
 
 
 @dataclass(frozen=True)
@@ -259,16 +260,22 @@ def _check_shapes(path: Path, members: dict[str, _Member]) -> tuple[int, int]:
 
 
 def _load(path: Path, archive: zipfile.ZipFile, member: _Member) -> np.ndarray:
-    with archive.open(member.info) as stream:
-        _header(stream)
-        data = stream.read(member.nbytes)
-        stream.read(1)  # reaches the end: zipfile checks the CRC there
-    if len(data) != member.nbytes:
-        raise InputError(path, f"array {member.info.filename!r} is truncated")
-    if not member.nbytes:
-        return np.zeros(member.shape, member.dtype)
+    """The member's array, read in chunks into its own memory (no second copy of its bytes)."""
+    array = np.empty(math.prod(member.shape), member.dtype)
+    if array.nbytes:
+        flat = array.view(np.uint8)
+        with archive.open(member.info) as stream:
+            _header(stream)
+            done = 0
+            while done < flat.size:
+                data = stream.read(min(_CHUNK, flat.size - done))
+                if not data:
+                    raise InputError(path, f"array {member.info.filename!r} is truncated")
+                flat[done : done + len(data)] = np.frombuffer(data, np.uint8)
+                done += len(data)
+            stream.read(1)  # reaches the end: zipfile checks the CRC there
     order = "F" if member.fortran_order else "C"
-    return np.frombuffer(data, member.dtype).reshape(member.shape, order=order)
+    return array.reshape(member.shape, order=order)
 
 
 def _dense_deltas(
@@ -299,9 +306,9 @@ def _dense_deltas(
 
 def _sparse_deltas(path: Path, arrays: dict[str, np.ndarray], n: int, m: int) -> sp.csc_matrix:
     """The CSC arrays as a matrix, once checked: scipy trusts them and would read out of bounds."""
-    data = arrays["delta_data"].astype(np.float64)
-    indices = arrays["delta_indices"].astype(np.int64)  # huge uint64 wrap negative: caught
-    indptr = arrays["delta_indptr"].astype(np.int64)
+    data = arrays["delta_data"].astype(np.float64, copy=False)
+    indices = arrays["delta_indices"]  # compared in its own dtype: no copy, no wrap-around
+    indptr = arrays["delta_indptr"].astype(np.int64)  # huge uint64 wrap negative: caught
     if indptr[0] != 0 or indptr[-1] != data.size or (np.diff(indptr) < 0).any():
         raise InputError(
             path, f"delta_indptr must rise from 0 to the number of deltas ({data.size})"
