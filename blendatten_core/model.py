@@ -109,6 +109,7 @@ class BlendshapeModel:
         up_source: str = "",
         delta_threshold: float | None = None,
         delta_threshold_source: str = "",
+        origin=None,
     ):
         neutral = np.array(neutral, dtype=np.float64)
         if neutral.ndim != 2 or neutral.shape[1] != 3:
@@ -164,6 +165,7 @@ class BlendshapeModel:
         self._units_source = units_source
         self._up = check_up(up)
         self._up_source = up_source
+        self._origin = origin
         if delta_threshold is not None and not 0.0 <= float(delta_threshold) < np.inf:
             raise ValueError(f"delta_threshold must be finite and >= 0, got {delta_threshold}")
         self._delta_threshold = None if delta_threshold is None else float(delta_threshold)
@@ -257,6 +259,12 @@ class BlendshapeModel:
     def up_source(self) -> str:
         """How :attr:`up` was determined (empty when the model was built in code)."""
         return self._up_source
+
+    @property
+    def origin(self):
+        """The document the model was read from, for writers that keep what blendatten does
+        not edit (:class:`blendatten_core.io.gltf_source.GltfOrigin` for glTF), or None."""
+        return self._origin
 
     def with_up(self, up: str, source: str) -> BlendshapeModel:
         """The same model with another up axis (positions are not rotated: the axis says how to

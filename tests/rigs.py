@@ -330,10 +330,11 @@ def avatar_glb(path: Path, *, visemes: bool = True) -> Path:
     skin = {"joints": [root_joint, neck_joint], "inverseBindMatrices": inverse_bind_accessor,
             "skeleton": root_joint}  # fmt: skip
     doc["skins"] = [skin]
-    meshes = [b.node(root=False, name=name, mesh=mesh, skin=0)
-              for name, mesh in (("Body", body_mesh), ("Head", head_mesh), ("Teeth", teeth_mesh))]  # fmt: skip
-    avatar = b.node(name="Avatar", children=[root_joint, *meshes], extras={"author": "tests"})
-    del avatar
+    # Skinned meshes are scene roots (their node transforms do not apply); the skeleton hangs
+    # under an armature node with extras.
+    for name, mesh in (("Body", body_mesh), ("Head", head_mesh), ("Teeth", teeth_mesh)):
+        b.node(name=name, mesh=mesh, skin=0)
+    b.node(name="Armature", children=[root_joint], extras={"author": "tests"})
 
     # An animation: the neck nods.
     times = b.accessor(np.array([0.0, 1.0]), minmax=True)

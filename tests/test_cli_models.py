@@ -7,7 +7,6 @@ import pytest
 from cli_runner import run
 from test_obj import NEUTRAL, neutral_positions, write_set
 
-from blendatten_core import InputError
 from blendatten_core.io import load_model, read_gltf
 from blendatten_core.resources import default_model
 
@@ -66,12 +65,11 @@ def test_export_the_posed_face(tmp_path, suffix):
     face = default_model()
     expected = face.blend(face.weight_vector({"jawOpen": 1.0})).astype(np.float32)
     if suffix == ".glb":
-        data = out.read_bytes()
-        length = int.from_bytes(data[12:16], "little")
-        document = json.loads(data[20 : 20 + length])
-        assert all("targets" not in m["primitives"][0] for m in document["meshes"])
-        with pytest.raises(InputError, match="no morph targets"):  # static geometry, not a rig
-            read_gltf(out)
+        # The embedded face is glTF: the export is its own document, posed by its weights, so
+        # every viewer shows the pose and the rig stays a rig.
+        back = read_gltf(out)
+        assert np.array_equal(back.default_weights, face.weight_vector({"jawOpen": 1.0}))
+        assert np.allclose(back.blend(back.default_weights), expected, atol=1e-6)
     elif suffix == ".obj":
         from blendatten_core.io.obj import read_obj_mesh
 

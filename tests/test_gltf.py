@@ -223,9 +223,19 @@ def test_writer_uses_sparse_accessors_where_smaller(rng):
     "sample", ["AnimatedMorphCube", "MorphPrimitivesTest", "MorphStressTest", "SimpleMorph"]
 )
 def test_samples_round_trip(tmp_path, sample):
+    from blendatten_core.io.gltf import rebuilt_glb_bytes
+
     model = read_gltf(SAMPLES / sample / "glTF" / f"{sample}.gltf")
+    # Written from a copy of its own document: read back, it is the same model, exactly.
     write_glb(tmp_path / "s.glb", model)
     back = read_gltf(tmp_path / "s.glb")
+    assert back.names == model.names
+    assert np.array_equal(back.neutral, model.neutral)
+    assert np.array_equal(back.dense_deltas(), model.dense_deltas())
+    assert np.array_equal(back.faces, model.faces)
+    # Rebuilt by blendatten's own writer (what OBJ and NPZ sources get): exact in float32.
+    (tmp_path / "r.glb").write_bytes(rebuilt_glb_bytes(model))
+    back = read_gltf(tmp_path / "r.glb")
     assert back.names == model.names
     assert np.array_equal(back.neutral, model.neutral.astype(np.float32))
     assert np.array_equal(back.dense_deltas(), model.dense_deltas().astype(np.float32))

@@ -46,6 +46,7 @@ from ..geometry import vertex_normals
 from ..model import BlendshapeModel, MeshPart
 from ..tolerances import LIMITS
 from .files import read_file, write_atomic
+from .gltf_source import GltfOrigin, slider_extras, source_glb_bytes
 
 GLB_MAGIC = 0x46546C67
 CHUNK_JSON = 0x4E4F534A
@@ -464,6 +465,7 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
     all_normals, all_normal_targets = True, True
     vertex_count = face_count = 0
     instances = reader.mesh_instances()
+    mesh_targets: dict[int, tuple[str, ...]] = {}  # for writing the document back
     for number, (node, mesh_index, world, skinned) in enumerate(instances):
         if progress:
             progress(number, len(instances))
@@ -494,6 +496,7 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
             # Two targets of one mesh would silently add up into one slider.
             repeated = next(t for k, t in enumerate(target_names) if t in target_names[:k])
             _fail(f"meshes[{mesh_index}].extras.targetNames lists {repeated!r} twice")
+        mesh_targets[mesh_index] = tuple(target_names)
         weights = node.get("weights", mesh.get("weights", []))
         if isinstance(weights, list) and len(weights) == count:
             for name, value in zip(target_names, weights, strict=True):
@@ -605,6 +608,7 @@ def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
         units_source="glTF: metres by the specification",
         up="y",
         up_source="glTF: y up by the specification",
+        origin=GltfOrigin(path, document, reader, mesh_targets),
     )
 
 
@@ -709,10 +713,18 @@ class _BinaryBuilder:
 
 
 def glb_bytes(model: BlendshapeModel, *, pose=None) -> bytes:
-    """The model as GLB: one mesh per part, morph targets on the parts they move.
+    """The model as GLB.  A model read from glTF is written from a copy of its document, which
+    keeps everything else in it (see :mod:`blendatten_core.io.gltf_source`); with ``pose``, the
+    meshes' weights are the pose.  Any other model: one mesh per part, morph targets on the
+    parts they move, and with ``pose`` the posed face as static geometry with no targets."""
+    if isinstance(model.origin, GltfOrigin):
+        return source_glb_bytes(model, model.origin, pose=pose)
+    return rebuilt_glb_bytes(model, pose=pose)
 
-    With ``pose`` (weights), the posed face is written as static geometry with no targets.
-    """
+
+def rebuilt_glb_bytes(model: BlendshapeModel, *, pose=None) -> bytes:
+    """The model as a GLB of its own: one mesh per part, morph targets on the parts they move
+    (with ``pose``, the posed face as static geometry with no targets)."""
     from .. import __version__
 
     positions = model.neutral if pose is None else model.blend(pose)
@@ -770,16 +782,7 @@ def glb_bytes(model: BlendshapeModel, *, pose=None) -> bytes:
         "bufferViews": builder.views,
     }
     if pose is None:
-        # Every slider in order, empty ones included (no mesh carries those), and ranges.
-        extras: dict[str, Any] = {"targetNames": list(model.names)}
-        ranges = {
-            name: model.ranges[k].tolist()
-            for k, name in enumerate(model.names)
-            if (model.ranges[k] != (0.0, 1.0)).any()
-        }
-        if ranges:
-            extras["targetRanges"] = ranges
-        document["extras"] = extras
+        document["extras"] = slider_extras(model)
     binary = builder.blob()
     if binary:
         document["buffers"] = [{"byteLength": len(binary)}]
