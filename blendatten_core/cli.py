@@ -93,21 +93,15 @@ def _parser() -> argparse.ArgumentParser:
     model_options = _model_options()
     view_options = _view_options()
 
-    info = commands.add_parser(
-        "info", parents=[model_options], help=COMMANDS["info"]
-    )
+    info = commands.add_parser("info", parents=[model_options], help=COMMANDS["info"])
     info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(handler=_info)
 
-    convert = commands.add_parser(
-        "convert", parents=[model_options], help=COMMANDS["convert"]
-    )
+    convert = commands.add_parser("convert", parents=[model_options], help=COMMANDS["convert"])
     convert.add_argument("out", metavar="OUT.glb|OUT.npz")
     convert.set_defaults(handler=_convert)
 
-    export = commands.add_parser(
-        "export", parents=[model_options], help=COMMANDS["export"]
-    )
+    export = commands.add_parser("export", parents=[model_options], help=COMMANDS["export"])
     export.add_argument("--weights", required=True, metavar="W.json", help="the pose")
     export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb")
     export.set_defaults(handler=_export)

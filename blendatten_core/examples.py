@@ -126,14 +126,11 @@ def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
     ]
     if blink is None or not moves:
         raise ValueError("no eyeBlinkLeft with browDownLeft, eyeSquintLeft or cheekSquintLeft")
-    title = (
-        f"eyelid placed ({model.names[blink]} {PLACED_WEIGHT:g}), then "
-        + ", ".join(model.names[index] for index in moves)
+    title = f"eyelid placed ({model.names[blink]} {PLACED_WEIGHT:g}), then " + ", ".join(
+        model.names[index] for index in moves
     )
     selection = Selection.from_vertices(most_moved_vertices(model, blink, HELD_VERTICES))
-    return _case(
-        model, title, selection, {blink: PLACED_WEIGHT}, dict.fromkeys(moves, MOVE_WEIGHT)
-    )
+    return _case(model, title, selection, {blink: PLACED_WEIGHT}, dict.fromkeys(moves, MOVE_WEIGHT))
 
 
 def mouth_corners_case(model: BlendshapeModel) -> InterferenceCase:
@@ -241,9 +238,7 @@ def two_axis_case(model: BlendshapeModel) -> InterferenceCase:
     twin = names.mirror(target)
     if twin is not None and twin != target:
         moved.append(twin)
-        vertices = np.concatenate(
-            [vertices, most_moved_vertices(model, twin, HELD_VERTICES // 2)]
-        )
+        vertices = np.concatenate([vertices, most_moved_vertices(model, twin, HELD_VERTICES // 2)])
     moved_names = ", ".join(model.names[index] for index in moved)
     return _case(
         model,

@@ -103,7 +103,9 @@ def head_surface(lat: int = 40, lon: int = 56) -> tuple[np.ndarray, np.ndarray]:
     faces = np.array(faces)
     # Drop the triangles that collapse at the poles.
     corners = points[faces]
-    area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    area = np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
     return points, faces[area > 1e-12]
 
 
@@ -224,7 +226,10 @@ def write_obj_rig(
         lines = [f"# synthetic rig, {scale:g} units per metre", "mtllib rig.mtl"]
         for name, v0, v1, f0, f1 in face.parts:
             lines.append(f"o {name}")
-            lines += [f"v {x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}" for x, y, z in positions[v0:v1]]
+            lines += [
+                f"v {x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}"
+                for x, y, z in positions[v0:v1]
+            ]
             lines += [f"vt {u:.4f} {v:.4f}" for u, v in positions[v0:v1, :2] % 1.0]
             lines.append(f"usemtl {name.split('_')[0]}")
             lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in tri) for tri in face.faces[f0:f1]]
@@ -258,11 +263,18 @@ def tiny_png() -> bytes:
     import zlib
 
     def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
 
     header = struct.pack(">IIBBBBB", 2, 2, 8, 2, 0, 0, 0)
     rows = b"".join(b"\0" + b"\xff\x00\x00" * 2 for _ in range(2))
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b"")
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(rows))
+        + chunk(b"IEND", b"")
+    )
 
 
 def avatar_glb(path: Path, *, visemes: bool = True) -> Path:
@@ -294,7 +306,10 @@ def avatar_glb(path: Path, *, visemes: bool = True) -> Path:
         n = len(points)
         attributes = {
             "POSITION": b.accessor(points),
-            "NORMAL": b.accessor(points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-9), minmax=False),
+            "NORMAL": b.accessor(
+                points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-9),
+                minmax=False,
+            ),
             "TEXCOORD_0": b.accessor(points[:, :2] % 1.0, minmax=False),
             "JOINTS_0": b.accessor(np.zeros((n, 4)), dtype="<u1", minmax=False),
             "WEIGHTS_0": b.accessor(np.tile([1.0, 0, 0, 0], (n, 1)), minmax=False),

@@ -38,7 +38,9 @@ def avatar(tmp_path):
     return rigs.avatar_glb(tmp_path / "avatar.glb")
 
 
-def test_convert_keeps_skins_materials_textures_animations_and_target_lists(avatar, tmp_path, validate):  # noqa: F811
+def test_convert_keeps_skins_materials_textures_animations_and_target_lists(
+    avatar, tmp_path, validate
+):
     out = tmp_path / "out.glb"
     result = run("convert", avatar, out)
     assert result.returncode == 0, result.stderr
@@ -50,11 +52,16 @@ def test_convert_keeps_skins_materials_textures_animations_and_target_lists(avat
     # Each mesh keeps its own full list of targets and names, targets that move nothing included
     # (the teeth list the smiles, which move no tooth).
     for before, after in zip(source["meshes"], written["meshes"], strict=True):
-        assert after.get("extras", {}).get("targetNames") == before.get("extras", {}).get("targetNames")
+        assert after.get("extras", {}).get("targetNames") == before.get("extras", {}).get(
+            "targetNames"
+        )
         assert [len(p.get("targets", [])) for p in after["primitives"]] == [
             len(p.get("targets", [])) for p in before["primitives"]
         ]
-        assert after["primitives"][0]["attributes"].keys() == before["primitives"][0]["attributes"].keys()
+        assert (
+            after["primitives"][0]["attributes"].keys()
+            == before["primitives"][0]["attributes"].keys()
+        )
     assert written["extras"]["rig"] == "synthetic"  # the file's own extras stay, beside ours
     assert written["extras"]["targetNames"] == list(load_model(avatar).names)
     assert out.stat().st_size > 0.95 * avatar.stat().st_size  # nothing dropped (2.9 -> 1.0 MB was)
@@ -127,7 +134,9 @@ def test_an_image_outside_the_folder_or_missing_is_one_line(tmp_path):
     source = _textured_gltf(tmp_path, image_uri="skin.png")
     (tmp_path / "skin.png").unlink()
     result = run("convert", source, tmp_path / "out.glb")
-    assert result.returncode == 2 and "images[0]" in result.stderr and "Traceback" not in result.stderr
+    assert (
+        result.returncode == 2 and "images[0]" in result.stderr and "Traceback" not in result.stderr
+    )
     document = json.loads(source.read_text())
     document["images"][0]["uri"] = "../outside.png"
     source.write_text(json.dumps(document))
@@ -141,7 +150,16 @@ def test_an_image_outside_the_folder_or_missing_is_one_line(tmp_path):
 
 
 @pytest.mark.skipif(not SAMPLES.is_dir(), reason=f"{SAMPLES} is absent")
-@pytest.mark.parametrize("sample", ["AnimatedMorphCube", "AnimatedMorphSphere", "MorphPrimitivesTest", "MorphStressTest", "SimpleMorph"])
+@pytest.mark.parametrize(
+    "sample",
+    [
+        "AnimatedMorphCube",
+        "AnimatedMorphSphere",
+        "MorphPrimitivesTest",
+        "MorphStressTest",
+        "SimpleMorph",
+    ],
+)
 def test_khronos_samples_convert_whole(sample, tmp_path, validate):  # noqa: F811
     source = SAMPLES / sample / "glTF" / f"{sample}.gltf"
     out = tmp_path / f"{sample}.glb"
@@ -164,4 +182,7 @@ def test_models_not_read_from_gltf_are_rebuilt(tmp_path):
     # Posed, such a model is written as static geometry.
     pose = model.weight_vector({"jawOpen": 1.0})
     write_glb(tmp_path / "posed.glb", model, pose=pose)
-    assert all("targets" not in mesh["primitives"][0] for mesh in glb_json(tmp_path / "posed.glb")["meshes"])
+    assert all(
+        "targets" not in mesh["primitives"][0]
+        for mesh in glb_json(tmp_path / "posed.glb")["meshes"]
+    )

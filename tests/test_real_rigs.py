@@ -142,9 +142,15 @@ def test_render_frames_the_face_of_a_full_body_avatar(avatar, tmp_path):
 def test_a_z_up_file_renders_face_on_like_its_y_up_twin(cm_rig, zup_rig, tmp_path):
     (tmp_path / "w.json").write_text(json.dumps({"weights": {"jawOpen": 1.0}}))
     images = {}
-    for name, rig, extra in (("y", cm_rig, ()), ("z", zup_rig, ()), ("z-forced", zup_rig, ("--up", "y"))):
+    for name, rig, extra in (
+        ("y", cm_rig, ()),
+        ("z", zup_rig, ()),
+        ("z-forced", zup_rig, ("--up", "y")),
+    ):
         out = tmp_path / f"{name}.png"
-        result = run("render", rig, "--weights", tmp_path / "w.json", "--out", out, "--size", "96x96", *extra)
+        result = run(
+            "render", rig, "--weights", tmp_path / "w.json", "--out", out, "--size", "96x96", *extra
+        )
         assert result.returncode == 0, result.stderr
         from app.images import load_png
 
@@ -175,7 +181,14 @@ def test_commands_keep_corrections_within_slider_ranges_by_default(cm_rig, tmp_p
     weights = lambda w: {"weights": model.weight_mapping(w)}  # noqa: E731
     (tmp_path / "w.json").write_text(json.dumps(weights(case.w_slider)))
     (tmp_path / "ref.json").write_text(json.dumps(weights(case.w_ref)))
-    args = ["attenuate", cm_rig, "--select", tmp_path / "sel.json", "--weights", tmp_path / "w.json"]
+    args = [
+        "attenuate",
+        cm_rig,
+        "--select",
+        tmp_path / "sel.json",
+        "--weights",
+        tmp_path / "w.json",
+    ]
     args += ["--ref", tmp_path / "ref.json", "--out", tmp_path / "out.json"]
     assert run(*args).returncode == 0
     applied = model.weight_vector(json.loads((tmp_path / "out.json").read_text())["weights"])
@@ -232,7 +245,9 @@ def test_demo_and_example_cases_work_in_any_convention(convention):
     model = rigs.head_model(naming=convention)
     held, axis = examples.held_case(model), examples.axis_case(model)
     assert held.note == "" and axis.note == ""  # found by name
-    assert model.names[int(np.flatnonzero(held.w_ref)[0])] == rigs.CONVENTIONS[convention]("eyeBlink", "L")
+    assert model.names[int(np.flatnonzero(held.w_ref)[0])] == rigs.CONVENTIONS[convention](
+        "eyeBlink", "L"
+    )
     assert set(np.unique(axis.selection.coordinates % 3)) == {1}  # the corners' height
 
 
@@ -240,7 +255,9 @@ def test_cases_come_from_the_data_when_names_do_not_map():
     from blendatten_core import BlendshapeModel
 
     named = rigs.head_model()
-    model = BlendshapeModel(named.neutral, named.deltas, [f"Key {k}" for k in range(named.n_targets)], faces=named.faces)
+    model = BlendshapeModel(
+        named.neutral, named.deltas, [f"Key {k}" for k in range(named.n_targets)], faces=named.faces
+    )
     held = examples.held_case(model)
     assert "case chosen from the data" in held.note
     placed = int(np.flatnonzero(held.w_ref)[0])
@@ -252,7 +269,9 @@ def test_cases_come_from_the_data_when_names_do_not_map():
     solver.solve(held.w_slider, held.w_ref)
     assert solver.metrics.selected_motion_removed > 0.3
     axis = examples.axis_case(model)
-    assert "case chosen from the data" in axis.note and len(set(axis.selection.coordinates % 3)) == 1
+    assert (
+        "case chosen from the data" in axis.note and len(set(axis.selection.coordinates % 3)) == 1
+    )
 
 
 def test_demo_on_a_rig_whose_names_do_not_map_says_so(tmp_path):
@@ -337,9 +356,9 @@ def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
     hit = pick(origin, direction, model.neutral, app.renderer.pick_faces)
     assert hit.vertex < model.parts[0].vertex_stop
     app.set_part(1, visible=False)
-    assert app.renderer.face_count == model.parts[0].face_stop + (lashes.face_stop - lashes.face_start) * 0 + (
-        model.parts[2].face_stop - model.parts[2].face_start
-    )
+    assert app.renderer.face_count == model.parts[0].face_stop + (
+        lashes.face_stop - lashes.face_start
+    ) * 0 + (model.parts[2].face_stop - model.parts[2].face_start)
 
 
 def test_sessions_keep_units_up_axis_and_parts(cm_host, tmp_path):
@@ -384,7 +403,11 @@ def test_split_view_shows_heat_on_both_halves(tmp_path):
     try:
         app = host.app
         case = examples.held_case(model)
-        app.edit(lambda s: s.__class__(**{**s.__dict__, "sliders": case.w_ref.copy(), "selection": case.selection}))
+        app.edit(
+            lambda s: s.__class__(
+                **{**s.__dict__, "sliders": case.w_ref.copy(), "selection": case.selection}
+            )
+        )
         app.action_toggle_attenuation()
         app.edit(lambda s: s.__class__(**{**s.__dict__, "sliders": case.w_slider.copy()}))
         app.split = True
@@ -409,7 +432,9 @@ def test_the_window_without_gui_extras_is_one_line(tmp_path):
         "from blendatten_core.cli import main\n"
         "sys.exit(main(['--frames', '1']))\n"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
     assert result.returncode == 3, result.stderr
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()

@@ -49,6 +49,7 @@ class Question:
     verb: str
     proceed: Callable[[], object]
 
+
 #: The brush's default radius, as a fraction of the face (the region the targets move): about
 #: 8 mm on a 20 cm face, an eyelid's width.
 BRUSH_FACE_FRACTION = 0.04
