@@ -378,7 +378,19 @@ def write_demo(
         path = out / f"figure_{figure.name}.png"
         save_png(path, composite)
         composites.append(path)
-    text = json.dumps({"panels": records}, indent=2) + "\n"
+    # How many sliders each correction policy changes, for the two cases.
+    policies = {
+        name: examples.compare_policies(model, case(model))
+        for name, case in (("eyelid", examples.held_case), ("mouth", examples.axis_case))
+    }
+    obj = {
+        "panels": records,
+        "policies": {name: [r.as_dict() for r in results] for name, results in policies.items()},
+    }
+    text = json.dumps(obj, indent=2) + "\n"
     write_atomic(out / "metrics.json", lambda file: file.write(text))
     notes = list(dict.fromkeys(f"{f.name} figure: {f.note}" for f in figures if f.note))
+    for name, results in policies.items():
+        counts = ", ".join(f"{r.label} {r.sliders_changed}" for r in results[1:])
+        notes.append(f"{name} case, sliders the correction changes by more than 0.01: {counts}")
     return composites, notes

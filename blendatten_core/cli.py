@@ -495,7 +495,7 @@ def _attenuate(args: argparse.Namespace) -> int:
 def _example(args: argparse.Namespace) -> int:
     import shlex
 
-    from .examples import POLICIES, held_case, held_motion, sliders_changed
+    from .examples import compare_policies, held_case, policy_table
     from .io import write_json
     from .io.files import check_output_folder, staged_folder
     from .solver import AttenuationSolver
@@ -521,33 +521,7 @@ def _example(args: argparse.Namespace) -> int:
         f"default a = {solver.default_alpha:.1f}\n"
     )
 
-    placed = model.blend(case.w_ref)
-
-    def held_motion_mm(weights: np.ndarray) -> float:
-        return float(model.to_mm(held_motion(case.selection, placed, model.blend(weights))))
-
-    width = max(len(label) for label, _ in POLICIES) + 2
-    print(f"{'':{width}}{'held points':>12}{'selected':>10}{'rest of':>9}{'sliders':>9}")
-    print(f"{'':{width}}{'move (mm)':>12}{'motion':>10}{'the move':>9}{'changed':>9}")
-    print(f"{'':{width}}{'':>12}{'removed':>10}{'deviates':>9}{'> 0.01':>9}   corrections")
-    print(f"{'without attenuation':{width}}{held_motion_mm(case.w_slider):>12.2f}{'0%':>10}"
-          f"{'0%':>9}{0:>9}")  # fmt: skip
-    for label, policy in POLICIES:
-        for key, value in policy.items():
-            setattr(solver, key, value)
-        applied = solver.solve(case.w_slider, case.w_ref)
-        metrics = solver.metrics
-        change = applied - case.w_slider
-        biggest = np.argsort(-np.abs(change))[:3]
-        corrections = ", ".join(
-            f"{model.names[i]} {change[i]:+.2f}" for i in biggest if abs(change[i]) >= 0.005
-        )
-        print(
-            f"{label:{width}}{held_motion_mm(applied):>12.2f}"
-            f"{100 * metrics.selected_motion_removed:>9.0f}%"
-            f"{100 * metrics.unselected_deviation:>8.1f}%"
-            f"{sliders_changed(case.w_slider, applied):>9}   {corrections}"
-        )
+    print(policy_table(compare_policies(model, case)))
     if args.out:
         out = Path(args.out)
         nonzero = lambda w: {k: v for k, v in model.weight_mapping(w).items() if v}  # noqa: E731

@@ -43,6 +43,83 @@ POLICIES: tuple[tuple[str, dict], ...] = (
 )
 
 
+@dataclass(frozen=True)
+class PolicyResult:
+    """One correction policy on one case (lengths in millimetres)."""
+
+    label: str
+    applied: np.ndarray  # (m,) the corrected weights
+    held_motion_mm: float  # how far the furthest held coordinate moves (of a vertex)
+    selected_motion_removed: float
+    unselected_deviation: float
+    sliders_changed: int
+    corrections: tuple[tuple[str, float], ...]  # the three largest, (name, change)
+
+    def as_dict(self) -> dict:
+        return {
+            "policy": self.label,
+            "held_motion_mm": self.held_motion_mm,
+            "selected_motion_removed": self.selected_motion_removed,
+            "unselected_deviation": self.unselected_deviation,
+            "sliders_changed": self.sliders_changed,
+            "corrections": dict(self.corrections),
+        }
+
+
+def compare_policies(model: BlendshapeModel, case: InterferenceCase) -> list[PolicyResult]:
+    """The case without attenuation, then under each of :data:`POLICIES`."""
+    from .solver import AttenuationSolver
+
+    placed = model.blend(case.w_ref)
+
+    def held_mm(weights: np.ndarray) -> float:
+        return float(model.to_mm(held_motion(case.selection, placed, model.blend(weights))))
+
+    results = [PolicyResult("without attenuation", case.w_slider, held_mm(case.w_slider),
+                            0.0, 0.0, 0, ())]  # fmt: skip
+    solver = AttenuationSolver(model, case.selection)
+    for label, policy in POLICIES:
+        for key, value in policy.items():
+            setattr(solver, key, value)
+        applied = solver.solve(case.w_slider, case.w_ref)
+        metrics = solver.metrics
+        change = applied - case.w_slider
+        biggest = [int(i) for i in np.argsort(-np.abs(change), kind="stable")[:3]]
+        results.append(
+            PolicyResult(
+                label,
+                applied,
+                held_mm(applied),
+                metrics.selected_motion_removed,
+                metrics.unselected_deviation,
+                sliders_changed(case.w_slider, applied),
+                tuple(
+                    (model.names[i], float(change[i])) for i in biggest if abs(change[i]) >= 0.005
+                ),
+            )
+        )
+    return results
+
+
+def policy_table(results: list[PolicyResult]) -> str:
+    """The comparison as a text table (the example prints it, the demo too)."""
+    width = max(len(result.label) for result in results) + 2
+    lines = [
+        f"{'':{width}}{'held points':>12}{'selected':>10}{'rest of':>9}{'sliders':>9}",
+        f"{'':{width}}{'move (mm)':>12}{'motion':>10}{'the move':>9}{'changed':>9}",
+        f"{'':{width}}{'':>12}{'removed':>10}{'deviates':>9}{'> 0.01':>9}   corrections",
+    ]
+    for result in results:
+        corrections = ", ".join(f"{name} {change:+.2f}" for name, change in result.corrections)
+        lines.append(
+            f"{result.label:{width}}{result.held_motion_mm:>12.2f}"
+            f"{100 * result.selected_motion_removed:>9.0f}%"
+            f"{100 * result.unselected_deviation:>8.1f}%"
+            f"{result.sliders_changed:>9}   {corrections}".rstrip()
+        )
+    return "\n".join(lines)
+
+
 def sliders_changed(w_slider: np.ndarray, applied: np.ndarray) -> int:
     """How many sliders a correction changes by more than :data:`SLIDER_CHANGE`."""
     return int((np.abs(np.asarray(applied) - np.asarray(w_slider)) > SLIDER_CHANGE).sum())

@@ -190,7 +190,7 @@ def test_the_golden_check_can_fail(demo_images, tmp_path, monkeypatch):
 
 def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
     composites, notes = write_demo(ctx, face, tmp_path, size=(96, 96))
-    assert notes == []  # the embedded face's names are ARKit's
+    assert not any("chosen from the data" in note for note in notes)  # ARKit names
     assert [p.name for p in composites] == [
         "figure_eyelid.png",
         "figure_mouth.png",
@@ -199,6 +199,12 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
     ]
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     panels = {panel["name"]: panel for panel in metrics["panels"]}
+    # How many sliders each policy changes, per case: within ranges fewer than the paper's
+    # formula with every slider free.
+    for case in ("eyelid", "mouth"):
+        counts = {row["policy"]: row["sliders_changed"] for row in metrics["policies"][case]}
+        assert counts["without attenuation"] == 0
+        assert counts["within slider ranges (default)"] < counts["paper's formula, all sliders"]
     for panel in panels.values():
         assert (tmp_path / panel["image"]).exists()
         assert set(panel) >= {
