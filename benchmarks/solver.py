@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Solver benchmark: per-frame solve, selection change and ``a`` change against the literal formula.
+"""Solver benchmark: per-frame solve, selection change and ``a`` change against the literal formula,
+and the constrained solves (slider ranges, few sliders) on a realistic drag.
 
     python benchmarks/solver.py [--quick] [--json] [--repeat N]
 
@@ -7,14 +8,26 @@ Synthetic rigs with realistic sparsity: vertices on a square patch of skin, each
 bump over a local disc covering 2-10% of the vertices.  Selections are compact clusters of
 vertices with all three axes selected (k coordinates = k/3 vertices), where the targets act.
 
+The constrained solves follow a realistic drag: every slider at 0 with range [0, 1] (so that the
+unconstrained correction pushes many of them below 0 and the active set is large) except the five
+targets that move the selection most, in use at 0.3-0.7, with attenuation engaged on that pose; the
+sixth is dragged smoothly from 0 to 1 and back over 120 frames.
+
 Columns (medians, one run):
   model        G = D^T D and its eigendecomposition, once per model (s)
   selection    set_selection plus the first solve after it (ms)
   alpha        an ``a`` change plus the solve after it (us)
   frame        a solve with new slider values (us)
-  bounded      a frame of a slider drag with slider ranges respected, for m <= 300 (us)
+  drag         a frame of the drag with slider ranges respected (``bounds=True``) (us)
+  jump         the dragged slider set far (0.05 <-> 0.95) in one frame, with ranges (us)
+  bsel         set_selection plus the first solve with ranges, mid-drag, selections cycling
+               between three clusters, each with its own pose (ms)
+  few          a frame of the drag with ranges and the few-sliders preference (FEW_SLIDERS) (us)
   literal      the paper's formula taken literally: P and Q from the 3n rows, then a solve (ms)
   ratio        literal / frame
+
+After the table: on the embedded face, how many sliders the correction changes by more than 0.01
+under each policy, and how much of the selected motion it removes.
 """
 
 from __future__ import annotations
@@ -39,7 +52,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from timing import timed
 
-from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, literal_solve
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples, literal_solve
+from blendatten_core.resources import default_model
+from blendatten_core.solver import FEW_SLIDERS
 
 FULL = {"n": (5_000, 50_000, 200_000), "m": (52, 300, 1000), "k": (18, 300, 3000)}
 QUICK = {"n": (5_000, 50_000), "m": (52, 300), "k": (18, 300)}
@@ -80,22 +95,92 @@ def cluster_selection(model: BlendshapeModel, k: int, seed: int) -> Selection:
     return Selection.from_vertices(nearest[: k // 3])
 
 
-#: The box-constrained solve works on the m x m normal equations; it is meant for m <= 300.
-BOUNDED_MAX_TARGETS = 300
+def drag_pose(model: BlendshapeModel, selection: Selection) -> tuple[np.ndarray, int]:
+    """The drag's reference pose (five sliders in use, the targets that move the selection most)
+    and the slider it drags (the sixth)."""
+    S = model.selected_rows(selection.coordinates)
+    order = np.argsort(-np.linalg.norm(S, axis=0), kind="stable")
+    reference = np.zeros(model.n_targets)
+    used = order[: min(5, model.n_targets - 1)]
+    reference[used] = [0.6, 0.4, 0.5, 0.3, 0.7][: used.size]
+    return reference, int(order[used.size])
 
 
-def bounded_drag_frame(model: BlendshapeModel, selection: Selection, repeat: int) -> float:
-    """A frame of a slider drag with --bounds: one slider sweeps, the others stay at 0.5."""
-    solver = AttenuationSolver(model, selection, bounds=True)
-    reference = np.full(model.n_targets, 0.3)
-    frames = []
-    for i in range(max(repeat, 3)):
-        w = np.full(model.n_targets, 0.5)
-        w[0] = 0.5 + 0.5 * np.sin(i / 20.0)
-        frames.append(w)
-    solver.solve(frames[0], reference)
-    frames_iter = itertools.cycle(frames)
-    return timed(lambda: solver.solve(next(frames_iter), reference), repeat)
+def posed(reference: np.ndarray, dragged: int, value: float) -> np.ndarray:
+    sliders = reference.copy()
+    sliders[dragged] = value
+    return sliders
+
+
+def constrained(model: BlendshapeModel, selections, repeat: int) -> dict[str, float]:
+    """Drag frame, jump and selection change with slider ranges; a drag frame with few sliders."""
+    poses = [drag_pose(model, selection) for selection in selections]
+    reference, dragged = poses[0]
+    sweep = [posed(reference, dragged, 0.5 - 0.5 * np.cos(2 * np.pi * i / 120)) for i in range(120)]
+
+    def drag(sparse: float) -> float:
+        solver = AttenuationSolver(model, selections[0], bounds=True, sparse=sparse)
+        solver.solve(sweep[0], reference)
+        frames = itertools.cycle(sweep)
+        return timed(lambda: solver.solve(next(frames), reference), repeat) * 1e6
+
+    times = {"drag_us": drag(0.0), "few_us": drag(FEW_SLIDERS)}
+    solver = AttenuationSolver(model, selections[0], bounds=True)
+    jumps = itertools.cycle([posed(reference, dragged, 0.05), posed(reference, dragged, 0.95)])
+    solver.solve(next(jumps), reference)
+    times["jump_us"] = timed(lambda: solver.solve(next(jumps), reference), max(10, repeat // 10))
+    times["jump_us"] *= 1e6
+    changes = itertools.cycle(
+        [(s, r, posed(r, d, 0.5)) for s, (r, d) in zip(selections, poses, strict=True)]
+    )
+
+    def change_selection():
+        selection, reference, sliders = next(changes)
+        solver.set_selection(selection)
+        solver.solve(sliders, reference)
+
+    times["bounded_selection_ms"] = timed(change_selection, max(6, repeat // 30)) * 1e3
+    return times
+
+
+POLICIES = (
+    ("unbounded", "all", False, 0.0),
+    ("unbounded, used", "used", False, 0.0),
+    ("bounded", "all", True, 0.0),
+    ("bounded + few", "all", True, FEW_SLIDERS),
+)
+
+
+def policy_counts() -> list[dict]:
+    """On the embedded face: sliders the correction changes by more than 0.01, and the selected
+    motion removed, for the eyelid and mouth-corner cases under each policy."""
+    face = default_model()
+    rows = []
+    for name, case in (("eyelid", examples.eyelid_case), ("mouth", examples.mouth_corners_case)):
+        case = case(face)
+        solver = AttenuationSolver(face, case.selection)
+        for label, free, bounds, sparse in POLICIES:
+            solver.free, solver.bounds, solver.sparse = free, bounds, sparse
+            applied = solver.solve(case.w_slider, case.w_ref)
+            rows.append(
+                {
+                    "case": name,
+                    "policy": label,
+                    "changed": int((np.abs(applied - case.w_slider) > 0.01).sum()),
+                    "removed": solver.metrics.selected_motion_removed,
+                }
+            )
+    return rows
+
+
+def print_counts(rows: list[dict], file=sys.stdout) -> None:
+    print("# embedded face: sliders changed by > 0.01 (selected motion removed)", file=file)
+    print(f"{'case':8}" + "".join(f"{label:>18}" for label, *_ in POLICIES), file=file)
+    for case in dict.fromkeys(row["case"] for row in rows):
+        cells = [
+            f"{row['changed']} ({100 * row['removed']:.0f}%)" for row in rows if row["case"] == case
+        ]
+        print(f"{case:8}" + "".join(f"{cell:>18}" for cell in cells), file=file)
 
 
 def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
@@ -132,9 +217,9 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
         solver.alpha = None
         frame_time = timed(frame, repeat)
         held = solver.selection
-        bounded_time = float("nan")
-        if m <= BOUNDED_MAX_TARGETS:
-            bounded_time = bounded_drag_frame(model, held, repeat)
+        bounded = constrained(
+            model, [cluster_selection(model, k, seed=s) for s in range(3)], repeat
+        )
         literal_repeat = 3 if n * m <= 50_000 * 300 else 1
         literal_time = timed(
             functools.partial(literal_solve, model, held, solver.alpha, first, reference),
@@ -151,7 +236,7 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
                 "selection_ms": selection_time * 1e3,
                 "alpha_us": alpha_time * 1e6,
                 "frame_us": frame_time * 1e6,
-                "bounded_us": bounded_time * 1e6,
+                **bounded,
                 "literal_ms": literal_time * 1e3,
                 "ratio": literal_time / frame_time,
             }
@@ -162,7 +247,8 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
 
 HEADER = (
     f"{'n':>7} {'m':>5} {'k':>5} {'model s':>8} {'selection ms':>13} {'alpha us':>9} "
-    f"{'frame us':>9} {'bounded us':>11} {'literal ms':>11} {'ratio':>9}"
+    f"{'frame us':>9} {'drag us':>8} {'jump us':>8} {'bsel ms':>8} {'few us':>7} "
+    f"{'literal ms':>11} {'ratio':>9}"
 )
 
 
@@ -170,8 +256,8 @@ def print_row(row: dict, file=sys.stdout) -> None:
     print(
         f"{row['n']:>7} {row['m']:>5} {row['k']:>5} {row['model_s']:>8.3f} "
         f"{row['selection_ms']:>13.2f} {row['alpha_us']:>9.1f} {row['frame_us']:>9.1f} "
-        f"{'-' if np.isnan(row['bounded_us']) else format(row['bounded_us'], '.1f'):>11} "
-        f"{row['literal_ms']:>11.1f} {row['ratio']:>9.3g}",
+        f"{row['drag_us']:>8.1f} {row['jump_us']:>8.1f} {row['bounded_selection_ms']:>8.2f} "
+        f"{row['few_us']:>7.1f} {row['literal_ms']:>11.1f} {row['ratio']:>9.3g}",
         file=file,
     )
 
@@ -204,13 +290,16 @@ def main() -> int:
     for n in sizes["n"]:
         for m in sizes["m"]:
             rows += measure(n, m, sizes["k"], args.repeat, rng)
+    counts = policy_counts()
+    print_counts(counts, file=sys.stderr)
     if args.json:
-        print(json.dumps({"machine": machine(), "rows": rows}, indent=2))
+        print(json.dumps({"machine": machine(), "rows": rows, "policies": counts}, indent=2))
     else:
         print(f"# {machine()}")
         print(HEADER)
         for row in rows:
             print_row(row)
+        print_counts(counts)
     return 0
 
 

@@ -32,8 +32,40 @@ unique; this one changes the sliders least (its correction lies in the row space
 
 Restricting which sliders may be corrected (``free``) solves the same problem over a subset of
 columns: the same construction on ``G[F, F]``, while the requested motion still includes the locked
-sliders.  Respecting slider ranges (``bounds``) turns it into a box-constrained QP on the m x m
-normal equations (:mod:`blendatten_core.boxqp`).
+sliders.
+
+Slider ranges and few sliders
+-----------------------------
+In terms of the correction ``c = dw2 - dw1`` the objective is, halved and up to a constant::
+
+    1/2 c^T H c + g^T c,        H = P + a Q = G + (a - 1) Q,        g = a Q dw1
+
+so the formula above is ``c* = -H^+ g`` and the objective is ``1/2 (c - c*)^T H (c - c*)``: the
+answer within the slider ranges (``bounds``) is the ``H``-metric projection of ``c*`` onto the box
+``lo - w_slider <= c <= hi - w_slider`` (``c = 0`` on locked sliders: a box of width 0, so locks
+need no factorisation of their own).  Preferring few sliders (``sparse = s``) adds
+``lam * sum_i |c_i|`` with ``lam = s * max_i |g_i|`` over the correctable sliders:
+
+* ``g`` is the gradient at ``c = 0``: ``g_i`` is how fast correcting slider ``i`` would start
+  removing selected motion.  ``lam`` relative to its largest entry scales exactly as the rest of
+  the objective does: other units multiply ``H``, ``g`` and ``lam`` by one factor, a move ``t``
+  times as large multiplies ``g`` and ``lam`` by ``t`` and (while no range binds) the answer by
+  ``t``.  So ``s`` is a fraction: at the optimum a slider sits at no correction unless correcting
+  it pays at least ``lam``, and ``s >= 1`` leaves every slider as it is.
+* The objective stays convex, so the answer is a continuous function of the slider values: it
+  does not jitter while dragging, where a greedy choice of sliders would switch between frames.
+  Its free set is small, which makes its factorisations cheap.
+
+Per frame: ``g`` from ``Q`` kept sparse (formed once per selection from the selection's rows of
+``D``), then ``c*`` from the modes in O(p m): where it lies in the box (and ``s = 0``) it is the
+answer, the paper's formula bit for bit.  Otherwise the QP of :mod:`blendatten_core.boxqp` on
+``H`` (``G`` plus the sparse ``Q``, O(m^2) once per selection and ``a``), warm-started from the
+previous frame's active set.  During a drag that set rarely changes (while no bound of non-zero
+value binds, the answer is proportional to the move), so a frame is one solve on the face with its
+cached factorisation, O(|F| m), and a check of the optimality conditions; a change of a few
+variables costs a Schur complement update, a change of many a new factorisation of the free block.
+After a selection change the first guess of the active set is where ``c*`` leaves the box.
+``solve_many`` carries the active set from frame to frame the same way.
 """
 
 from __future__ import annotations
@@ -45,13 +77,21 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .boxqp import FreeBlockSolver, solve_box_qp
+from .boxqp import Box, QuadraticFaces, solve_box_qp
 from .model import BlendshapeModel
 from .selection import Selection
 from .tolerances import TOL
 
 FREE_ALL = "all"
 FREE_USED = "used"
+
+#: The strength of the "prefer few sliders" toggle (the GUI's and the CLI's), as ``sparse``.
+FEW_SLIDERS = 0.05
+
+_INF_WITH_CONSTRAINTS = (
+    "alpha = inf is defined only without bounds and without the few-sliders preference; "
+    "to hold the selection exactly, turn bounds off (bounds=False) and set sparse=0"
+)
 
 
 @dataclass(frozen=True)
@@ -149,6 +189,15 @@ class AttenuationSolver:
         sliders or the reference), or a list.  Others are locked: applied = slider value.
     bounds : bool
         Keep the applied weights inside the model's slider ranges.
+    sparse : float
+        Prefer corrections that move few sliders: the strength ``s`` in [0, 1] of an L1 term on
+        the correction (0: none, the least-squares answer).  The term's weight is ``s`` times the
+        steepest initial slope of the objective over the correctable sliders (``s max_i |g_i|``,
+        ``g = a Q dw1``), so it scales with the rig's units and with the size of the requested
+        move exactly as the rest of the objective does: the same ``s`` behaves alike on a metre
+        and a centimetre rig, for small and large moves.  A slider is corrected only while that
+        pays at least ``s`` times as much as the most useful slider would; at ``s >= 1`` nothing
+        is.  :data:`FEW_SLIDERS` is the toggle's setting.
     """
 
     def __init__(
@@ -159,18 +208,22 @@ class AttenuationSolver:
         alpha: float | None = None,
         free: str | Sequence[str | int] = FREE_ALL,
         bounds: bool = False,
+        sparse: float = 0.0,
     ):
         self._model = model
         self._explicit_alpha: float | None = None
         self._whitenings: OrderedDict[bytes | None, _Whitening] = OrderedDict()
         self._free_spec: str | np.ndarray = FREE_ALL
         self._bounds = False
+        self._sparse = 0.0
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # dw1, dw2 of the last solve
-        self._box_states: dict[bytes | None, np.ndarray] = {}
+        self._qp_state: np.ndarray | None = None  # the last constrained solve's active set
+        self._spare_gram: np.ndarray | None = None  # memory for the next H
         self.status = ""
         self.set_selection(Selection() if selection is None else selection)
         self.free = free
         self.bounds = bounds
+        self.sparse = sparse
         if alpha is not None:
             self.alpha = alpha
 
@@ -199,9 +252,13 @@ class AttenuationSolver:
         self._unselected_mass = float(active.sum()) - self._selected_mass
         self._modes: dict[bytes | None, _Modes] = {}
         self._factors: dict[bytes | None, np.ndarray] = {}
-        self._selected_gram: np.ndarray | None = None  # Q = S^T L S, only for bounds
-        self._box: dict[tuple[bytes | None, float], _BoxProblem] = {}
-        self._box_states.clear()
+        self._selected_gram: sp.csr_matrix | None = None  # Q = S^T L S, for constrained solves
+        old_box = getattr(self, "_box", None)
+        if old_box:  # their m x m memory serves the next selection's H (no fresh page faults)
+            self._spare_gram = next(iter(old_box.values())).H
+        self._box: OrderedDict[float, QuadraticFaces] = OrderedDict()
+        self._qp_cold = True  # the next constrained solve guesses its active set afresh
+        self._qp_modal = True  # the last constrained answer was the unconstrained one
         self._last = None
 
     @property
@@ -225,11 +282,10 @@ class AttenuationSolver:
             value = float(value)
             if not (value >= 0.0):  # also rejects NaN
                 raise ValueError(f"alpha must be >= 0 (inf allowed), got {value}")
-            if value == np.inf and self._bounds:
-                raise ValueError("alpha = inf is defined only without bounds")
+            if value == np.inf and self._constrained:
+                raise ValueError(_INF_WITH_CONSTRAINTS)
         self._explicit_alpha = value
         self._factors.clear()
-        self._box.clear()
 
     @property
     def alpha_is_default(self) -> bool:
@@ -265,8 +321,26 @@ class AttenuationSolver:
     @bounds.setter
     def bounds(self, value: bool) -> None:
         if value and self._explicit_alpha == np.inf:
-            raise ValueError("alpha = inf is defined only without bounds")
+            raise ValueError(_INF_WITH_CONSTRAINTS)
         self._bounds = bool(value)
+
+    @property
+    def sparse(self) -> float:
+        """Strength of the preference for corrections that move few sliders (see the class)."""
+        return self._sparse
+
+    @sparse.setter
+    def sparse(self, value: float) -> None:
+        value = float(value)
+        if not 0.0 <= value < np.inf:  # also rejects NaN
+            raise ValueError(f"sparse must be a finite number >= 0, got {value}")
+        if value > 0.0 and self._explicit_alpha == np.inf:
+            raise ValueError(_INF_WITH_CONSTRAINTS)
+        self._sparse = value
+
+    @property
+    def _constrained(self) -> bool:
+        return self._bounds or self._sparse > 0.0
 
     # -- solving --------------------------------------------------------------------------------
 
@@ -370,11 +444,18 @@ class AttenuationSolver:
             return np.zeros_like(dw1)
         self.status = ""
         key = None if free is None else np.packbits(free).tobytes()
-        if self._bounds:
+        if self._constrained:
             return self._box_corrections(dw1, w_ref, free, key)
+        return self._modal_corrections(dw1, free, key)
+
+    def _modes_of(self, free, key) -> _Modes:
         modes = self._modes.get(key)
         if modes is None:
             modes = self._modes[key] = self._build_modes(free, key)
+        return modes
+
+    def _modal_corrections(self, dw1: np.ndarray, free, key) -> np.ndarray:
+        modes = self._modes_of(free, key)
         factors = self._factors.get(key)
         if factors is None:
             factors = self._factors[key] = attenuation_factor(modes.mu, self.alpha)
@@ -401,65 +482,79 @@ class AttenuationSolver:
         free_rows = self._weighted_rows if free is None else self._weighted_rows[:, free]
         return _Modes.of(whitening, free_rows, self._weighted_rows)
 
-    def _box_problem(self, free: np.ndarray | None, key: bytes | None) -> _BoxProblem:
+    def _box_faces(self) -> QuadraticFaces:
+        """The constrained problem's normal equations ``H = G + (a - 1) Q`` for this selection
+        and ``a``, with their factorisations (a small cache: an ``a`` drag makes a new one per
+        value)."""
         alpha = self.alpha
         if not np.isfinite(alpha):
-            raise ValueError("alpha = inf is defined only without bounds")
-        problem = self._box.get((key, alpha))
-        if problem is None:
+            raise ValueError(_INF_WITH_CONSTRAINTS)
+        faces = self._box.get(alpha)
+        if faces is None:
             if self._selected_gram is None:
-                self._selected_gram = self._rows.T @ (self._selection.weights[:, None] * self._rows)
-            mask = np.ones(self._model.n_targets, dtype=bool) if free is None else free
-            problem = _BoxProblem.of(self._model.gram, self._selected_gram, alpha, mask)
-            self._box[(key, alpha)] = problem
-        return problem
+                # Q = S^T L S from the sparse rows, O(k t^2) for t targets per coordinate; it is
+                # as sparse as the targets that touch the selection.
+                rows = self._model.delta_rows[self._selection.coordinates]
+                weighted = sp.diags(self._selection.weights) @ rows
+                gram = (rows.T @ weighted).tocsr()
+                self._selected_gram = (0.5 * (gram + gram.T)).tocsr()
+            G = self._model.gram
+            H = self._spare_gram if self._spare_gram is not None else np.empty_like(G)
+            self._spare_gram = None
+            np.copyto(H, G)
+            Q = self._selected_gram.tocoo()
+            H[Q.row, Q.col] += (alpha - 1.0) * Q.data
+            faces = QuadraticFaces(H)
+            self._box[alpha] = faces
+            if len(self._box) > 2:
+                self._spare_gram = self._box.popitem(last=False)[1].H
+        self._box.move_to_end(alpha)
+        return faces
 
     def _box_corrections(self, dw1: np.ndarray, w_ref: np.ndarray, free, key) -> np.ndarray:
-        problem = self._box_problem(free, key)
-        mask, ranges = problem.free, self._model.ranges
-        lower = ranges[mask, 0] - w_ref[mask]
-        upper = ranges[mask, 1] - w_ref[mask]
+        """Rows of ``dw2 - dw1`` from the constrained problem, each frame warm-started from the
+        previous one's active set."""
+        model = self._model
+        faces = self._box_faces()
+        alpha = self.alpha
+        mask = np.ones(model.n_targets, dtype=bool) if free is None else free
+        locked = ~mask
+        low, high = model.ranges[:, 0], model.ranges[:, 1]
+        Q = self._selected_gram
+        # The unconstrained answer from the modes: the answer itself when it stays in range, the
+        # first guess of the active set otherwise.  Only where the modes are cheap to have, and
+        # with many modes only where it may be the answer or a guess is wanted.
+        modal = self._sparse == 0.0 and (key is None or key in self._modes or int(mask.sum()) <= 64)
+        few_modes = modal and self._modes_of(free, key).mu.size <= 64
         out = np.zeros_like(dw1)
-        state = self._box_states.get(key)
+        state = self._qp_state
         for i, move in enumerate(dw1):
-            result = solve_box_qp(
-                problem.blocks,
-                problem.linear_term(move),
-                lower,
-                upper,
-                start=np.clip(move[mask], lower, upper),
-                state=state,
-            )
-            out[i, mask] = result.x - move[mask]
+            if self._bounds:
+                sliders = w_ref + move
+                lower, upper = low - sliders, high - sliders
+            else:
+                lower = np.full(model.n_targets, -np.inf)
+                upper = np.full(model.n_targets, np.inf)
+            lower[locked] = upper[locked] = 0.0
+            g = alpha * (Q @ move)
+            lam = self._sparse * float(np.abs(g[mask]).max(initial=0.0))
+            box = Box(lower, upper, lam)
+            if modal and (few_modes or self._qp_modal or state is None or self._qp_cold):
+                guess = self._modal_corrections(move[None], free, key)[0]
+                self._qp_modal = bool(np.all(guess >= lower) and np.all(guess <= upper))
+                if self._qp_modal:
+                    out[i] = guess
+                    continue
+                if state is None or self._qp_cold:
+                    # After a selection change the last active set belongs to other points:
+                    # where the unconstrained answer leaves the range is a better guess.
+                    state = box.from_point(guess)
+            result = solve_box_qp(faces, g, box, state=state)
+            out[i] = result.x
             state = result.state
-        self._box_states[key] = state
+            self._qp_cold = False
+        self._qp_state = state
         return out
-
-
-@dataclass(frozen=True)
-class _BoxProblem:
-    """The objective as a QP over the free sliders: ``1/2 x^T H x - q^T x`` (scaled by 1/2),
-    ``H = A[F, F]`` with ``A = P + a Q``, ``q = (P dw1)[F] - A[F, locked] dw1[locked]``."""
-
-    free: np.ndarray
-    unselected_gram: np.ndarray  # P
-    coupling: np.ndarray  # A[F, locked]
-    blocks: FreeBlockSolver
-
-    @classmethod
-    def of(cls, G: np.ndarray, Q: np.ndarray, alpha: float, free: np.ndarray) -> _BoxProblem:
-        P = G - Q
-        A = P + alpha * Q
-        locked = ~free
-        return cls(
-            free=free,
-            unselected_gram=P,
-            coupling=A[np.ix_(free, locked)],
-            blocks=FreeBlockSolver(A[np.ix_(free, free)]),
-        )
-
-    def linear_term(self, move: np.ndarray) -> np.ndarray:
-        return (self.unselected_gram @ move)[self.free] - self.coupling @ move[~self.free]
 
 
 def literal_solve(

@@ -20,6 +20,15 @@ class Tolerances:
     mode_tol: float = 1e-10
     #: Box-constrained solve: relative tolerance on the KKT conditions.
     kkt_rtol: float = 1e-10
+    #: Box-constrained solve: ridge on its factorisations, relative to the largest diagonal entry
+    #: of the normal equations, so that singular ones factorise too; proximal refinement removes
+    #: its effect from the answer.
+    ridge_rtol: float = 1e-12
+    #: Box-constrained solve: a factorisation serves Schur complement updates and sums of cached
+    #: response columns only while every pivot keeps this fraction of its diagonal entry (else
+    #: solves go through the factorisation, which is backward stable, and it is refactorised per
+    #: change of the active set).
+    schur_rtol: float = 1e-6
     #: Slider weights beyond this magnitude are refused as input: no rig means them, and far
     #: beyond it blends overflow to Inf.
     max_weight: float = 1e6

@@ -53,8 +53,96 @@ def dense_solve(model, selection, alpha, w_slider, w_ref, free=None, bounds=Fals
         mask = np.ones(model.n_targets, bool) if free is None else free
         lo = model.ranges[mask, 0] - w_ref[mask] - dw1[mask]
         hi = model.ranges[mask, 1] - w_ref[mask] - dw1[mask]
-        c = scipy.optimize.lsq_linear(A, b, bounds=(lo, hi), tol=1e-14, max_iter=5000).x
+        with np.errstate(under="ignore"):  # scipy's own line search may underflow, harmlessly
+            c = scipy.optimize.lsq_linear(A, b, bounds=(lo, hi), tol=1e-14, max_iter=5000).x
     return w_slider + E @ c
+
+
+def _split_bounds(lo, hi):
+    """Bounds on u, v >= 0 with c = u - v in [lo, hi] (lo <= 0 <= hi, or a side forced)."""
+    u = [(max(a, 0.0), max(b, 0.0)) for a, b in zip(lo, hi, strict=True)]
+    v = [(max(-b, 0.0), max(-a, 0.0)) for a, b in zip(lo, hi, strict=True)]
+    return [(a, None if np.isinf(b) else b) for a, b in u + v]
+
+
+def dense_solve_few(model, selection, alpha, w_slider, w_ref, strength, free=None, bounds=True):
+    """Applied weights for the "prefer few sliders" objective, by a general-purpose optimiser.
+
+    Minimises ``|A c - b|^2 + 2 lam |c|_1`` on the stacked least-squares rows (no Gram matrix),
+    ``lam = strength * max |A^T b|`` (the steepest slope at ``c = 0`` over the free sliders), with
+    L-BFGS-B on the split ``c = u - v``, ``u, v >= 0`` (and the slider ranges when ``bounds``).
+    """
+    dw1 = w_slider - w_ref
+    A, b, E = stacked_system(model, selection, alpha, dw1, free)
+    mask = np.ones(model.n_targets, bool) if free is None else free
+    size = int(mask.sum())
+    lam = strength * float(np.abs(A.T @ b).max(initial=0.0))
+    if bounds:
+        lo = model.ranges[mask, 0] - w_slider[mask]
+        hi = model.ranges[mask, 1] - w_slider[mask]
+    else:
+        lo, hi = np.full(size, -np.inf), np.full(size, np.inf)
+    scale = float(b @ b) + 1e-300
+
+    def energy(z):
+        c = z[:size] - z[size:]
+        r = A @ c - b
+        gradient = 2.0 * (A.T @ r)
+        value = (r @ r + 2.0 * lam * z.sum()) / scale
+        return value, np.concatenate([gradient + 2.0 * lam, -gradient + 2.0 * lam]) / scale
+
+    start = np.zeros(2 * size)
+    start[:size] = np.clip(0.0, np.maximum(lo, 0.0), np.maximum(hi, 0.0))
+    start[size:] = np.clip(0.0, np.maximum(-hi, 0.0), np.maximum(-lo, 0.0))
+    with np.errstate(under="ignore"):
+        result = scipy.optimize.minimize(
+            energy,
+            start,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=_split_bounds(lo, hi),
+            options={"ftol": 1e-15, "gtol": 1e-14, "maxiter": 50_000, "maxfun": 100_000},
+        )
+    c = result.x[:size] - result.x[size:]
+    return w_slider + E @ c, lam
+
+
+def stacked_kkt_violation(model, selection, alpha, w, w_slider, w_ref, lam, free=None, bounds=True):
+    """How far ``w`` is from optimal for ``|A c - b|^2 + 2 lam |c|_1`` within the ranges: the
+    largest violation of the subgradient conditions on the stacked rows, relative to their scale.
+    Locked sliders must not have moved at all (else inf)."""
+    dw1 = w_slider - w_ref
+    A, b, _ = stacked_system(model, selection, alpha, dw1, free)
+    mask = np.ones(model.n_targets, bool) if free is None else free
+    if not np.array_equal(w[~mask], w_slider[~mask]):
+        return np.inf
+    c = (w - w_slider)[mask]
+    gradient = A.T @ (A @ c - b)  # half the energy's gradient
+    if bounds:
+        lo = model.ranges[mask, 0] - w_slider[mask]
+        hi = model.ranges[mask, 1] - w_slider[mask]
+        if np.any(c < lo) or np.any(c > hi):
+            return np.inf
+    else:
+        lo, hi = np.full(c.size, -np.inf), np.full(c.size, np.inf)
+    size = max(1.0, float(np.abs(c).max(initial=0.0)))
+    column_scale = float((A**2).sum(axis=0).max(initial=0.0))
+    scale = float(np.abs(A.T @ b).max(initial=0.0)) + lam + column_scale * size + 1e-300
+    return subgradient_violation(gradient, c, lo, hi, lam) / scale
+
+
+def subgradient_violation(gradient, x, lower, upper, lam) -> float:
+    """The largest violation of ``-gradient`` in the subdifferential of ``lam |x_i|`` plus the
+    box's indicator at ``x``: ``lam sign(x_i)`` (``[-lam, lam]`` at 0), widened to -inf at a lower
+    and to +inf at an upper bound (variables fixed by ``lower == upper`` excepted)."""
+    near = 1e-9 * max(1.0, float(np.abs(x).max(initial=0.0)))
+    left = np.where(x > near, lam, -lam)
+    right = np.where(x < -near, -lam, lam)
+    left = np.where(x <= lower + near, -np.inf, left)
+    right = np.where(x >= upper - near, np.inf, right)
+    violation = np.maximum(left + gradient, -gradient - right)
+    violation[lower == upper] = 0.0
+    return float(violation.max(initial=0.0))
 
 
 def dense_solve_infinite_alpha(model, selection, w_slider, w_ref):

@@ -6,14 +6,18 @@ from hypothesis import given
 from hypothesis import strategies as st
 from reference import (
     dense_solve,
+    dense_solve_few,
     dense_solve_infinite_alpha,
     motion_error,
     objective,
     random_model,
+    stacked_kkt_violation,
 )
 
 import blendatten_core.solver as solver_module
-from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, literal_solve
+from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples, literal_solve
+from blendatten_core.resources import default_model
+from blendatten_core.solver import FEW_SLIDERS
 
 EXACT = 1e-8
 
@@ -230,14 +234,21 @@ def test_used_sliders_mode(rng):
     assert solver.free == "used"
 
 
-@given(rigs(), st.floats(-2.0, 4.0), st.booleans())
+def with_ranges(model: BlendshapeModel, seed: int) -> BlendshapeModel:
+    """The rig with random slider ranges: some negative, some narrow."""
+    rng = np.random.default_rng(seed)
+    ranges = np.sort(rng.uniform(-1.5, 1.5, size=(model.n_targets, 2)), axis=1)
+    ranges[:, 1] += 0.05
+    return BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
+
+
+@given(rigs(), log_alpha, st.booleans())
 def test_bounds_match_scipy_lsq_linear(rig, log_a, restrict):
     model, selection, w_slider, w_ref = rig
     m = model.n_targets
+    model = with_ranges(model, m)
+    ranges = model.ranges
     rng = np.random.default_rng(m)
-    ranges = np.sort(rng.uniform(-1.5, 1.5, size=(m, 2)), axis=1)
-    ranges[:, 1] += 0.05
-    model = BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
     w_ref = np.clip(w_ref, ranges[:, 0], ranges[:, 1])
     free = np.ones(m, bool) if not restrict else rng.random(m) < 0.6
     alpha = 10.0**log_a
@@ -250,11 +261,108 @@ def test_bounds_match_scipy_lsq_linear(rig, log_a, restrict):
         return
     inside = (w[free] >= ranges[free, 0]) & (w[free] <= ranges[free, 1])
     assert inside.all()
+    assert stacked_kkt_violation(model, selection, alpha, w, w_slider, w_ref, 0.0, free) < 1e-9
     expected = dense_solve(model, selection, alpha, w_slider, w_ref, free=free, bounds=True)
     ours = objective(model, selection, alpha, w, w_slider, w_ref)
     best = objective(model, selection, alpha, expected, w_slider, w_ref)
     assert ours <= best * (1 + 1e-9) + 1e-12
-    assert motion_error(model, w, expected, w_slider, w_ref) < 1e-6  # lsq_linear's own accuracy
+    if abs(log_a) <= 4:  # lsq_linear's own accuracy suffers at extreme a
+        assert motion_error(model, w, expected, w_slider, w_ref) < 1e-6
+
+
+@given(rigs(), log_alpha, st.sampled_from([0.02, FEW_SLIDERS, 0.3, 0.8]), st.booleans(), st.data())
+def test_few_sliders_is_exact(rig, log_a, strength, bounds, data):
+    """The L1 option against a general-purpose optimiser on the stacked least squares: optimal
+    by its own conditions (computed from the rows of D, not the Gram matrix) and no worse."""
+    model, selection, w_slider, w_ref = rig
+    m = model.n_targets
+    model = with_ranges(model, m + 1)
+    if bounds:
+        w_ref = np.clip(w_ref, model.ranges[:, 0], model.ranges[:, 1])
+    free = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)))
+    free[data.draw(st.integers(0, m - 1))] = True
+    alpha = 10.0**log_a
+    solver = AttenuationSolver(
+        model, selection, alpha=alpha, bounds=bounds, sparse=strength, free=np.flatnonzero(free)
+    )
+    w = solver.solve(w_slider, w_ref)
+    assert np.array_equal(w[~free], w_slider[~free])
+    if solver.status:
+        return
+    reference, lam = dense_solve_few(
+        model, selection, alpha, w_slider, w_ref, strength, free=free, bounds=bounds
+    )
+    violation = stacked_kkt_violation(
+        model, selection, alpha, w, w_slider, w_ref, lam, free=free, bounds=bounds
+    )
+    assert violation < 1e-9
+
+    def energy(weights):
+        c = (weights - w_slider)[free]
+        return (
+            objective(model, selection, alpha, weights, w_slider, w_ref) + 2 * lam * np.abs(c).sum()
+        )
+
+    scale = energy(w_slider) + 1e-300
+    assert energy(w) <= energy(reference) + 1e-9 * scale
+
+
+@given(rigs(), st.data())
+def test_constrained_drags_equal_cold_solves(rig, data):
+    """Long warm-started sequences: sliders dragged smoothly, jumps, a and selection changes,
+    locks toggled.  Every frame is optimal and as good as a fresh solver's answer."""
+    model, selection, _, w_ref = rig
+    m = model.n_targets
+    model = with_ranges(model, m + 2)
+    w_ref = np.clip(w_ref, model.ranges[:, 0], model.ranges[:, 1])
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    bounds = data.draw(st.booleans())
+    strength = data.draw(st.sampled_from([0.0, FEW_SLIDERS, 0.4])) if bounds else FEW_SLIDERS
+    solver = AttenuationSolver(model, selection, bounds=bounds, sparse=strength)
+    dragged = rng.choice(m, size=min(2, m), replace=False)
+    sliders = w_ref.copy()
+    for frame in range(30):
+        if frame == 10:
+            solver.alpha = 10.0 ** rng.uniform(-3, 3)
+        if frame == 20:
+            half = Selection(selection.coordinates[: max(1, selection.coordinates.size // 2)])
+            solver.set_selection(half)
+        if frame == 15 and m > 1:
+            solver.free = [i for i in range(m) if i != dragged[0]]
+        if frame == 25:
+            solver.free = "all"
+        if frame % 7 == 6:  # a jump
+            sliders[dragged] = rng.uniform(-2, 2, size=dragged.size)
+        else:
+            sliders[dragged] += rng.normal(scale=0.05, size=dragged.size)
+        w = solver.solve(sliders, w_ref)
+        free = solver._free_mask(sliders[None], w_ref)
+        free = np.ones(m, bool) if free is None else free
+        if solver.status:
+            assert np.array_equal(w, sliders)
+            continue
+        alpha, held = solver.alpha, solver.selection
+        lam = strength * float(np.abs(_gradient(model, held, alpha, sliders - w_ref)[free]).max())
+        assert stacked_kkt_violation(model, held, alpha, w, sliders, w_ref, lam, free, bounds) < (
+            1e-9
+        )
+        cold = AttenuationSolver(
+            model, held, alpha=alpha, bounds=bounds, sparse=strength, free=solver.free
+        ).solve(sliders, w_ref)
+        ours = (
+            objective(model, held, alpha, w, sliders, w_ref) + 2 * lam * np.abs(w - sliders).sum()
+        )
+        best = (
+            objective(model, held, alpha, cold, sliders, w_ref)
+            + 2 * lam * np.abs(cold - sliders).sum()
+        )
+        assert ours <= best * (1 + 1e-9) + 1e-12
+
+
+def _gradient(model, selection, alpha, dw1):
+    """``g = a Q dw1`` (half the energy's gradient at no correction), from the rows of D."""
+    S = model.deltas.toarray()[selection.coordinates]
+    return alpha * S.T @ (selection.weights * (S @ dw1))
 
 
 def test_bounds_warm_start_follows_a_drag(rng):
@@ -272,22 +380,124 @@ def test_bounds_warm_start_follows_a_drag(rng):
 
 def test_bounds_reject_infinite_alpha(rng):
     solver = AttenuationSolver(random_model(rng), Selection.from_vertices([0]), alpha=np.inf)
-    with pytest.raises(ValueError, match="inf"):
+    with pytest.raises(ValueError, match="alpha = inf is defined only without bounds"):
         solver.bounds = True
+    with pytest.raises(ValueError, match="bounds=False"):  # says how to get it
+        solver.sparse = FEW_SLIDERS
+    assert not solver.bounds and solver.sparse == 0.0
+    solver.alpha = 3.0
+    solver.sparse = FEW_SLIDERS
+    with pytest.raises(ValueError, match="inf"):
+        solver.alpha = np.inf
+    for bad in (-0.1, np.nan, np.inf):
+        with pytest.raises(ValueError, match="sparse"):
+            solver.sparse = bad
+
+
+def test_wide_ranges_give_the_unconstrained_answer(rng):
+    """Where no range binds, the bounded solve is the paper's formula, bit for bit (and with
+    locked sliders, the restricted formula)."""
+    model = random_model(rng, m=8)
+    model = BlendshapeModel(model.neutral, model.deltas, model.names, ranges=[(-50, 50)] * 8)
+    selection = Selection.from_vertices([1, 2, 3])
+    w_slider, w_ref = rng.uniform(0, 1, 8), rng.uniform(0, 1, 8)
+    for free in ("all", [0, 2, 3, 5, 6]):
+        plain = AttenuationSolver(model, selection, free=free).solve(w_slider, w_ref)
+        bounded = AttenuationSolver(model, selection, free=free, bounds=True)
+        assert np.array_equal(bounded.solve(w_slider, w_ref), plain)
+
+
+def test_few_sliders_is_free_of_the_rigs_units_and_the_moves_size(rng):
+    """The L1 weight is relative to the requested selected motion: a rig in centimetres instead
+    of metres, and a move half as large, give the same answer (scaled with the move)."""
+    model = random_model(rng, m=9, sparsity=0.5)
+    centimetres = BlendshapeModel(model.neutral * 100, model.deltas * 100, model.names)
+    selection = Selection.from_vertices([0, 1, 2, 5])
+    w_ref = rng.uniform(0, 0.5, 9)
+    move = np.zeros(9)
+    move[[1, 4]] = [0.8, -0.3]
+    metres = AttenuationSolver(model, selection, sparse=FEW_SLIDERS)
+    w = metres.solve(w_ref + move, w_ref)
+    assert np.abs(w - (w_ref + move)).max() > 1e-3  # it corrects
+    cm = AttenuationSolver(centimetres, selection, sparse=FEW_SLIDERS).solve(w_ref + move, w_ref)
+    np.testing.assert_allclose(cm, w, atol=1e-10)
+    half = metres.solve(w_ref + move / 2, w_ref)
+    np.testing.assert_allclose(half - w_ref, (w - w_ref) / 2, atol=1e-10)
 
 
 @pytest.mark.parametrize("bounds", [False, True])
+def test_few_sliders_follows_a_drag_continuously(rng, bounds):
+    """No jitter: the applied weights move in proportion to the slider (an L1 term is a convex
+    objective, whose answer is continuous; a greedy choice of sliders would jump)."""
+    model = random_model(rng, m=12, sparsity=0.6)
+    selection = Selection.from_vertices([0, 1, 2, 3, 4])
+    solver = AttenuationSolver(model, selection, bounds=bounds, sparse=FEW_SLIDERS)
+    w_ref = np.zeros(12)
+    w_ref[[2, 5, 7]] = [0.4, 0.6, 0.2]
+    step = 1e-3
+    previous = None
+    largest = 0.0
+    for value in np.arange(0.0, 1.0, step):
+        sliders = w_ref.copy()
+        sliders[3] = value
+        applied = solver.solve(sliders, w_ref)
+        if previous is not None:
+            largest = max(largest, np.abs(applied - previous).max() / step)
+        previous = applied
+    assert largest < 20.0
+
+
+def test_few_sliders_at_full_strength_corrects_nothing(rng):
+    model = random_model(rng, m=6)
+    solver = AttenuationSolver(model, Selection.from_vertices([0, 1]), sparse=1.0)
+    w_slider, w_ref = rng.uniform(0, 1, 6), rng.uniform(0, 1, 6)
+    assert np.array_equal(solver.solve(w_slider, w_ref), w_slider)
+    solver.sparse = 0.0
+    assert np.array_equal(
+        solver.solve(w_slider, w_ref),
+        AttenuationSolver(model, solver.selection).solve(w_slider, w_ref),
+    )
+
+
+@pytest.fixture(scope="module")
+def face():
+    return default_model()
+
+
+@pytest.mark.parametrize("case", [examples.eyelid_case, examples.mouth_corners_case])
+def test_few_sliders_on_the_embedded_face(face, case):
+    """The toggle's default strength changes far fewer sliders than the plain bounded solve and
+    still removes most of the selected motion."""
+    case = case(face)
+    solver = AttenuationSolver(face, case.selection)
+    changed, removed = {}, {}
+    for label, free, bounds, sparse in [
+        ("unbounded", "all", False, 0.0),
+        ("unbounded, used", "used", False, 0.0),
+        ("bounded", "all", True, 0.0),
+        ("bounded, few", "all", True, FEW_SLIDERS),
+    ]:
+        solver.free, solver.bounds, solver.sparse = free, bounds, sparse
+        applied = solver.solve(case.w_slider, case.w_ref)
+        changed[label] = int((np.abs(applied - case.w_slider) > 0.01).sum())
+        removed[label] = solver.metrics.selected_motion_removed
+    assert changed["bounded, few"] <= changed["bounded"] / 2
+    assert removed["bounded, few"] > 0.7 * removed["bounded"]
+    assert removed["bounded, few"] > 0.5
+
+
+@pytest.mark.parametrize("bounds, sparse", [(False, 0.0), (True, 0.0), (True, FEW_SLIDERS)])
 @pytest.mark.parametrize("free", ["all", "used"])
-def test_solve_many_equals_solve_per_frame(rng, bounds, free):
+def test_solve_many_equals_solve_per_frame(rng, bounds, sparse, free):
     model = random_model(rng, m=6)
     selection = Selection.from_vertices([2, 4, 7], "xy")
     frames = rng.uniform(0, 1, size=(20, 6))
     frames[:, 5] = 0.0
     w_ref = np.zeros(6)
-    solver = AttenuationSolver(model, selection, free=free, bounds=bounds)
+    solver = AttenuationSolver(model, selection, free=free, bounds=bounds, sparse=sparse)
     batch = solver.solve_many(frames, w_ref)
     fixed = list(np.flatnonzero(frames.any(axis=0))) if free == "used" else "all"
-    single = AttenuationSolver(model, selection, free=fixed, bounds=bounds)
+    single = AttenuationSolver(model, selection, free=fixed, bounds=bounds, sparse=sparse)
     for frame, row in zip(frames, batch, strict=True):
         assert np.allclose(single.solve(frame, w_ref), row, atol=1e-10)
 
@@ -310,10 +520,11 @@ def test_metrics_match_their_definitions(rng):
     assert 0.0 < metrics.selected_motion_removed < 1.0
 
 
-def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch):
+@pytest.mark.parametrize("bounds, sparse", [(False, 0.0), (True, 0.0), (False, 0.1), (True, 0.1)])
+def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch, bounds, sparse):
     """After a selection change, slider and a changes use only k x m and m x m quantities."""
     model = random_model(rng, n=50, m=6)
-    solver = AttenuationSolver(model, Selection.from_vertices([3, 8]))
+    solver = AttenuationSolver(model, Selection.from_vertices([3, 8]), bounds=bounds, sparse=sparse)
     solver.solve(rng.normal(size=6))
     built = []
     original = solver_module._Modes.of
