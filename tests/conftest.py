@@ -3,6 +3,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import tempfile
+from pathlib import Path
 
 # The posing tool's autosave and recent files go to a folder of the test run, never the user's.
 os.environ["BLENDATTEN_STATE_DIR"] = tempfile.mkdtemp(prefix="blendatten-state-")
@@ -90,3 +91,34 @@ def xvfb_display():
     yield display
     server.terminate()
     server.wait(timeout=10)
+
+
+VALIDATOR_MODULES = Path(__file__).resolve().parents[1] / ".tools" / "node_modules"
+VALIDATOR_SCRIPT = Path(__file__).parent / "tools" / "validate_gltf.mjs"
+
+
+@pytest.fixture(scope="session")
+def validate():
+    """The Khronos glTF-Validator (``python3 make.py test`` installs it): paths in, reports out."""
+    import json
+    import shutil
+    import subprocess
+
+    node = shutil.which("node")
+    if node is None or not (VALIDATOR_MODULES / "gltf-validator").is_dir():
+        message = "the glTF validator is not installed (python3 make.py test installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+
+    def run(*paths: Path) -> list[dict]:
+        result = subprocess.run(
+            [node, str(VALIDATOR_SCRIPT), *map(str, paths)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "NODE_PATH": str(VALIDATOR_MODULES)},
+        )
+        return json.loads(result.stdout)
+
+    return run

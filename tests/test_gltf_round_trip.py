@@ -12,7 +12,6 @@ import pytest
 import rigs
 from cli_runner import run
 from gltf_builder import Builder, quad
-from test_gltf_validator import validate  # noqa: F401  (the fixture)
 
 from blendatten_core import InputError
 from blendatten_core.io import load_model, write_glb
@@ -74,7 +73,7 @@ def test_convert_keeps_skins_materials_textures_animations_and_target_lists(
     assert (again.deltas != first.deltas).nnz == 0
 
 
-def test_a_posed_export_sets_the_weights_and_keeps_the_rig(avatar, tmp_path, validate):  # noqa: F811
+def test_a_posed_export_sets_the_weights_and_keeps_the_rig(avatar, tmp_path, validate):
     model = load_model(avatar)
     pose = model.weight_vector({"jawOpen": 0.7, "eyeBlinkLeft": 0.3})
     write_glb(tmp_path / "posed.glb", model, pose=pose)
@@ -112,7 +111,7 @@ def _textured_gltf(folder: Path, *, image_uri: str | None = "skin.png") -> Path:
 
 
 @pytest.mark.parametrize("image", ["skin.png", None])
-def test_external_buffers_and_images_are_embedded(tmp_path, validate, image):  # noqa: F811
+def test_external_buffers_and_images_are_embedded(tmp_path, validate, image):
     source = _textured_gltf(tmp_path, image_uri=image)
     out = tmp_path / "out.glb"
     assert run("convert", source, out).returncode == 0
@@ -160,7 +159,7 @@ def test_an_image_outside_the_folder_or_missing_is_one_line(tmp_path):
         "SimpleMorph",
     ],
 )
-def test_khronos_samples_convert_whole(sample, tmp_path, validate):  # noqa: F811
+def test_khronos_samples_convert_whole(sample, tmp_path, validate):
     source = SAMPLES / sample / "glTF" / f"{sample}.gltf"
     out = tmp_path / f"{sample}.glb"
     assert run("convert", source, out).returncode == 0

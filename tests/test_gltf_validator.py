@@ -1,42 +1,11 @@
 """Every GLB the project writes passes the Khronos glTF-Validator with zero errors."""
 
 import json
-import os
-import shutil
-import subprocess
-from pathlib import Path
 
-import pytest
 from reference import random_model
 
 from blendatten_core.io import write_glb
 from blendatten_core.resources import default_face_path, default_model
-
-ROOT = Path(__file__).resolve().parents[1]
-MODULES = ROOT / ".tools" / "node_modules"
-SCRIPT = Path(__file__).parent / "tools" / "validate_gltf.mjs"
-
-
-@pytest.fixture(scope="module")
-def validate():
-    node = shutil.which("node")
-    if node is None or not (MODULES / "gltf-validator").is_dir():
-        message = "the glTF validator is not installed (python3 make.py test installs it)"
-        if os.environ.get("CI"):
-            pytest.fail(message)
-        pytest.skip(message)
-
-    def run(*paths: Path) -> list[dict]:
-        result = subprocess.run(
-            [node, str(SCRIPT), *map(str, paths)],
-            capture_output=True,
-            text=True,
-            check=True,
-            env={**os.environ, "NODE_PATH": str(MODULES)},
-        )
-        return json.loads(result.stdout)
-
-    return run
 
 
 def test_written_glbs_validate(validate, tmp_path, rng):
