@@ -21,10 +21,21 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, SetupError
+from .solver import FEW_SLIDERS
 from .units import UNIT_NAMES, UNITS, UP_AXES, format_mm
 
 EXIT_BAD_INPUT = 2
 EXIT_SETUP = 3  # the machine cannot do it (no EGL, missing extras): one line says what to install
+
+
+def _strength(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
+    return value
 
 
 def _alpha(text: str) -> float:
@@ -184,6 +195,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     # The default since slider ranges are respected; still accepted from older scripts.
     attenuate.add_argument("--bounds", action="store_true", help=argparse.SUPPRESS)
+    attenuate.add_argument(
+        "--few-sliders",
+        nargs="?",
+        type=_strength,
+        const=FEW_SLIDERS,
+        default=0.0,
+        metavar="S",
+        help="prefer corrections that change few sliders (an L1 term; S from 0 to 1, relative to "
+        f"the move, {FEW_SLIDERS:g} when not given)",
+    )
     attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv")
     attenuate.set_defaults(handler=_attenuate)
 
@@ -447,10 +468,15 @@ def _attenuate(args: argparse.Namespace) -> int:
     free: str | list[str] = args.free
     if free not in ("all", "used"):
         free = [name.strip() for name in free.split(",") if name.strip()]
-    if args.alpha == np.inf and not args.unbounded:
-        raise InputError(None, "--alpha inf holds the selection exactly; it needs --unbounded")
+    if args.alpha == np.inf and (not args.unbounded or args.few_sliders):
+        raise InputError(
+            None,
+            "--alpha inf holds the selection exactly; it needs --unbounded (and no --few-sliders)",
+        )
     try:
-        solver = AttenuationSolver(model, selection, free=free, bounds=not args.unbounded)
+        solver = AttenuationSolver(
+            model, selection, free=free, bounds=not args.unbounded, sparse=args.few_sliders
+        )
         if args.alpha is not None:
             solver.alpha = args.alpha
     except ValueError as error:
@@ -474,6 +500,7 @@ def _attenuate(args: argparse.Namespace) -> int:
             "weights": model.weight_mapping(applied),
             "alpha": solver.alpha,
             "bounded": not args.unbounded,
+            "few_sliders": args.few_sliders,
             "metrics": metrics_record(model, metrics, w_slider, applied),
         }
         if solver.status:

@@ -22,6 +22,7 @@ import numpy as np
 from .model import AXES, BlendshapeModel
 from .names import NameIndex
 from .selection import Selection
+from .solver import FEW_SLIDERS
 
 #: How many vertices a case holds (the paper's Fig. 5 holds six near the eye).
 HELD_VERTICES = 6
@@ -37,9 +38,10 @@ SLIDER_CHANGE = 0.01
 #: The correction policies the example and the demo compare: (label, solver settings).  The
 #: first is the tool's default.
 POLICIES: tuple[tuple[str, dict], ...] = (
-    ("within slider ranges (default)", {"free": "all", "bounds": True}),
-    ("paper's formula, all sliders", {"free": "all", "bounds": False}),
-    ("paper's formula, sliders in use", {"free": "used", "bounds": False}),
+    ("within slider ranges (default)", {"free": "all", "bounds": True, "sparse": 0.0}),
+    ("within ranges, few sliders", {"free": "all", "bounds": True, "sparse": FEW_SLIDERS}),
+    ("paper's formula, all sliders", {"free": "all", "sparse": 0.0, "bounds": False}),
+    ("paper's formula, sliders in use", {"free": "used", "sparse": 0.0, "bounds": False}),
 )
 
 
@@ -126,10 +128,14 @@ def sliders_changed(w_slider: np.ndarray, applied: np.ndarray) -> int:
 
 
 def metrics_record(model: BlendshapeModel, metrics, w_slider, applied) -> dict[str, float]:
-    """A solve's metrics as the JSON outputs write them: lengths in millimetres."""
+    """A solve's metrics as the JSON outputs write them: lengths in millimetres; the weighted
+    selected motion (what a soft selection's solve minimises) beside the plain one."""
+    mm = model.to_mm
     return {
-        "selected_motion_before_mm": float(model.to_mm(metrics.selected_motion_before)),
-        "selected_motion_after_mm": float(model.to_mm(metrics.selected_motion_after)),
+        "selected_motion_before_mm": float(mm(metrics.selected_motion_before)),
+        "selected_motion_after_mm": float(mm(metrics.selected_motion_after)),
+        "weighted_selected_motion_before_mm": float(mm(metrics.weighted_selected_motion_before)),
+        "weighted_selected_motion_after_mm": float(mm(metrics.weighted_selected_motion_after)),
         "selected_motion_removed": metrics.selected_motion_removed,
         "unselected_deviation": metrics.unselected_deviation,
         "sliders_changed": sliders_changed(w_slider, applied),

@@ -105,18 +105,25 @@ class SolveMetrics:
     #: ``|Sbar (dw2 - dw1)| / |Sbar dw1|``: deviation from the requested move elsewhere
     #: (0 when the request does not move the unselected coordinates).
     unselected_deviation: float
+    #: ``|L^1/2 S dw1|`` and ``|L^1/2 S dw2|``: the selected motion weighted as the solver
+    #: weighs it (equal to the above for a hard selection; for a soft one, what is minimised).
+    weighted_selected_motion_before: float = 0.0
+    weighted_selected_motion_after: float = 0.0
 
     @property
     def selected_motion_removed(self) -> float:
-        """Fraction of the selected motion that attenuation removed (0 when there was none)."""
-        if self.selected_motion_before == 0.0:
+        """Fraction of the (weighted) selected motion that attenuation removed (0 when there
+        was none)."""
+        if self.weighted_selected_motion_before == 0.0:
             return 0.0
-        return 1.0 - self.selected_motion_after / self.selected_motion_before
+        return 1.0 - self.weighted_selected_motion_after / self.weighted_selected_motion_before
 
     def as_dict(self) -> dict[str, float]:
         return {
             "selected_motion_before": self.selected_motion_before,
             "selected_motion_after": self.selected_motion_after,
+            "weighted_selected_motion_before": self.weighted_selected_motion_before,
+            "weighted_selected_motion_after": self.weighted_selected_motion_after,
             "unselected_deviation": self.unselected_deviation,
         }
 
@@ -402,10 +409,13 @@ class AttenuationSolver:
             return float(np.sqrt(max(x @ G @ x - (L * (S @ x) ** 2).sum(), 0.0)))
 
         requested = unselected_norm(dw1)
+        root = np.sqrt(L)
         return SolveMetrics(
             selected_motion_before=float(np.linalg.norm(S @ dw1)),
             selected_motion_after=float(np.linalg.norm(S @ dw2)),
             unselected_deviation=unselected_norm(deviation) / requested if requested > 0 else 0.0,
+            weighted_selected_motion_before=float(np.linalg.norm(root * (S @ dw1))),
+            weighted_selected_motion_after=float(np.linalg.norm(root * (S @ dw2))),
         )
 
     # -- internals ------------------------------------------------------------------------------

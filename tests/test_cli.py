@@ -46,10 +46,20 @@ def test_attenuate_json_end_to_end(files):
     assert set(metrics) == {
         "selected_motion_before_mm",
         "selected_motion_after_mm",
+        "weighted_selected_motion_before_mm",
+        "weighted_selected_motion_after_mm",
         "selected_motion_removed",
         "unselected_deviation",
         "sliders_changed",
     }
+    # The selection is soft (vertex 7's y at 0.5): the weighted motion, which the solve
+    # minimises, is reported beside the plain one, and the removal is of the weighted one.
+    assert metrics["weighted_selected_motion_before_mm"] < metrics["selected_motion_before_mm"]
+    assert metrics["selected_motion_removed"] == pytest.approx(
+        1
+        - metrics["weighted_selected_motion_after_mm"]
+        / metrics["weighted_selected_motion_before_mm"]
+    )
     assert metrics["selected_motion_after_mm"] < metrics["selected_motion_before_mm"]
     # The model is in metres (as the NPZ says): the lengths are a thousand times the solver's.
     metrics_before = AttenuationSolver(model, selection, bounds=True)
@@ -80,6 +90,16 @@ def test_attenuate_options(files):
     w = written["weights"]
     assert w["browUp"] == 0.4 and w["jawLeft"] == 0.0 and w["blink"] == 0.0  # locked
     assert all(0.0 <= value <= 1.0 for value in w.values())
+    # Prefer few sliders: an L1 term on the correction, within the ranges.
+    assert main([*args, "--few-sliders"]) == 0
+    few = json.loads(out.read_text())
+    assert few["few_sliders"] == pytest.approx(0.05) and few["bounded"]
+    assert main(args) == 0
+    plain = json.loads(out.read_text())
+    assert few["metrics"]["sliders_changed"] <= plain["metrics"]["sliders_changed"]
+    with pytest.raises(SystemExit) as refused:  # a strength is between 0 and 1
+        main([*args, "--few-sliders", "2"])
+    assert refused.value.code == 2
     assert main([*args, "--free", "used", "--alpha", "inf", "--unbounded"]) == 0
     written = json.loads(out.read_text())
     assert written["alpha"] == "inf"

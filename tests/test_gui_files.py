@@ -37,7 +37,7 @@ def posed(app):
     app.action_toggle_attenuation()
     app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
     app.edit(edits.set_alpha, 123.0)
-    app.edit(edits.set_options, free_mode="used", bounds=True)
+    app.edit(edits.set_options, free_mode="used", bounds=True, sparse=0.05)
     app.edit(edits.toggle_lock, face.target_index("jawOpen"))
     app.edit(edits.toggle_new_axis, "z")
     app.action_toggle_wireframe()
@@ -49,11 +49,12 @@ def same_document(a, b):
         x, y = getattr(a, field), getattr(b, field)
         assert (x is None and y is None) or np.array_equal(x, y), field
     assert a.selection == b.selection
-    assert (a.alpha, a.free_mode, a.locked, a.bounds, a.new_axes) == (
+    assert (a.alpha, a.free_mode, a.locked, a.bounds, a.sparse, a.new_axes) == (
         b.alpha,
         b.free_mode,
         b.locked,
         b.bounds,
+        b.sparse,
         b.new_axes,
     )
 

@@ -36,6 +36,25 @@ def test_engage_holds_and_release_bakes(face):
     assert not posing.state.engaged and np.array_equal(posing.applied(), applied)
 
 
+def test_prefer_few_sliders_changes_fewer_sliders(face):
+    from blendatten_core.examples import sliders_changed
+    from blendatten_core.solver import FEW_SLIDERS
+
+    case = examples.eyelid_case(face)
+    state = edits.replace(
+        edits.initial_state(face), sliders=case.w_ref.copy(), selection=case.selection
+    )
+    posing = Posing(face, state)
+    posing.state = edits.engage(posing.state, posing.applied())
+    posing.state = edits.replace(posing.state, sliders=case.w_slider.copy())
+    plain = sliders_changed(case.w_slider, posing.applied())
+    posing.state = edits.set_options(posing.state, sparse=FEW_SLIDERS)
+    few = sliders_changed(case.w_slider, posing.applied())
+    assert few < plain and posing.metrics.selected_motion_removed > 0.6
+    applied = posing.applied()
+    assert (applied >= face.ranges[:, 0]).all() and (applied <= face.ranges[:, 1]).all()
+
+
 def test_release_bakes_out_of_range_weights_only_when_unbounded_was_chosen(face):
     case = examples.eyelid_case(face)
     low, high = face.ranges[:, 0], face.ranges[:, 1]

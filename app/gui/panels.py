@@ -10,8 +10,10 @@ import math
 
 import numpy as np
 
+from blendatten_core.examples import sliders_changed
 from blendatten_core.model import AXES
 from blendatten_core.names import REGIONS, region_of
+from blendatten_core.solver import FEW_SLIDERS
 from blendatten_core.units import UNIT_NAMES, UNITS
 
 from ..camera import UP_AXES
@@ -174,12 +176,25 @@ def attenuation_panel(app, imgui) -> None:
             "on: corrected weights stay inside each slider's range (the default)\n"
             "off: the paper's formula as written; corrections may leave the ranges"
         )
+    if imgui.checkbox("prefer few sliders", state.sparse > 0)[0]:
+        app.edit(edits.set_options, sparse=0.0 if state.sparse > 0 else FEW_SLIDERS)
+    app.remember_item("few sliders", imgui)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(
+            "correct with as few sliders as will do (an L1 term on the correction):\n"
+            "a little more selected motion stays, far fewer sliders change"
+        )
     imgui.text_disabled(f"locked sliders: {len(state.locked)} (L beside a slider)")
     imgui.separator()
     metrics = posing.metrics
     if engaged and metrics is not None:
-        imgui.text(f"selected motion removed: {100 * metrics.selected_motion_removed:.1f}%")
+        soft = " (weighted)" if state.selection.is_soft else ""
+        imgui.text(f"selected motion removed{soft}: {100 * metrics.selected_motion_removed:.1f}%")
+        if imgui.is_item_hovered() and soft:
+            imgui.set_tooltip("each coordinate counts by its selection weight, as in the solve")
         imgui.text(f"rest of the move deviates: {100 * metrics.unselected_deviation:.1f}%")
+        changed = sliders_changed(state.sliders, posing.applied())
+        imgui.text(f"sliders the correction changes: {changed}")
     elif engaged and posing.solver.status:
         imgui.text_wrapped(posing.solver.status)
     else:

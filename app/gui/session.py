@@ -6,7 +6,7 @@ A session file is JSON::
      "targets": null, "delta": false, "units": "cm", "vertices": 4842,
      "state": {"sliders": {name: w}, "reference": {name: w} | null, "selection": {...},
                "alpha": null | a | "inf", "free_mode": "all", "locked": [name, ...],
-               "bounds": false, "new_axes": "xyz"},
+               "bounds": true, "sparse": 0.0, "new_axes": "xyz"},
      "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg, "up": "y"},
      "view": {"wireframe": false, "heat_map": false,
               "parts": [{"name": "head", "visible": true, "pickable": true}, ...]}}
@@ -89,6 +89,7 @@ def session_json(
             "free_mode": state.free_mode,
             "locked": sorted(model.names[i] for i in state.locked),
             "bounds": state.bounds,
+            "sparse": state.sparse,
             "new_axes": state.new_axes,
         },
         "camera": {
@@ -159,8 +160,19 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
         axes = saved.get("new_axes", "xyz")
         if not axes or set(axes) - set("xyz"):
             raise ValueError(f"new_axes must be letters among x, y, z, got {axes!r}")
+        sparse = float(saved.get("sparse", 0.0))
+        if not 0.0 <= sparse <= 1.0:  # also NaN
+            raise ValueError(f"sparse must be between 0 and 1, got {saved.get('sparse')!r}")
         state = PoseState(
-            sliders, reference, selection, alpha, free_mode, locked, bool(saved.get("bounds")), axes
+            sliders=sliders,
+            reference=reference,
+            selection=selection,
+            alpha=alpha,
+            free_mode=free_mode,
+            locked=locked,
+            bounds=bool(saved.get("bounds", True)),
+            sparse=sparse,
+            new_axes=axes,
         )
         camera = _camera_fields(obj.get("camera", {}))
         view = _view_fields(obj.get("view", {}), model)

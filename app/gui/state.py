@@ -31,6 +31,7 @@ class PoseState:
     locked: frozenset[int] = frozenset()  # never corrected
     bounds: bool = True  # keep corrected weights inside the slider ranges (False: the paper's
     # formula as written)
+    sparse: float = 0.0  # prefer corrections that change few sliders (the solver's L1 strength)
     new_axes: str = "xyz"  # axes that newly selected vertices get
 
     @property
@@ -110,7 +111,7 @@ def set_vertex_axes(state: PoseState, vertex: int, axes: str, weight: float = 1.
 
 
 def set_options(state: PoseState, **options) -> PoseState:
-    unknown = set(options) - {"free_mode", "locked", "bounds"}
+    unknown = set(options) - {"free_mode", "locked", "bounds", "sparse"}
     if unknown:
         raise ValueError(f"unknown solver options: {sorted(unknown)}")
     if options.get("free_mode", state.free_mode) not in FREE_MODES:
@@ -158,10 +159,14 @@ class Posing:
         if solver.selection is not state.selection:
             solver.set_selection(state.selection)
         if state.alpha != (None if solver.alpha_is_default else solver.alpha):
-            solver.bounds = False  # a = inf is only defined without bounds; set again below
+            # a = inf is only defined without bounds or the few-sliders term; set again below
+            solver.bounds, solver.sparse = False, 0.0
             solver.alpha = state.alpha
-        # Bounds need a finite a (the GUI's slider never reaches inf; a session file might).
-        solver.bounds = state.bounds and bool(np.isfinite(solver.alpha))
+        # Bounds and the few-sliders term need a finite a (the GUI's slider never reaches inf; a
+        # session file might).
+        finite = bool(np.isfinite(solver.alpha))
+        solver.bounds = state.bounds and finite
+        solver.sparse = state.sparse if finite else 0.0
         m = self.model.n_targets
         free = np.ones(m, dtype=bool)
         if state.free_mode == "used":
