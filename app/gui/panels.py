@@ -119,7 +119,7 @@ def sliders_panel(app, imgui) -> None:
 
 #: The right-hand column's panels, top to bottom, with their first heights (the last one takes
 #: what is left above the status bar).
-RIGHT_COLUMN = (("Attenuation", 250.0), ("Selection", 236.0), ("View", None))
+RIGHT_COLUMN = (("Attenuation", 296.0), ("Selection", 206.0), ("View", None))
 STATUS_BAR_HEIGHT = 32.0
 
 
