@@ -4,9 +4,10 @@ Given a moderngl context (a glfw window's, or an EGL one from :func:`create_offs
 a :class:`Renderer` draws the model at given positions with lighting, an optional heat map of
 motion relative to a reference pose, a wireframe overlay and the selection as axis-coloured
 markers.  The pose is blended on the CPU (float32, from the sparse deltas) only when the weights
-change; normals are recomputed for each pose (or taken from the model's normal targets), and a
-change costs one vertex-buffer write.  Each draw sets its own GL state (imgui leaves blending and
-scissoring on).
+change (:meth:`Renderer.update_pose`; :meth:`Renderer.update` takes positions from elsewhere,
+such as the demo's frozen pose); normals are recomputed for each pose (or taken from the model's
+normal targets), and a change costs one vertex-buffer write.  Each draw sets its own GL state
+(imgui leaves blending and scissoring on).
 """
 
 from __future__ import annotations
@@ -281,11 +282,7 @@ class Renderer:
         ctx.enable_only(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
         if clear:
             ctx.clear(*options.background, 1.0, depth=1.0)
-        view = camera.view_matrix().T.astype("f4").tobytes()
-        projection = camera.projection_matrix().T.astype("f4").tobytes()
-        for program in (self.mesh_program, self.wire_program, self.marker_program):
-            program["u_view"].write(view)
-            program["u_projection"].write(projection)
+        set_camera(camera, self.mesh_program, self.wire_program, self.marker_program)
         mesh = self.mesh_program
         mesh["u_base_colour"].value = options.base_colour
         mesh["u_flat"].value = options.flat
@@ -309,8 +306,7 @@ class Renderer:
         """This pose's wireframe, translucent, over whatever was drawn before."""
         moderngl = self._moderngl
         self.ctx.enable_only(moderngl.DEPTH_TEST | moderngl.BLEND)
-        self.wire_program["u_view"].write(camera.view_matrix().T.astype("f4").tobytes())
-        self.wire_program["u_projection"].write(camera.projection_matrix().T.astype("f4").tobytes())
+        set_camera(camera, self.wire_program)
         self.wire_program["u_colour"].value = GHOST_COLOUR if colour is None else colour
         if self.edge_count:
             self.wire_vao.render(moderngl.LINES, vertices=2 * self.edge_count)
@@ -327,10 +323,7 @@ class Renderer:
             framebuffer.use()
             ctx.enable_only(self._moderngl.DEPTH_TEST)
             framebuffer.clear(depth=1.0)
-            self.mesh_program["u_view"].write(camera.view_matrix().T.astype("f4").tobytes())
-            self.mesh_program["u_projection"].write(
-                camera.projection_matrix().T.astype("f4").tobytes()
-            )
+            set_camera(camera, self.mesh_program)
             if self.pick_face_count:
                 self.pick_vao.render(self._moderngl.TRIANGLES, vertices=3 * self.pick_face_count)
             data = np.frombuffer(depth.read(alignment=1), dtype=np.float32)
@@ -348,6 +341,22 @@ class Renderer:
                          self.ibo, self.pick_ibo, self.edge_ibo, self.marker_vbo,
                          self.mesh_program, self.wire_program, self.marker_program):  # fmt: skip
             resource.release()
+
+
+def set_camera(camera: Camera, *programs) -> None:
+    """Upload the camera's view and projection (float32, column-major) to each program."""
+    view = camera.view_matrix().T.astype("f4").tobytes()
+    projection = camera.projection_matrix().T.astype("f4").tobytes()
+    for program in programs:
+        program["u_view"].write(view)
+        program["u_projection"].write(projection)
+
+
+def read_pixels(framebuffer, size: tuple[int, int]) -> np.ndarray:
+    """(height, width, 3) uint8 pixels of ``framebuffer``, top row first (GL reads bottom up)."""
+    width, height = (int(v) for v in size)
+    data = framebuffer.read(viewport=(0, 0, width, height), components=3, alignment=1)
+    return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1].copy()
 
 
 class OffscreenTarget:
@@ -369,9 +378,7 @@ class OffscreenTarget:
     def read(self) -> np.ndarray:
         """(height, width, 3) uint8, top row first."""
         self.ctx.copy_framebuffer(self.resolved, self.multisampled)
-        width, height = self.size
-        data = self.resolved.read(components=3, alignment=1)
-        return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1].copy()
+        return read_pixels(self.resolved, self.size)
 
     def release(self) -> None:
         # Unbind first: moderngl re-binds the previous framebuffer after creating the next one,

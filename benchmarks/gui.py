@@ -68,12 +68,12 @@ def measure(name, model, size, frames):
     slider = model.n_targets // 2
     on = median_ms(drag, frames)
     solve = 1000 * app.posing.solve_seconds
-    positions = app.renderer.positions
+    positions = app.scene.renderer.positions
     camera = app.camera
     pixels = camera.project(positions[held.vertices], *size)
     rays = [camera.ray(x, y, *size) for x, y in pixels]
     picking = median_ms(lambda: [pick(o, d, positions, model.faces) for o, d in rays[:1]], frames)
-    depth = median_ms(lambda: app.renderer.depth_image(camera, size), 10)
+    depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size), 10)
     host.close()
     return name, model.n_vertices, model.n_targets, idle, off, on, solve, picking, depth
 

@@ -114,7 +114,7 @@ def _parser() -> argparse.ArgumentParser:
 
     export = commands.add_parser("export", parents=[model_options], help=COMMANDS["export"])
     export.add_argument("--weights", required=True, metavar="W.json", help="the pose")
-    export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb")
+    export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb|.stl|.off")
     export.set_defaults(handler=_export)
 
     render = commands.add_parser(
@@ -405,19 +405,14 @@ def _convert(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from .io import read_weights, write_glb, write_obj, write_ply
+    from .io import read_weights
+    from .io.posed import check_posed_suffix, write_posed_mesh
 
     out = Path(args.out)
-    suffix = out.suffix.lower()
-    if suffix not in (".obj", ".ply", ".glb"):
-        raise InputError(out, "the output must be an .obj, .ply or .glb file")
+    check_posed_suffix(out)
     _check_output_folder(out)
     model = _load(args)
-    weights = read_weights(args.weights, model)
-    if suffix == ".glb":
-        write_glb(out, model, pose=weights)
-    else:
-        (write_obj if suffix == ".obj" else write_ply)(out, model.blend(weights), model.faces)
+    write_posed_mesh(out, model, read_weights(args.weights, model))
     print(f"wrote {out}: the pose of {args.weights}")
     return 0
 
@@ -475,16 +470,20 @@ def _attenuate(args: argparse.Namespace) -> int:
         )
     try:
         solver = AttenuationSolver(
-            model, selection, free=free, bounds=not args.unbounded, sparse=args.few_sliders
+            model,
+            selection,
+            alpha=args.alpha,
+            free=free,
+            bounds=not args.unbounded,
+            sparse=args.few_sliders,
         )
-        if args.alpha is not None:
-            solver.alpha = args.alpha
     except ValueError as error:
         raise InputError(None, str(error)) from None
 
     if curve:
         labels, columns, frames = read_frames_csv(args.weights, model)
-        applied = solver.solve_many(frames, w_ref)
+        outcome = solver.solve_many(frames, w_ref)
+        applied = outcome.weights
         _check_corrected(applied, args.weights, labels)
         # The input's columns first, then any other slider the correction moved.
         changed = np.flatnonzero(np.abs(applied).max(axis=0) > 0)
@@ -493,9 +492,10 @@ def _attenuate(args: argparse.Namespace) -> int:
         print(f"corrected {len(labels)} frames (a = {solver.alpha:.6g}); wrote {out}")
     else:
         w_slider = read_weights(args.weights, model)
-        applied = solver.solve(w_slider, w_ref)
+        outcome = solver.solve(w_slider, w_ref)
+        applied = outcome.weights
         _check_corrected(applied, args.weights)
-        metrics = solver.metrics
+        metrics = outcome.metrics
         result = {
             "weights": model.weight_mapping(applied),
             "alpha": solver.alpha,
@@ -503,8 +503,8 @@ def _attenuate(args: argparse.Namespace) -> int:
             "few_sliders": args.few_sliders,
             "metrics": metrics_record(model, metrics, w_slider, applied),
         }
-        if solver.status:
-            result["status"] = solver.status
+        if not outcome.solved:
+            result["status"] = outcome.message
         write_json(out, result)
         removed = 100.0 * metrics.selected_motion_removed
         print(
@@ -514,8 +514,8 @@ def _attenuate(args: argparse.Namespace) -> int:
             f"the rest of the move deviates {100.0 * metrics.unselected_deviation:.1f}%, "
             f"{sliders_changed(w_slider, applied)} sliders corrected; wrote {out}"
         )
-    if solver.status:
-        print(solver.status)
+    if not outcome.solved:
+        print(outcome.message)
     return 0
 
 

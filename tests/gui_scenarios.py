@@ -59,7 +59,7 @@ def the_papers_workflow(driver, face):
     driver.key("f")  # nothing selected: frame all
     chosen = []
     for k, vertex in enumerate(case.selection.vertices[:3]):
-        positions = app.renderer.positions.astype(np.float64)
+        positions = app.scene.renderer.positions.astype(np.float64)
         x, y = app.camera.project(positions[[vertex]], *app.size)[0]
         origin, direction = app.camera.ray(x, y, *app.size)
         expected = independent_pick(origin, direction, positions, face.faces)
@@ -79,7 +79,7 @@ def the_papers_workflow(driver, face):
     image = driver.host.image().astype(int)
     for vertex in chosen:
         px, py = (
-            app.camera.project(app.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+            app.camera.project(app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
             .round()
             .astype(int)
         )
@@ -88,7 +88,7 @@ def the_papers_workflow(driver, face):
     # 4. Engage (the E key), then move the sliders that disturb the eyelid.
     driver.key("e")
     assert app.posing.state.engaged
-    held_before = app.renderer.positions[chosen].astype(np.float64)
+    held_before = app.scene.renderer.positions[chosen].astype(np.float64)
     for name in ("browDownLeft", "eyeSquintLeft"):
         driver.set_slider(name, 1.0)
     state = app.posing.state
@@ -138,8 +138,8 @@ def every_shortcut_does_something(driver, face):
 
     def fingerprint():
         state = app.posing.state
-        return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.options,
-                app.camera, app.show_help, app.viewport.brush, app.prompt, app.question, app.should_exit, app.split, app.ghost, app.show_interference)  # fmt: skip
+        return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.view,
+                app.camera, app.files.prompt, app.files.question, app.should_exit, app.view.split, app.view.ghost, app.view.show_interference)  # fmt: skip
 
     seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
     for shortcut in SHORTCUTS:
@@ -154,7 +154,7 @@ def every_shortcut_does_something(driver, face):
         if shortcut.action == "redo":  # something to redo
             app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
             app.action_undo()
-        app.prompt, app.question, app.should_exit = None, None, False  # close any dialog
+        app.files.prompt, app.files.question, app.should_exit = None, None, False  # close any dialog
         driver.frames(2)
         before = fingerprint()
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
@@ -168,7 +168,7 @@ def slider_ctrl_click_types_a_value(driver, face):
     app = driver.app
     driver.click(*driver.centre_of("filter"))
     driver.type_text("jawOp")
-    assert app.filter_text == "jawOp"
+    assert app.view.filter_text == "jawOp"
     driver.frames(2)
     driver.click(*driver.centre_of("slider:jawOpen"), ctrl=True)
     driver.key("a", ctrl=True)  # select what the field holds
@@ -182,9 +182,9 @@ def brush_paints_a_soft_selection(driver, face):
     """The brush (B) paints falling-off weights; Ctrl erases; one stroke is one undo step."""
     app = driver.app
     driver.key("b")
-    assert app.viewport.brush
-    app.viewport.brush_radius = 0.02
-    centre = app.renderer.positions[
+    assert app.view.brush
+    app.set_view(brush_radius=0.02)
+    centre = app.scene.renderer.positions[
         examples.most_moved_vertices(face, "cheekSquintLeft", 1)
     ].astype(float)
     x, y = app.camera.project(centre, *app.size)[0]
@@ -206,7 +206,7 @@ def per_vertex_axes_and_undo(driver, face):
     """Pick a vertex, hold only its y; the slider drag undoes in one step; release redoes."""
     app = driver.app
     vertex = int(examples.most_moved_vertices(face, "jawOpen", 1)[0])
-    x, y = app.camera.project(app.renderer.positions[[vertex]].astype(float), *app.size)[0]
+    x, y = app.camera.project(app.scene.renderer.positions[[vertex]].astype(float), *app.size)[0]
     driver.click(x, y)
     picked = app.last_picked
     assert app.posing.state.selection.axes_of(picked) == "xyz"
@@ -228,14 +228,14 @@ def the_papers_keystrokes(driver, face):
     app = driver.app
     case = examples.eyelid_case(face)
     driver.set_slider("eyeBlinkLeft", 0.6)  # the earlier adjustment
-    placed = app.renderer.positions.astype(np.float64).copy()
+    placed = app.scene.renderer.positions.astype(np.float64).copy()
     driver.set_slider("browDownLeft", 1.0)  # the offending move
     brow = face.target_index("browDownLeft")
     assert app.posing.state.sliders[brow] == pytest.approx(1.0, abs=0.02)
     driver.key("z", ctrl=True)  # undo it
     assert app.posing.state.sliders[brow] == 0.0
     for k, vertex in enumerate(case.selection.vertices):  # select what it disturbed
-        x, y = app.camera.project(app.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+        x, y = app.camera.project(app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
         driver.click(x, y, shift=k > 0)
     held = app.posing.state.selection.vertices
     assert held.size >= 3
@@ -301,7 +301,7 @@ def save_and_quit(driver, face, path):
     driver.type_text(path)
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
-    assert Path(path).exists() and not app.unsaved
+    assert Path(path).exists() and not app.files.unsaved
     driver.key("q", ctrl=True)
     assert not driver.host.open
 
@@ -309,9 +309,9 @@ def save_and_quit(driver, face, path):
 def reload(driver, face, path):
     from blendatten_core.io import read_json
 
-    assert driver.app.open_session(path)
+    assert driver.app.files.open_session(path)
     driver.frames(3)
-    assert driver.app.session() == read_json(path)
+    assert driver.app.files.session() == read_json(path)
 
 
 def crash(driver, face, expected):
@@ -325,8 +325,8 @@ def crash(driver, face, expected):
     start = time.monotonic()
     while time.monotonic() - start < 1.5:  # past the (shortened) autosave delay
         driver.frames(1)
-    assert app.autosave.path.exists()
-    Path(expected).write_text(json.dumps(app.session()))
+    assert app.files.autosave.path.exists()
+    Path(expected).write_text(json.dumps(app.files.session()))
     os.kill(os.getpid(), signal.SIGKILL)  # no clean exit
 
 
@@ -334,24 +334,24 @@ def recover(driver, face, expected):
     import json
 
     app = driver.app
-    assert app.restore_offer is not None  # offered at start-up
+    assert app.files.restore_offer is not None  # offered at start-up
     driver.frames(2)
-    crashed = app.restore_offer.path
+    crashed = app.files.restore_offer.path
     driver.click(*driver.centre_of("restore"))
-    assert app.restore_offer is None and app.unsaved
-    assert app.session()["state"] == json.loads(Path(expected).read_text())["state"]
+    assert app.files.restore_offer is None and app.files.unsaved
+    assert app.files.session()["state"] == json.loads(Path(expected).read_text())["state"]
     # The crashed run's autosave is gone only now that this run autosaved the work itself.
-    assert not crashed.exists() and app.autosave.path.exists()
+    assert not crashed.exists() and app.files.autosave.path.exists()
 
 
 def unsaved_quit(driver, face):
     app, host = driver.app, driver.host
     app.edit(edits.set_slider, face, 3, 0.5)
     host.glfw.set_window_should_close(host.window, True)  # the window's close button
-    assert host.open and app.confirm_quit  # asks instead of closing
+    assert host.open and app.files.confirm_quit  # asks instead of closing
     driver.frames(2)
     driver.click(*driver.centre_of("cancel question"))
-    assert host.open and not app.confirm_quit
+    assert host.open and not app.files.confirm_quit
     driver.key("q", ctrl=True)
     driver.frames(2)
     driver.click(*driver.centre_of("proceed without saving"))
@@ -382,7 +382,7 @@ if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py 
             PROCESS_SCENARIOS[name](driver, default_model(), *args)
         else:
             run(name, host)
-        host.app.finish()
+        host.app.files.finish()
     finally:
         host.close()
     print("scenario passed")

@@ -47,17 +47,17 @@ def edit_and_autosave(host, value=0.5, slider=3):
     app = host.app
     app.edit(edits.set_slider, app.posing.model, slider, value)
     host.frame()  # the autosave is due at once (delay 0)
-    assert app.autosave.path.exists()
-    return json.loads(app.autosave.path.read_text())
+    assert app.files.autosave.path.exists()
+    return json.loads(app.files.autosave.path.read_text())
 
 
 def crash(host):
     """The process dies: its locks go (its own and those of orphans it was offering), its files
     stay."""
-    host.app.autosave._lock.release()
-    for orphan in host.app.orphans:
+    host.app.files.autosave._lock.release()
+    for orphan in host.app.files.orphans:
         orphan.release()
-    host.app.autosave, host.app.orphans = None, []  # nothing of it runs again
+    host.app.files.autosave, host.app.files.orphans = None, []  # nothing of it runs again
 
 
 def autosaves(state_dir):
@@ -69,37 +69,37 @@ def test_closing_the_restore_question_unanswered_keeps_the_work(state_dir, hosts
     saved = edit_and_autosave(first)
     crash(first)
     second = hosts()
-    assert second.app.restore_offer is not None
+    assert second.app.files.restore_offer is not None
     for _ in range(3):
         second.frame()  # the question is on screen
-    second.app.finish()  # the window is closed without an answer
+    second.app.files.finish()  # the window is closed without an answer
     assert len(autosaves(state_dir)) == 1
     third = hosts()
-    assert third.app.restore_offer is not None  # offered again
-    third.app.restore()
-    assert third.app.session()["state"] == saved["state"]
+    assert third.app.files.restore_offer is not None  # offered again
+    third.app.files.restore()
+    assert third.app.files.session()["state"] == saved["state"]
     # The crashed run's file is gone; the restored work is in the new run's own autosave.
-    assert autosaves(state_dir) == [third.app.autosave.path]
+    assert autosaves(state_dir) == [third.app.files.autosave.path]
 
 
 def test_two_instances_never_share_or_delete_each_others_autosave(state_dir, hosts):
     a, b = hosts(), hosts()
     b_saved = edit_and_autosave(b, value=0.9, slider=5)
-    a.app.finish()  # a opens and closes, changing nothing
-    assert b.app.autosave.path.exists()
+    a.app.files.finish()  # a opens and closes, changing nothing
+    assert b.app.files.autosave.path.exists()
     c = hosts()
-    assert c.app.restore_offer is None  # b is alive: its work is not an orphan
+    assert c.app.files.restore_offer is None  # b is alive: its work is not an orphan
     edit_and_autosave(c, value=0.1, slider=7)
-    assert c.app.autosave.path != b.app.autosave.path
-    assert json.loads(b.app.autosave.path.read_text()) == b_saved  # c never wrote it
-    b_path = b.app.autosave.path
+    assert c.app.files.autosave.path != b.app.files.autosave.path
+    assert json.loads(b.app.files.autosave.path.read_text()) == b_saved  # c never wrote it
+    b_path = b.app.files.autosave.path
     crash(b)
     d = hosts()
-    assert [orphan.path for orphan in d.app.orphans] == [b_path]  # not c's
+    assert [orphan.path for orphan in d.app.files.orphans] == [b_path]  # not c's
     e = hosts()
-    assert e.app.restore_offer is None  # d holds the orphan while it offers it
-    d.app.restore()
-    assert d.app.session()["state"] == b_saved["state"]
+    assert e.app.files.restore_offer is None  # d holds the orphan while it offers it
+    d.app.files.restore()
+    assert d.app.files.session()["state"] == b_saved["state"]
 
 
 def test_a_start_offers_every_orphan_one_at_a_time(state_dir, hosts):
@@ -109,10 +109,10 @@ def test_a_start_offers_every_orphan_one_at_a_time(state_dir, hosts):
         crashed.append(edit_and_autosave(host, value=value))
         crash(host)
     host = hosts()
-    assert len(host.app.orphans) == 2
-    host.app.restore_later()
-    host.app.discard_orphan()
-    assert len(autosaves(state_dir)) == 1 and not host.app.orphans
+    assert len(host.app.files.orphans) == 2
+    host.app.files.restore_later()
+    host.app.files.discard_orphan()
+    assert len(autosaves(state_dir)) == 1 and not host.app.files.orphans
 
 
 def test_nothing_changes_the_document_while_the_question_is_open(state_dir, hosts, tmp_path):
@@ -120,22 +120,22 @@ def test_nothing_changes_the_document_while_the_question_is_open(state_dir, host
 
     first = hosts()
     saved = edit_and_autosave(first)
-    orphan_path = first.app.autosave.path
+    orphan_path = first.app.files.autosave.path
     crash(first)
     write_glb(tmp_path / "other.glb", default_model())
     second = hosts()
     document = second.app.posing.state
-    second.app.dropped([str(tmp_path / "other.glb")])  # while Restore? is open
+    second.app.files.dropped([str(tmp_path / "other.glb")])  # while Restore? is open
     for _ in range(3):
         second.frame()
-    assert second.app.posing.state is document and second.app.source.model is None
+    assert second.app.posing.state is document and second.app.files.source.model is None
     assert json.loads(orphan_path.read_text()) == saved  # the crashed work, untouched
-    second.app.restore()
-    assert second.app.session()["state"] == saved["state"]
+    second.app.files.restore()
+    assert second.app.files.session()["state"] == saved["state"]
     second.frame()  # the drop waits no more: the restored work is unsaved, so it asks
-    assert second.app.question is not None and second.app.question.verb == "open other.glb"
-    second.app.answer("cancel")
-    assert second.app.session()["state"] == saved["state"]
+    assert second.app.files.question is not None and second.app.files.question.verb == "open other.glb"
+    second.app.files.answer("cancel")
+    assert second.app.files.session()["state"] == saved["state"]
 
 
 def test_opening_over_unsaved_work_asks_save_discard_or_cancel(state_dir, hosts, tmp_path):
@@ -146,23 +146,23 @@ def test_opening_over_unsaved_work_asks_save_discard_or_cancel(state_dir, hosts,
     app = host.app
     app.edit(edits.set_slider, app.posing.model, 2, 0.7)
     work = app.posing.state
-    assert not app.open_model(tmp_path / "other.glb")
+    assert not app.files.open_model(tmp_path / "other.glb")
     host.frame()
-    assert app.question.verb == "open other.glb"
-    app.answer("cancel")
-    assert app.posing.state is work and app.unsaved  # nothing replaced, still unsaved
-    app.open_model(tmp_path / "other.glb")
-    app.answer("save")  # never saved: asks where first
-    assert app.prompt is not None and app.source.model is None
-    _, _, action = app.prompt
-    app.prompt = None
+    assert app.files.question.verb == "open other.glb"
+    app.files.answer("cancel")
+    assert app.posing.state is work and app.files.unsaved  # nothing replaced, still unsaved
+    app.files.open_model(tmp_path / "other.glb")
+    app.files.answer("save")  # never saved: asks where first
+    assert app.files.prompt is not None and app.files.source.model is None
+    action = app.files.prompt.action
+    app.files.prompt = None
     action(str(tmp_path / "work.json"))
     assert (tmp_path / "work.json").exists()
-    assert app.source.model == str((tmp_path / "other.glb").resolve())
+    assert app.files.source.model == str((tmp_path / "other.glb").resolve())
     app.edit(edits.set_slider, app.posing.model, 2, 0.3)
-    app.open_session(tmp_path / "work.json")
-    app.answer("discard")
-    assert app.session_path == tmp_path / "work.json"
+    app.files.open_session(tmp_path / "work.json")
+    app.files.answer("discard")
+    assert app.files.session_path == tmp_path / "work.json"
     assert app.posing.state.sliders[2] == pytest.approx(0.7)
 
 
@@ -170,19 +170,19 @@ def test_quitting_without_saving_is_a_choice_and_removes_the_autosave(state_dir,
     host = hosts()
     edit_and_autosave(host)
     host.app.request_quit()
-    assert host.app.confirm_quit and not host.app.should_exit
-    host.app.answer("discard")
+    assert host.app.files.confirm_quit and not host.app.should_exit
+    host.app.files.answer("discard")
     assert host.app.should_exit
-    host.app.finish()
+    host.app.files.finish()
     assert autosaves(state_dir) == []
 
 
 def test_saved_work_needs_no_autosave(state_dir, hosts, tmp_path):
     host = hosts()
     edit_and_autosave(host)
-    assert host.app.save_session(tmp_path / "s.json")
-    assert not host.app.autosave.path.exists()  # the session has it
-    host.app.finish()
+    assert host.app.files.save_session(tmp_path / "s.json")
+    assert not host.app.files.autosave.path.exists()  # the session has it
+    host.app.files.finish()
     assert autosaves(state_dir) == [] and not list((state_dir / "autosave").glob("*.lock"))
 
 
@@ -232,10 +232,10 @@ def test_the_tool_keeps_working_when_the_state_folder_is_a_file(tmp_path, monkey
     app = host.app
     app.edit(edits.set_slider, app.posing.model, 1, 0.5)
     host.frame()
-    assert "cannot autosave into" in app.warning
-    assert app.save_session(tmp_path / "s.json")  # the recent list cannot be written: no matter
+    assert "cannot autosave into" in app.files.warning
+    assert app.files.save_session(tmp_path / "s.json")  # the recent list cannot be written: no matter
     assert app.error == ""
-    app.finish()
+    app.files.finish()
 
 
 def test_recent_files_survive_a_malformed_list(state_dir, tmp_path):
@@ -272,7 +272,7 @@ def test_the_lock_is_the_owner(tmp_path):
 def test_scripted_runs_never_touch_other_autosaves(state_dir, xvfb_display, hosts, tmp_path):
     first = hosts()
     saved = edit_and_autosave(first)
-    orphan = first.app.autosave.path
+    orphan = first.app.files.autosave.path
     crash(first)
     before = orphan.stat().st_mtime_ns
     env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(state_dir)}
@@ -286,5 +286,5 @@ def test_scripted_runs_never_touch_other_autosaves(state_dir, xvfb_display, host
         assert autosaves(state_dir) == [orphan] and orphan.stat().st_mtime_ns == before
     assert json.loads(orphan.read_text()) == saved
     third = hosts()
-    assert third.app.restore_offer is not None  # still offered to a person
-    np.testing.assert_equal(third.app.restore_offer.path, orphan)
+    assert third.app.files.restore_offer is not None  # still offered to a person
+    np.testing.assert_equal(third.app.files.restore_offer.path, orphan)

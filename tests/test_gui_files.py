@@ -40,7 +40,7 @@ def posed(app):
     app.edit(edits.set_options, free_mode="used", bounds=True, sparse=0.05)
     app.edit(edits.toggle_lock, face.target_index("jawOpen"))
     app.edit(edits.toggle_new_axis, "z")
-    app.action_toggle_wireframe()
+    app.action_toggle("wireframe")
     app.action_view("three-quarter")
 
 
@@ -64,14 +64,14 @@ def test_session_round_trip(host, tmp_path):
 
     app = host.app
     posed(app)
-    assert app.unsaved
-    assert app.save_session(tmp_path / "work.json")
-    assert not app.unsaved
+    assert app.files.unsaved
+    assert app.files.save_session(tmp_path / "work.json")
+    assert not app.files.unsaved
     other = HeadlessHost(default_model(), size=(1280, 800))
     try:
-        assert other.app.open_session(tmp_path / "work.json")
+        assert other.app.files.open_session(tmp_path / "work.json")
         same_document(other.app.posing.state, app.posing.state)
-        assert other.app.camera == app.camera and other.app.options.wireframe
+        assert other.app.camera == app.camera and other.app.view.wireframe
         assert np.allclose(other.app.posing.applied(), app.posing.applied())
     finally:
         other.close()
@@ -90,9 +90,9 @@ def test_bad_session_files_show_an_error_and_keep_the_work(host, tmp_path):
         ("y.json", "unknown target name"),
         ("z.json", "no such file"),
     ):
-        assert not app.open_session(tmp_path / name)
-        assert app.question is not None  # unsaved work: asks first
-        app.answer("discard")
+        assert not app.files.open_session(tmp_path / name)
+        assert app.files.question is not None  # unsaved work: asks first
+        app.files.answer("discard")
         assert message in app.error
         assert app.posing.state is state  # nothing lost
         host.frame()  # the error popup draws
@@ -103,47 +103,47 @@ def test_poses_selections_exports_and_screenshots(host, tmp_path):
     app = host.app
     posed(app)
     applied = app.posing.applied().copy()
-    assert app.save_pose(tmp_path / "pose.json") and app.save_selection(tmp_path / "sel.json")
-    for suffix in (".obj", ".ply", ".glb"):
+    assert app.files.save_pose(tmp_path / "pose.json") and app.files.save_selection(tmp_path / "sel.json")
+    for suffix in (".obj", ".ply", ".glb", ".stl", ".off"):
         assert (
-            app.export_mesh(tmp_path / f"posed{suffix}")
+            app.files.export_mesh(tmp_path / f"posed{suffix}")
             and (tmp_path / f"posed{suffix}").stat().st_size > 1000
         )
-    assert not app.export_mesh(tmp_path / "posed.fbx") and "export as" in app.error
-    app.save_screenshot(tmp_path / "shot.png")
+    assert not app.files.export_mesh(tmp_path / "posed.fbx") and "the posed mesh is written as" in app.error
+    app.files.save_screenshot(tmp_path / "shot.png")
     host.frame()
     from app.images import load_png
 
     assert load_png(tmp_path / "shot.png").shape == (800, 1280, 3)
     app.action_clear_selection()
     assert (
-        app.load_selection(tmp_path / "sel.json") and app.posing.state.selection.vertices.size == 7
+        app.files.load_selection(tmp_path / "sel.json") and app.posing.state.selection.vertices.size == 7
     )
     app.action_toggle_attenuation()  # release
     app.edit(lambda s: edits.replace(s, sliders=np.zeros_like(s.sliders)))
-    assert app.load_pose(tmp_path / "pose.json")
+    assert app.files.load_pose(tmp_path / "pose.json")
     assert np.allclose(app.posing.state.sliders, applied)
 
 
 def test_dropped_files_open_by_kind(host, tmp_path):
     app = host.app
     posed(app)
-    app.save_selection(tmp_path / "sel.json")
-    app.save_session(tmp_path / "session.json")
+    app.files.save_selection(tmp_path / "sel.json")
+    app.files.save_session(tmp_path / "session.json")
     from blendatten_core.io import write_glb
 
     write_glb(tmp_path / "rig.glb", default_model())
     app.action_clear_selection()
-    app.dropped([str(tmp_path / "sel.json")])
+    app.files.dropped([str(tmp_path / "sel.json")])
     assert app.posing.state.selection.vertices.size == 7
-    app.dropped([str(tmp_path / "rig.glb")])
-    assert app.question is not None and app.source.model is None  # unsaved: asks first
-    app.answer("discard")
+    app.files.dropped([str(tmp_path / "rig.glb")])
+    assert app.files.question is not None and app.files.source.model is None  # unsaved: asks first
+    app.files.answer("discard")
     assert (
-        app.source.model == str((tmp_path / "rig.glb").resolve()) and not app.posing.state.selection
+        app.files.source.model == str((tmp_path / "rig.glb").resolve()) and not app.posing.state.selection
     )
-    app.dropped([str(tmp_path / "session.json")])
-    assert app.session_path == tmp_path / "session.json" and app.posing.state.engaged
+    app.files.dropped([str(tmp_path / "session.json")])
+    assert app.files.session_path == tmp_path / "session.json" and app.posing.state.engaged
     host.frame()
 
 
@@ -155,7 +155,7 @@ def test_the_file_prompt(host, tmp_path):
     app = host.app
     posed(app)
     driver.key("s", ctrl=True)  # never saved: asks where
-    assert app.prompt is not None
+    assert app.files.prompt is not None
     target = tmp_path / "asked.json"
     driver.key("a", ctrl=True)
     driver.type_text(str(target))
@@ -163,7 +163,7 @@ def test_the_file_prompt(host, tmp_path):
 
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
-    assert target.exists() and app.session_path == target and not app.unsaved
+    assert target.exists() and app.files.session_path == target and not app.files.unsaved
 
 
 @pytest.mark.parametrize(
@@ -199,7 +199,7 @@ def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
         "release": lambda: app.action_toggle_attenuation(),
         "options": lambda: app.edit(edits.set_options, free_mode="used", bounds=True),
         "lock": lambda: app.edit(edits.toggle_lock, 2),
-        "pose": lambda: (app.save_pose(tmp_path / "p.json"), app.load_pose(tmp_path / "p.json")),
+        "pose": lambda: (app.files.save_pose(tmp_path / "p.json"), app.files.load_pose(tmp_path / "p.json")),
     }[edit]
     action()
     after = app.posing.state
@@ -269,7 +269,7 @@ def test_closing_with_unsaved_changes_asks_first(xvfb_display, tmp_path):
 def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
     app = host.app
     posed(app)
-    app.save_session(tmp_path / "work.json")
+    app.files.save_session(tmp_path / "work.json")
     env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(tmp_path)}
     command = [
         sys.executable,
@@ -313,12 +313,12 @@ def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
 def test_malformed_sessions_are_refused_whole(host, tmp_path, change, message):
     app = host.app
     posed(app)
-    app.save_session(tmp_path / "s.json")
+    app.files.save_session(tmp_path / "s.json")
     obj = json.loads((tmp_path / "s.json").read_text())
     change(obj)
     (tmp_path / "bad.json").write_text(json.dumps(obj))
     state, camera = app.posing.state, app.camera
-    assert not app.open_session(tmp_path / "bad.json")
+    assert not app.files.open_session(tmp_path / "bad.json")
     assert message in app.error
     assert app.posing.state is state and app.camera == camera  # nothing half loaded
     host.frame()
@@ -341,9 +341,9 @@ def test_a_still_brush_changes_nothing(host):
 
     driver, app = Driver(host), host.app
     driver.key("b")
-    app.viewport.brush_radius = 0.02
+    app.set_view(brush_radius=0.02)
     face = app.posing.model
-    centre = app.renderer.positions[
+    centre = app.scene.renderer.positions[
         examples.most_moved_vertices(face, "cheekSquintLeft", 1)
     ].astype(float)
     x, y = app.camera.project(centre, *app.size)[0]

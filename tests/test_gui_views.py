@@ -24,7 +24,7 @@ def engaged():
     host.frame()
     app.action_toggle_attenuation()
     app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
-    app.options = edits.replace(app.options, markers=False)
+    app.set_view(markers=False)
     yield host, case
     host.close()
 
@@ -35,14 +35,14 @@ def test_holding_space_shows_the_uncorrected_pose(engaged):
     host, case = engaged
     driver, app = Driver(host), host.app
     driver.frames(2)
-    corrected = app.renderer.positions.copy()
+    corrected = app.scene.renderer.positions.copy()
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, True))
     driver.frames(1)
     assert app.show_uncorrected
-    assert np.allclose(app.renderer.positions, app.posing.model.blend(case.w_slider), atol=1e-6)
+    assert np.allclose(app.scene.renderer.positions, app.posing.model.blend(case.w_slider), atol=1e-6)
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, False))
     driver.frames(1)
-    assert not app.show_uncorrected and np.array_equal(app.renderer.positions, corrected)
+    assert not app.show_uncorrected and np.array_equal(app.scene.renderer.positions, corrected)
 
 
 def test_split_view_differs_only_where_the_correction_acts(engaged):
@@ -51,7 +51,7 @@ def test_split_view_differs_only_where_the_correction_acts(engaged):
     face = app.posing.model
     app.action_frame_selection()
     app.camera = edits.replace(app.camera, distance=app.camera.distance * 3)
-    app.split = True
+    app.set_view(split=True)
     for _ in range(3):
         host.frame()
     image = host.image().astype(int)
@@ -81,7 +81,7 @@ def test_the_ghost_draws_the_uncorrected_wireframe(engaged):
     app = host.app
     host.frame()
     plain = host.image().astype(int)
-    app.ghost = True
+    app.set_view(ghost=True)
     host.frame()
     ghosted = host.image().astype(int)
     lines = np.abs(ghosted - plain).max(axis=2) > 20

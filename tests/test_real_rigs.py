@@ -175,7 +175,7 @@ def test_up_axis_choices_on_the_command_line(zup_rig):
 def test_commands_keep_corrections_within_slider_ranges_by_default(cm_rig, tmp_path):
     model = load_model(cm_rig)
     case = examples.held_case(model)
-    unbounded = AttenuationSolver(model, case.selection).solve(case.w_slider, case.w_ref)
+    unbounded = AttenuationSolver(model, case.selection).solve(case.w_slider, case.w_ref).weights
     assert (unbounded < -0.5).any() or (unbounded > 1.5).any()  # the trap the default avoids
     (tmp_path / "sel.json").write_text(json.dumps(case.selection.to_json()))
     weights = lambda w: {"weights": model.weight_mapping(w)}  # noqa: E731
@@ -266,8 +266,7 @@ def test_cases_come_from_the_data_when_names_do_not_map():
     rows = model.selected_rows(held.selection.coordinates)
     assert np.linalg.norm(rows[:, moved], axis=0).min() > 0 and placed not in moved
     solver = AttenuationSolver(model, held.selection, bounds=True)
-    solver.solve(held.w_slider, held.w_ref)
-    assert solver.metrics.selected_motion_removed > 0.3
+    assert solver.solve(held.w_slider, held.w_ref).metrics.selected_motion_removed > 0.3
     axis = examples.axis_case(model)
     assert (
         "case chosen from the data" in axis.note and len(set(axis.selection.coordinates % 3)) == 1
@@ -315,7 +314,7 @@ def cm_host(cm_rig):
     from app.gui.window import HeadlessHost
 
     host = HeadlessHost(load_model(cm_rig), size=(1280, 800))
-    host.app.source = Source(str(cm_rig))
+    host.app.files.source = Source(str(cm_rig))
     host.frame()
     yield host
     host.close()
@@ -327,15 +326,15 @@ def test_tool_lengths_follow_the_units(cm_host):
     face_mm = float(model.to_mm(model.moved_span))
     assert 150 < face_mm < 230
     # The brush's default radius follows the face: a few millimetres, an eyelid's width.
-    assert 4 < app.to_mm(app.viewport.brush_radius) < 12
+    assert 4 < app.to_mm(app.view.brush_radius) < 12
     # Framing a single vertex shows a few centimetres around it, whatever the units.
     app.edit(lambda s: s.__class__(**{**s.__dict__, "selection": Selection.from_vertices([100])}))
     app.action_frame_selection()
     shown_mm = 2 * app.to_mm(app.camera.distance) * np.tan(np.radians(app.camera.fov_y) / 2)
     assert 30 < shown_mm < 120
     app.set_units("mm")
-    assert app.units == "mm" and app.source.units == "mm"
-    assert 0.4 < app.to_mm(app.viewport.brush_radius) < 1.2  # the face is now 2 cm across
+    assert app.view.units == "mm" and app.files.source.units == "mm"
+    assert 0.4 < app.to_mm(app.view.brush_radius) < 1.2  # the face is now 2 cm across
 
 
 def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
@@ -345,7 +344,7 @@ def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
     model = app.posing.model
     names = [part.name for part in model.parts]
     assert names == ["head", "lashes_L", "lashes_R"]
-    assert app.part_pickable == [True, False, False]  # lash shells: shown, not pickable
+    assert app.view.part_pickable == (True, False, False)  # lash shells: shown, not pickable
     lashes = model.parts[1]
     lash_vertex = (lashes.vertex_start + lashes.vertex_stop) // 2
     # A ray from in front through a lash vertex hits the lash shell first...
@@ -353,10 +352,10 @@ def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
     origin, direction = target + np.array([0, 0, 30.0]), np.array([0, 0, -1.0])
     assert pick(origin, direction, model.neutral, model.faces).vertex >= lashes.vertex_start
     # ...but the tool picks on the skin behind it.
-    hit = pick(origin, direction, model.neutral, app.renderer.pick_faces)
+    hit = pick(origin, direction, model.neutral, app.scene.renderer.pick_faces)
     assert hit.vertex < model.parts[0].vertex_stop
     app.set_part(1, visible=False)
-    assert app.renderer.face_count == model.parts[0].face_stop + (
+    assert app.scene.renderer.face_count == model.parts[0].face_stop + (
         lashes.face_stop - lashes.face_start
     ) * 0 + (model.parts[2].face_stop - model.parts[2].face_start)
 
@@ -367,31 +366,31 @@ def test_sessions_keep_units_up_axis_and_parts(cm_host, tmp_path):
     app.set_up_axis("z")
     app.set_part(2, visible=False)
     app.set_part(0, pickable=False)
-    assert app.save_session(tmp_path / "s.json")
+    assert app.files.save_session(tmp_path / "s.json")
     saved = json.loads((tmp_path / "s.json").read_text())
     assert saved["units"] == "mm" and saved["camera"]["up"] == "z"
     assert saved["vertices"] == app.posing.model.n_vertices
     app.set_units("cm")
     app.set_up_axis("y")
     app.set_part(2, visible=True)
-    assert app.open_session(tmp_path / "s.json"), app.error
-    assert app.units == "mm" and app.posing.model.units == "mm" and app.camera.up == "z"
-    assert app.part_visible == [True, True, False] and app.part_pickable[0] is False
+    assert app.files.open_session(tmp_path / "s.json"), app.error
+    assert app.view.units == "mm" and app.posing.model.units == "mm" and app.camera.up == "z"
+    assert app.view.part_visible == (True, True, False) and app.view.part_pickable[0] is False
 
 
 def test_a_session_never_opens_on_a_model_that_changed_under_it(cm_host, tmp_path):
     app = cm_host.app
-    assert app.save_session(tmp_path / "s.json")
+    assert app.files.save_session(tmp_path / "s.json")
     saved = json.loads((tmp_path / "s.json").read_text())
     saved["vertices"] += 1
     (tmp_path / "t.json").write_text(json.dumps(saved))
-    assert not app.open_session(tmp_path / "t.json")
+    assert not app.files.open_session(tmp_path / "t.json")
     assert "the session was saved on a model of" in app.error
     for field, value in (("model", 5), ("targets", 5), ("delta", "yes"), ("units", "furlongs")):
         broken = {**json.loads((tmp_path / "s.json").read_text()), field: value}
         (tmp_path / "b.json").write_text(json.dumps(broken))
         app.error = ""
-        assert not app.open_session(tmp_path / "b.json")
+        assert not app.files.open_session(tmp_path / "b.json")
         assert "malformed session" in app.error, field
 
 
@@ -410,14 +409,14 @@ def test_split_view_shows_heat_on_both_halves(tmp_path):
         )
         app.action_toggle_attenuation()
         app.edit(lambda s: s.__class__(**{**s.__dict__, "sliders": case.w_slider.copy()}))
-        app.split = True
-        app.action_toggle_heat_map()
+        app.set_view(split=True)
+        app.action_toggle("heat_map")
         host.frame()
-        heat = app.uncorrected_renderer.vertices[:, 6]
+        heat = app.scene.uncorrected.vertices[:, 6]
         assert heat.max() > 0.9  # the uncorrected half has its heat (it had none)
         # ...on the same scale as the corrected half, which moved less where held.
         held = case.selection.vertices
-        assert app.renderer.vertices[held, 6].max() < heat[held].max()
+        assert app.scene.renderer.vertices[held, 6].max() < heat[held].max()
     finally:
         host.close()
 

@@ -102,9 +102,9 @@ def test_attenuated_pixels_around_the_selection_stay_put(ctx, face):
     interior = selection.shrink(face, 2).vertices  # away from the patch's border
     w_ref = face.weight_vector({"browInnerUp": 0.5})
     w_slider = face.weight_vector({"browInnerUp": 1.0, "browDownLeft": 1.0, "jawOpen": 0.5})
-    solver = AttenuationSolver(face, selection)
-    attenuated = solver.solve(w_slider, w_ref)
-    assert solver.metrics.unselected_deviation < 0.15  # the rest of the move still happens
+    result = AttenuationSolver(face, selection).solve(w_slider, w_ref)
+    attenuated = result.weights
+    assert result.metrics.unselected_deviation < 0.15  # the rest of the move still happens
     renderer = Renderer(ctx, face)
     reference = face.blend(w_ref)
     camera = Camera(

@@ -1,7 +1,9 @@
-"""The imgui panels: sliders, attenuation, selection tools, status bar, help.
+"""The imgui panels: sliders, attenuation, selection tools, view, status bar, help, dialogs.
 
-Each panel reads the app's state and returns edits by calling ``app.edit(function, ...)``; none
-keeps state of its own beyond what imgui keeps (scroll, open headers).
+Each panel reads the app and changes it only through its methods: the document through
+``app.edit(function, ...)`` (one undo step), the view through ``app.set_view(...)`` and the
+actions, files through ``app.files``.  None keeps state of its own beyond what imgui keeps
+(scroll, open headers).  Where panels go is :mod:`app.gui.layout`'s business.
 """
 
 from __future__ import annotations
@@ -21,9 +23,7 @@ from . import state as edits
 from .shortcuts import MOUSE_HELP, SHORTCUTS
 
 ALPHA_RANGE = (1e-2, 1e6)
-PANEL_WIDTH = 360.0
 SLIDER_WIDTH = 120.0
-TOP = 30.0  # below the menu bar
 CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
@@ -52,14 +52,11 @@ def slider_groups(names) -> list[tuple[str, list[int]]]:
 
 def sliders_panel(app, imgui) -> None:
     model, state = app.posing.model, app.posing.state
-    applied = app.posing.applied()
-    imgui.set_next_window_pos((8, TOP), imgui.Cond_.first_use_ever)
-    imgui.set_next_window_size(
-        (PANEL_WIDTH + 20, app.size[1] - TOP - 40), imgui.Cond_.first_use_ever
-    )
+    applied = app.applied
     imgui.begin("Sliders")
-    app.remember_window("Sliders", imgui)
-    _, app.filter_text = imgui.input_text_with_hint("##filter", "filter", app.filter_text)
+    changed, text = imgui.input_text_with_hint("##filter", "filter", app.view.filter_text)
+    if changed:
+        app.set_view(filter_text=text)
     app.remember_item("filter", imgui)
     imgui.same_line()
     if imgui.small_button("mirror L/R"):
@@ -67,7 +64,7 @@ def sliders_panel(app, imgui) -> None:
     app.remember_item("mirror pose", imgui)
     if imgui.is_item_hovered():
         imgui.set_tooltip("swap the values of left and right sliders (Shift+M)")
-    needle = app.filter_text.strip().lower()
+    needle = app.view.filter_text.strip().lower()
     for title, members in app.groups:
         shown = [i for i in members if needle in model.names[i].lower()]
         if not shown:
@@ -117,31 +114,9 @@ def sliders_panel(app, imgui) -> None:
     imgui.end()
 
 
-#: The right-hand column's panels, top to bottom, with their first heights (the last one takes
-#: what is left above the status bar).
-RIGHT_COLUMN = (("Attenuation", 296.0), ("Selection", 206.0), ("View", None))
-STATUS_BAR_HEIGHT = 32.0
-
-
-def _right_column(app, imgui, name: str) -> None:
-    """Where a right-hand panel first appears (the user may move and dock it after)."""
-    top = TOP
-    for panel, height in RIGHT_COLUMN:
-        if height is None:
-            height = max(app.size[1] - top - STATUS_BAR_HEIGHT, 120.0)
-        if panel == name:
-            first = imgui.Cond_.first_use_ever
-            imgui.set_next_window_pos((app.size[0] - PANEL_WIDTH - 8, top), first)
-            imgui.set_next_window_size((PANEL_WIDTH, height), first)
-            return
-        top += height + 4
-
-
 def attenuation_panel(app, imgui) -> None:
     posing, state = app.posing, app.posing.state
-    _right_column(app, imgui, "Attenuation")
     imgui.begin("Attenuation")
-    app.remember_window("Attenuation", imgui)
     engaged = state.engaged
     if imgui.checkbox("Engaged (E)", engaged)[0]:
         app.action_toggle_attenuation()
@@ -195,8 +170,8 @@ def attenuation_panel(app, imgui) -> None:
         imgui.text(f"rest of the move deviates: {100 * metrics.unselected_deviation:.1f}%")
         changed = sliders_changed(state.sliders, posing.applied())
         imgui.text(f"sliders the correction changes: {changed}")
-    elif engaged and posing.solver.status:
-        imgui.text_wrapped(posing.solver.status)
+    elif engaged and not posing.result.solved:
+        imgui.text_wrapped(posing.result.message)
     else:
         imgui.text_disabled("engage to hold the selection")
     imgui.end()
@@ -204,9 +179,7 @@ def attenuation_panel(app, imgui) -> None:
 
 def selection_panel(app, imgui) -> None:
     state = app.posing.state
-    _right_column(app, imgui, "Selection")
     imgui.begin("Selection")
-    app.remember_window("Selection", imgui)
     selection = state.selection
     imgui.text(
         f"{selection.vertices.size} vertices, {len(selection)} coordinates"
@@ -217,13 +190,14 @@ def selection_panel(app, imgui) -> None:
         imgui.same_line()
         if imgui.checkbox(f"{axis.upper()}##new", axis in state.new_axes)[0]:
             app.edit(edits.toggle_new_axis, axis)
-    if imgui.checkbox("brush (B)", app.viewport.brush)[0]:
-        app.action_toggle_brush()
-    if app.viewport.brush:
+    view = app.view
+    if imgui.checkbox("brush (B)", view.brush)[0]:
+        app.action_toggle("brush")
+    if view.brush:
         face_mm = float(app.to_mm(app.posing.model.moved_span))
         changed, radius_mm = imgui.slider_float(
             "radius (mm)",
-            float(app.to_mm(app.viewport.brush_radius)),
+            float(app.to_mm(view.brush_radius)),
             max(0.005 * face_mm, 0.1),
             0.3 * face_mm,
             "%.1f",
@@ -231,10 +205,10 @@ def selection_panel(app, imgui) -> None:
         )
         app.remember_item("brush radius", imgui)
         if changed:
-            app.viewport.brush_radius = app.from_mm(radius_mm)
-        _, app.viewport.brush_strength = imgui.slider_float(
-            "strength", app.viewport.brush_strength, 0.05, 1.0, "%.2f"
-        )
+            app.set_view(brush_radius=app.from_mm(radius_mm))
+        changed, strength = imgui.slider_float("strength", view.brush_strength, 0.05, 1.0, "%.2f")
+        if changed:
+            app.set_view(brush_strength=strength)
     for operation in ("grow", "shrink", "mirror", "invert", "clear"):
         if imgui.button(operation):
             getattr(app, f"action_{operation}_selection")()
@@ -260,9 +234,7 @@ def selection_panel(app, imgui) -> None:
 
 
 def view_panel(app, imgui) -> None:
-    _right_column(app, imgui, "View")
     imgui.begin("View")
-    app.remember_window("View", imgui)
     views = (
         ("Front (1)", "front"),
         ("Left", "left"),
@@ -282,19 +254,19 @@ def view_panel(app, imgui) -> None:
     imgui.same_line()
     if imgui.small_button("selection (F)"):
         app.action_frame_selection()
-    if imgui.checkbox("wireframe (4)", app.options.wireframe)[0]:
-        app.action_toggle_wireframe()
-    imgui.same_line()
-    if imgui.checkbox("heat map (H)", app.options.heat_map)[0]:
-        app.action_toggle_heat_map()
-    if imgui.checkbox("split view (S)", app.split)[0]:
-        app.action_toggle_split()
-    imgui.same_line()
-    if imgui.checkbox("ghost (O)", app.ghost)[0]:
-        app.action_toggle_ghost()
-    imgui.same_line()
-    if imgui.checkbox("plots (I)", app.show_interference)[0]:
-        app.action_toggle_interference()
+    toggles = (
+        ("wireframe (4)", "wireframe"),
+        ("heat map (H)", "heat_map"),
+        ("split view (S)", "split"),
+        ("ghost (O)", "ghost"),
+        ("plots (I)", "show_interference"),
+    )
+    for number, (label, setting) in enumerate(toggles):
+        if imgui.checkbox(label, getattr(app.view, setting))[0]:
+            app.action_toggle(setting)
+        if number != 1:
+            imgui.same_line()
+    imgui.new_line()
     imgui.text_disabled("hold Space: the pose without correction")
     imgui.separator()
     imgui.set_next_item_width(90)
@@ -306,14 +278,15 @@ def view_panel(app, imgui) -> None:
     app.remember_item("up axis", imgui)
     imgui.same_line()
     imgui.set_next_item_width(90)
-    if imgui.begin_combo("units", app.units):
+    view = app.view
+    if imgui.begin_combo("units", view.units):
         for units in UNITS:
-            if imgui.selectable(f"{units} ({UNIT_NAMES[units]})", units == app.units)[0]:
+            if imgui.selectable(f"{units} ({UNIT_NAMES[units]})", units == view.units)[0]:
                 app.set_units(units)
         imgui.end_combo()
     app.remember_item("units", imgui)
     if imgui.is_item_hovered():
-        imgui.set_tooltip(f"what the model's lengths are: {app.units_source or 'as built'}")
+        imgui.set_tooltip(f"what the model's lengths are: {view.units_source or 'as built'}")
     parts_list(app, imgui)
     imgui.end()
 
@@ -325,12 +298,12 @@ def parts_list(app, imgui) -> None:
         return
     for index, part in enumerate(parts):
         imgui.push_id(f"part{index}")
-        changed, visible = imgui.checkbox("shown", app.part_visible[index])
+        changed, visible = imgui.checkbox("shown", app.view.part_visible[index])
         if changed:
             app.set_part(index, visible=visible)
         app.remember_item(f"part shown:{part.name}", imgui)
         imgui.same_line()
-        changed, pickable = imgui.checkbox("pickable", app.part_pickable[index])
+        changed, pickable = imgui.checkbox("pickable", app.view.part_pickable[index])
         if changed:
             app.set_part(index, pickable=pickable)
         app.remember_item(f"part pickable:{part.name}", imgui)
@@ -340,36 +313,42 @@ def parts_list(app, imgui) -> None:
 
 
 def status_bar(app, imgui) -> None:
+    """A bar along the bottom of the window (outside the dock space): timings, counts, warnings."""
     posing = app.posing
     model = posing.model
-    height = imgui.get_frame_height() + 8
-    imgui.set_next_window_pos((0, app.size[1] - height))
-    imgui.set_next_window_size((app.size[0], height))
     flags = imgui.WindowFlags_
-    flags = (
-        flags.no_decoration | flags.no_move | flags.no_saved_settings
-        | flags.no_focus_on_appearing | flags.no_nav
-    )  # fmt: skip
-    imgui.begin("##status", None, flags)
-    fps = imgui.get_io().framerate
-    selection = posing.state.selection
-    timing = f"solve {1000 * posing.solve_seconds:.2f} ms   blend {1000 * app.blend_seconds:.2f} ms"
-    counts = f"{model.n_vertices} vertices   {model.n_targets} targets   lengths in {app.units}"
-    held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
-    engaged = "   ATTENUATION ON" if posing.state.engaged else ""
-    imgui.text(f"{fps:5.1f} fps   {timing}   {counts}   {held}{engaged}")
-    if app.warning:
-        imgui.same_line()
-        imgui.text_colored(CHANGED_COLOUR, f"   {app.warning}")
+    flags = flags.no_scrollbar | flags.no_saved_settings | flags.menu_bar  # its row: a menu bar
+    height = imgui.get_frame_height()
+    viewport = imgui.get_main_viewport()
+    if imgui.internal.begin_viewport_side_bar("##status", viewport, imgui.Dir.down, height, flags):
+        if imgui.begin_menu_bar():
+            fps = imgui.get_io().framerate
+            selection = posing.state.selection
+            timing = (
+                f"solve {1000 * posing.solve_seconds:.2f} ms   "
+                f"blend {1000 * app.scene.blend_seconds:.2f} ms"
+            )
+            counts = f"{model.n_vertices} vertices   {model.n_targets} targets"
+            held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
+            engaged = "   ATTENUATION ON" if posing.state.engaged else ""
+            imgui.text(
+                f"{fps:5.1f} fps   {timing}   {counts}   lengths in {app.view.units}   "
+                f"{held}{engaged}"
+            )
+            if app.files.warning:
+                imgui.text_colored(CHANGED_COLOUR, f"   {app.files.warning}")
+            imgui.end_menu_bar()
     imgui.end()
 
 
 def help_window(app, imgui) -> None:
-    if not app.show_help:
+    if not app.view.show_help:
         return
     imgui.set_next_window_pos((app.size[0] / 2 - 260, 60), imgui.Cond_.appearing)
     imgui.set_next_window_size((520, 0), imgui.Cond_.appearing)
-    opened, app.show_help = imgui.begin("Shortcuts (F1)", app.show_help)
+    opened, keep = imgui.begin("Shortcuts (F1)", True)
+    if not keep:  # its close button
+        app.set_view(show_help=False)
     if opened and imgui.begin_table("keys", 2, imgui.TableFlags_.row_bg):
         for shortcut in SHORTCUTS:
             imgui.table_next_row()
@@ -401,39 +380,41 @@ def box_overlay(app, imgui) -> None:
 def menu_bar(app, imgui) -> None:
     if not imgui.begin_main_menu_bar():
         return
+    files = app.files
     if imgui.begin_menu("File"):
         if imgui.menu_item("Open model...", "Ctrl+O", False)[0]:
             app.action_open_model()
         if imgui.menu_item("Open session...", "", False)[0]:
-            app.ask_path("Open session", "session.json", app.open_session)
-        if imgui.begin_menu("Open recent", bool(app.recent)):
-            for path in app.recent:
+            files.ask_path("Open session", "session.json", files.open_session)
+        recent = files.recent
+        if imgui.begin_menu("Open recent", bool(recent)):
+            for path in recent:
                 if imgui.menu_item(path, "", False)[0]:
-                    (app.open_session if path.endswith(".json") else app.open_model)(path)
+                    (files.open_session if path.endswith(".json") else files.open_model)(path)
             imgui.end_menu()
         imgui.separator()
         if imgui.menu_item("Save session", "Ctrl+S", False)[0]:
-            app.save_session()
+            files.save_session()
         if imgui.menu_item("Save session as...", "", False)[0]:
-            app.ask_path("Save session", "session.json", app.save_session)
+            files.ask_path("Save session", "session.json", files.save_session)
         imgui.separator()
         for label, default, action in (
-            ("Load pose...", "pose.json", app.load_pose),
-            ("Save pose...", "pose.json", app.save_pose),
-            ("Load selection set...", "selection.json", app.load_selection),
-            ("Save selection set...", "selection.json", app.save_selection),
-            ("Export posed mesh...", "posed.obj", app.export_mesh),
-            ("Save screenshot...", "screenshot.png", app.save_screenshot),
+            ("Load pose...", "pose.json", files.load_pose),
+            ("Save pose...", "pose.json", files.save_pose),
+            ("Load selection set...", "selection.json", files.load_selection),
+            ("Save selection set...", "selection.json", files.save_selection),
+            ("Export posed mesh...", "posed.obj", files.export_mesh),
+            ("Save screenshot...", "screenshot.png", files.save_screenshot),
         ):
             if imgui.menu_item(label, "", False)[0]:
-                app.ask_path(label.rstrip("."), default, action)
+                files.ask_path(label.rstrip("."), default, action)
         imgui.separator()
         if imgui.menu_item("Quit", "Ctrl+Q", False)[0]:
             app.request_quit()
         imgui.end_menu()
     if imgui.begin_menu("Help"):
-        if imgui.menu_item("Shortcuts", "F1", app.show_help)[0]:
-            app.action_toggle_help()
+        if imgui.menu_item("Shortcuts", "F1", app.view.show_help)[0]:
+            app.action_toggle("show_help")
         imgui.end_menu()
     imgui.end_main_menu_bar()
 
@@ -441,30 +422,30 @@ def menu_bar(app, imgui) -> None:
 def dialogs(app, imgui) -> None:
     """The modal prompts: a file name, unsaved changes before quitting or opening another file,
     restoring an autosave."""
-    if app.prompt is not None:
-        title, text, action = app.prompt
-        imgui.open_popup(title)
+    files = app.files
+    prompt = files.prompt
+    if prompt is not None:
+        imgui.open_popup(prompt.title)
         imgui.set_next_window_size((520, 0))
-        if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+        if imgui.begin_popup_modal(prompt.title, None, imgui.WindowFlags_.always_auto_resize)[0]:
             imgui.text("file:")
             imgui.set_next_item_width(480)
             if imgui.is_window_appearing():
                 imgui.set_keyboard_focus_here()
             entered, text = imgui.input_text(
-                "##path", text, imgui.InputTextFlags_.enter_returns_true
+                "##path", prompt.text, imgui.InputTextFlags_.enter_returns_true
             )
-            app.prompt = (title, text, action)
+            files.edit_prompt(text)
             app.remember_item("prompt path", imgui)
             if imgui.button("OK") or entered:
-                app.prompt = None
                 imgui.close_current_popup()
-                action(text)
+                files.close_prompt(accept=True)
             imgui.same_line()
             if imgui.button("Cancel"):
-                app.prompt = None
                 imgui.close_current_popup()
+                files.close_prompt(accept=False)
             imgui.end_popup()
-    question = app.question
+    question = files.question
     if question is not None:
         imgui.open_popup("Unsaved changes")
         if imgui.begin_popup_modal("Unsaved changes", None, imgui.WindowFlags_.always_auto_resize)[
@@ -480,24 +461,24 @@ def dialogs(app, imgui) -> None:
             ):
                 if imgui.button(label):
                     imgui.close_current_popup()
-                    app.answer(choice)
+                    files.answer(choice)
                 app.remember_item(item, imgui)
                 imgui.same_line()
             imgui.new_line()
             imgui.end_popup()
-    orphan = app.restore_offer
+    orphan = files.restore_offer
     if orphan is not None:
         title = "Restore the autosaved session?"
         imgui.open_popup(title)
         if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
-            more = f" ({len(app.orphans)} to look at)" if len(app.orphans) > 1 else ""
+            more = f" ({len(files.orphans)} to look at)" if len(files.orphans) > 1 else ""
             imgui.text(f"A blendatten window did not close cleanly{more}.")
             imgui.text(f"Restore the work it {orphan.describe()}?")
             imgui.text_disabled("Later keeps it for the next start; Discard deletes it.")
             for label, action, item in (
-                ("Restore", app.restore, "restore"),
-                ("Later", app.restore_later, "restore later"),
-                ("Discard", app.discard_orphan, "discard autosave"),
+                ("Restore", files.restore, "restore"),
+                ("Later", files.restore_later, "restore later"),
+                ("Discard", files.discard_orphan, "discard autosave"),
             ):
                 if imgui.button(label):
                     imgui.close_current_popup()
@@ -506,6 +487,19 @@ def dialogs(app, imgui) -> None:
                 imgui.same_line()
             imgui.new_line()
             imgui.end_popup()
+
+
+def error_popup(app, imgui) -> None:
+    """What went wrong (a file that could not be read or written), until dismissed."""
+    if not app.error:
+        return
+    imgui.open_popup("Error")
+    if imgui.begin_popup_modal("Error", None, imgui.WindowFlags_.always_auto_resize)[0]:
+        imgui.text(app.error)
+        if imgui.button("OK"):
+            app.error = ""
+            imgui.close_current_popup()
+        imgui.end_popup()
 
 
 INFLUENCE_BARS = 12
@@ -533,15 +527,16 @@ def target_overlap(model) -> np.ndarray:
 def interference_window(app, imgui) -> None:
     """Which sliders move the selection (sorted bars), and how the targets overlap (a matrix
     to click: it poses that pair)."""
-    if not app.show_interference:
+    if not app.view.show_interference:
         return
     from imgui_bundle import implot
 
     model, selection = app.posing.model, app.posing.state.selection
     imgui.set_next_window_size((520, 700), imgui.Cond_.first_use_ever)
-    imgui.set_next_window_pos((app.size[0] / 2 - 260, TOP + 10), imgui.Cond_.first_use_ever)
-    opened, app.show_interference = imgui.begin("Interference (I)", app.show_interference)
-    app.remember_window("Interference", imgui)
+    imgui.set_next_window_pos((app.size[0] / 2 - 260, 40), imgui.Cond_.first_use_ever)
+    opened, keep = imgui.begin("Interference (I)", True)
+    if not keep:  # its close button
+        app.set_view(show_interference=False)
     if opened:
         influence = app.cached(
             "influence", (selection,), lambda: selection_influence(model, selection)

@@ -43,16 +43,30 @@ SHORTCUTS = (
     Shortcut("_3", "view", "right side view", arguments=("right",)),
     Shortcut("_3", "view", "left side view", ctrl=True, arguments=("left",)),
     Shortcut("_2", "view", "three-quarter view", arguments=("three-quarter",)),
-    Shortcut("_4", "toggle_wireframe", "wireframe overlay"),
-    Shortcut("h", "toggle_heat_map", "heat map of the motion since attenuation was engaged"),
-    Shortcut("s", "toggle_split", "split view: uncorrected pose left, corrected right"),
-    Shortcut("o", "toggle_ghost", "ghost: the uncorrected pose's wireframe over the corrected one"),
-    Shortcut("i", "toggle_interference", "interference plots"),
+    Shortcut("_4", "toggle", "wireframe overlay", arguments=("wireframe",)),
+    Shortcut(
+        "h",
+        "toggle",
+        "heat map of the motion since attenuation was engaged",
+        arguments=("heat_map",),
+    ),
+    Shortcut(
+        "s", "toggle", "split view: uncorrected pose left, corrected right", arguments=("split",)
+    ),
+    Shortcut(
+        "o",
+        "toggle",
+        "ghost: the uncorrected pose's wireframe over the corrected one",
+        arguments=("ghost",),
+    ),
+    Shortcut("i", "toggle", "interference plots", arguments=("show_interference",)),
     *(
         Shortcut(a, "toggle_axis", f"hold {a} of newly selected vertices", arguments=(a,))
         for a in "xyz"
     ),
-    Shortcut("b", "toggle_brush", "brush tool: paint a soft selection (Ctrl erases)"),
+    Shortcut(
+        "b", "toggle", "brush tool: paint a soft selection (Ctrl erases)", arguments=("brush",)
+    ),
     Shortcut("g", "grow_selection", "grow the selection by one ring"),
     Shortcut("g", "shrink_selection", "shrink the selection by one ring", shift=True),
     Shortcut("m", "mirror_selection", "mirror the selection across the symmetry plane"),
@@ -62,8 +76,10 @@ SHORTCUTS = (
     Shortcut("s", "save_session", "save the session", ctrl=True),
     Shortcut("o", "open_model", "open a model", ctrl=True),
     Shortcut("q", "quit", "quit (asks first if there are unsaved changes)", ctrl=True),
-    Shortcut("f1", "toggle_help", "this list of shortcuts"),
-    Shortcut("slash", "toggle_help", "this list of shortcuts", shift=True, name="?"),
+    Shortcut("f1", "toggle", "this list of shortcuts", arguments=("show_help",)),
+    Shortcut(
+        "slash", "toggle", "this list of shortcuts", shift=True, name="?", arguments=("show_help",)
+    ),
 )
 
 #: Mouse bindings, listed in the help (not keys, so not in the table above).

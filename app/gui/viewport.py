@@ -71,9 +71,6 @@ class Viewport:
 
     def __init__(self):
         self.box: BoxDrag | None = None
-        self.brush = False
-        self.brush_radius = 0.01  # model units (the app sets it from the face's size)
-        self.brush_strength = 1.0
 
     def navigate(self, io, camera: Camera, size: tuple[float, float]) -> Camera:
         dx, dy = io.mouse_delta.x, io.mouse_delta.y
@@ -107,11 +104,13 @@ class Viewport:
         depth_image_of,
         *,
         pickable: np.ndarray | None = None,
+        brush: tuple[float, float] | None = None,
     ):
         """Click, box and brush selection.  Returns the new selection, or None if unchanged.
 
         ``faces`` are the triangles that clicks and the brush hit; ``pickable`` ((n,) bool, default
-        all) the vertices that a box or a brush may select.  ``depth_image_of(camera, size)``
+        all) the vertices that a box or a brush may select; ``brush`` (radius in model units,
+        strength), when the brush tool is on.  ``depth_image_of(camera, size)``
         renders the depth buffer for the box's visibility test.
         """
         if io.key_alt:
@@ -119,13 +118,14 @@ class Viewport:
             return None
         add, remove = io.key_shift, io.key_ctrl
         mouse = (io.mouse_pos.x, io.mouse_pos.y)
-        if self.brush:
+        if brush is not None:
+            radius, strength = brush
             if not io.mouse_down[LEFT]:
                 return None
             hit = pick(*self.ray(io, camera, size), positions, faces)
             if hit is None:
                 return None
-            vertices, weights = brush_weights(positions, hit.point, self.brush_radius)
+            vertices, weights = brush_weights(positions, hit.point, radius)
             if pickable is not None:
                 keep = pickable[vertices]
                 vertices, weights = vertices[keep], weights[keep]
@@ -133,8 +133,8 @@ class Viewport:
                 erased = selection.remove(vertices, axes)
                 return None if erased == selection else erased
             painted = selection
-            for level in np.unique(np.round(weights * self.brush_strength, 2)):
-                chosen = vertices[np.round(weights * self.brush_strength, 2) == level]
+            for level in np.unique(np.round(weights * strength, 2)):
+                chosen = vertices[np.round(weights * strength, 2) == level]
                 if level > 0:
                     painted = painted.add(chosen, axes, min(float(level), 1.0))
             return None if painted == selection else painted  # a still brush changes nothing

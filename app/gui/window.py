@@ -1,6 +1,10 @@
 """Where the posing tool runs: a glfw window (OpenGL 3.3 core, imgui's glfw and OpenGL3
-backends) or, for tests, an EGL context with no window.  Both step one frame at a time and
-accept synthetic input queued into imgui before each frame."""
+backends) or, for tests, an EGL context with no window.
+
+:class:`Host` holds the one frame sequence (:meth:`Host.frame`); a host only starts a frame for
+its backend, says which framebuffer to draw into, and presents the result (compare moderngl-
+window's base window and its glfw and headless subclasses).  Both hosts step one frame at a time
+and accept synthetic input queued into imgui before each frame."""
 
 from __future__ import annotations
 
@@ -44,11 +48,49 @@ def _imgui_context(imgui):
     implot.set_current_context(implot.create_context())
     io = imgui.get_io()
     io.config_flags |= imgui.ConfigFlags_.docking_enable
-    io.set_ini_filename(None)  # layouts are saved with sessions (part 2), not in the working folder
+    io.set_ini_filename(None)  # no imgui.ini in the working folder; the layout starts as designed
     return context
 
 
-class WindowHost:
+class Host:
+    """The frame sequence, for every host: input into imgui, the app's step (solve, panels,
+    solve, scene update), the scene drawn, imgui over it, screenshots, present."""
+
+    imgui = None
+    app: PosingApp
+
+    def frame(self, inject=None) -> None:
+        """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
+        imgui = self.imgui
+        self._begin_frame()
+        if inject is not None:
+            inject(imgui.get_io())
+        imgui.new_frame()
+        self.app.step(imgui)
+        framebuffer, size = self._framebuffer()
+        self.app.draw(framebuffer, size)
+        imgui.render()
+        framebuffer.use()
+        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
+        self.app.after_draw(framebuffer, size)
+        self._present()
+
+    def image(self) -> np.ndarray:
+        """The pixels of the frame just drawn."""
+        return self.app.scene.screenshot(*self._framebuffer())
+
+    def _begin_frame(self) -> None:
+        raise NotImplementedError
+
+    def _framebuffer(self):
+        """(framebuffer, (width, height) in pixels) that the frame is drawn into."""
+        raise NotImplementedError
+
+    def _present(self) -> None:
+        """After the frame is drawn (a window swaps; a headless host has nothing to do)."""
+
+
+class WindowHost(Host):
     """The app in a glfw window (OpenGL 3.3 core) with imgui's glfw and OpenGL3 backends."""
 
     def __init__(
@@ -108,9 +150,10 @@ class WindowHost:
             autosave=interactive,
         )  # fmt: skip
         if interactive:
-            self.app.offer_restore()
+            self.app.files.offer_restore()
         self._title = title
-        glfw.set_drop_callback(self.window, lambda window, paths: self.app.dropped(paths))
+        self.swap = True
+        glfw.set_drop_callback(self.window, lambda window, paths: self.app.files.dropped(paths))
 
     @property
     def open(self) -> bool:
@@ -121,30 +164,24 @@ class WindowHost:
         return not self.app.should_exit
 
     def frame(self, inject=None, *, swap: bool = True) -> None:
-        """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
-        imgui, glfw = self.imgui, self.glfw
-        glfw.poll_events()
-        imgui.backends.opengl3_new_frame()
-        imgui.backends.glfw_new_frame()
-        if inject is not None:
-            inject(imgui.get_io())
-        imgui.new_frame()
-        self.app.build_ui(imgui)
+        """One frame; with ``swap=False`` the frame stays in the back buffer for :meth:`image`."""
+        self.swap = swap
+        super().frame(inject)
+
+    def _begin_frame(self) -> None:
+        self.glfw.poll_events()
+        self.imgui.backends.opengl3_new_frame()
+        self.imgui.backends.glfw_new_frame()
+
+    def _framebuffer(self):
+        return self.ctx.screen, self.glfw.get_framebuffer_size(self.window)
+
+    def _present(self) -> None:
         if self.app.title != self._title:  # another model or session was opened
             self._title = self.app.title
-            glfw.set_window_title(self.window, f"{TITLE}: {self._title}")
-        self.app.update_scene()
-        self.framebuffer_size = glfw.get_framebuffer_size(self.window)
-        self.app.draw_scene(self.ctx.screen, self.framebuffer_size)
-        imgui.render()
-        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
-        self.app.after_draw(self.ctx.screen, self.framebuffer_size)
-        if swap:
-            glfw.swap_buffers(self.window)
-
-    def image(self) -> np.ndarray:
-        """The pixels of the frame just drawn (call after ``frame(swap=False)``)."""
-        return self.app.screenshot(self.ctx.screen, self.framebuffer_size)
+            self.glfw.set_window_title(self.window, f"{TITLE}: {self._title}")
+        if self.swap:
+            self.glfw.swap_buffers(self.window)
 
     def close(self) -> None:
         imgui, glfw = self.imgui, self.glfw
@@ -175,7 +212,7 @@ def run_window(
     )
     host.app.error = error
     if session is not None:
-        host.app.open_session(session)  # orphaned autosaves are still offered, over it
+        host.app.files.open_session(session)  # orphaned autosaves are still offered, over it
     try:
         count = 0
         while host.open:
@@ -186,13 +223,13 @@ def run_window(
                 if screenshot is not None:
                     save_png(screenshot, host.image())
                 break
-        host.app.finish()  # autosaves whose work is safe go; the others stay for the next start
+        host.app.files.finish()  # autosaves whose work is safe go; the rest stay for the next start
     finally:
         host.close()
     return 0
 
 
-class HeadlessHost:
+class HeadlessHost(Host):
     """The app on an EGL context with no window: imgui drawn by its OpenGL3 backend into an
     offscreen framebuffer, input fed by the caller.  Used by the tests."""
 
@@ -213,28 +250,15 @@ class HeadlessHost:
         imgui.backends.opengl3_init("#version 330")
         self.app = PosingApp(self.ctx, model, size=size, autosave=interactive)
         if interactive:
-            self.app.offer_restore()
+            self.app.files.offer_restore()
 
-    def frame(self, inject=None) -> None:
-        """One frame; ``inject(io)`` queues the synthetic input for it."""
-        imgui = self.imgui
-        imgui.set_current_context(self.context)
-        imgui.backends.opengl3_new_frame()
-        io = imgui.get_io()
-        io.display_size = self.size
-        if inject is not None:
-            inject(io)
-        imgui.new_frame()
-        self.app.build_ui(imgui)
-        self.app.update_scene()
-        self.app.draw_scene(self.framebuffer, self.size)
-        imgui.render()
-        self.framebuffer.use()
-        imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
-        self.app.after_draw(self.framebuffer, self.size)
+    def _begin_frame(self) -> None:
+        self.imgui.set_current_context(self.context)
+        self.imgui.backends.opengl3_new_frame()
+        self.imgui.get_io().display_size = self.size
 
-    def image(self) -> np.ndarray:
-        return self.app.screenshot(self.framebuffer, self.size)
+    def _framebuffer(self):
+        return self.framebuffer, self.size
 
     def close(self) -> None:
         imgui = self.imgui

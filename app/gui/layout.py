@@ -1,0 +1,65 @@
+"""Where the panels go: a dock space over the window, its first layout declared as data.
+
+The menu bar and the status bar take the top and bottom of the window; the rest is a dock space
+whose central node (the space the panels leave) is the 3D view.  On the first frame the dock
+builder lays the panels out as :data:`COLUMNS` says; after that the user may move, resize, tab
+and undock them, and :func:`dock_space` reports the central node each frame: the split view halves
+it, and the camera frames for it.
+"""
+
+from __future__ import annotations
+
+PANEL_WIDTH = 360.0  # pixels, at the first layout
+
+#: The first layout: a column of panels on each side, each panel with its first height in
+#: pixels (None: what the others leave), top to bottom, and the column's width.
+COLUMNS = {
+    "left": (PANEL_WIDTH + 20, (("Sliders", None),)),
+    "right": (PANEL_WIDTH, (("Attenuation", 296.0), ("Selection", 206.0), ("View", None))),
+}
+
+Rect = tuple[tuple[float, float], tuple[float, float]]
+
+
+def dock_space(app, imgui) -> Rect:
+    """The dock space for this frame (laid out on the first); returns the central node's
+    rectangle ((x0, y0), (x1, y1)) in window pixels."""
+    viewport = imgui.get_main_viewport()
+    flags = imgui.DockNodeFlags_.passthru_central_node
+    dockspace = imgui.dock_space_over_viewport(0, viewport, flags)
+    if not app.layout_built:
+        app.layout_built = True
+        _lay_out(imgui, dockspace, viewport, flags)
+    node = imgui.internal.dock_builder_get_central_node(dockspace)
+    if node is None:  # no central node left: the whole work area is the view
+        position, size = viewport.work_pos, viewport.work_size
+    else:
+        position, size = node.pos, node.size
+    return (position.x, position.y), (position.x + size.x, position.y + size.y)
+
+
+def _lay_out(imgui, dockspace: int, viewport, flags: int) -> None:
+    internal = imgui.internal
+    internal.dock_builder_remove_node(dockspace)
+    internal.dock_builder_add_node(
+        dockspace, flags | int(internal.DockNodeFlagsPrivate_.dock_space)
+    )
+    internal.dock_builder_set_node_size(dockspace, viewport.work_size)
+    width, height = viewport.work_size.x, viewport.work_size.y
+    side = {"left": imgui.Dir.left, "right": imgui.Dir.right}
+    rest = dockspace
+    for name, (column_width, panels) in COLUMNS.items():
+        split = internal.dock_builder_split_node(rest, side[name], column_width / max(width, 1.0))
+        column, rest = split.id_at_dir, split.id_at_opposite_dir
+        width -= column_width
+        left_height = height
+        for window, panel_height in panels:
+            if panel_height is None:  # the last panel: the rest of the column
+                internal.dock_builder_dock_window(window, column)
+                break
+            split = internal.dock_builder_split_node(
+                column, imgui.Dir.up, panel_height / max(left_height, 1.0)
+            )
+            internal.dock_builder_dock_window(window, split.id_at_dir)
+            column, left_height = split.id_at_opposite_dir, left_height - panel_height
+    internal.dock_builder_finish(dockspace)

@@ -1,0 +1,168 @@
+"""The posing tool's 3D view: the GL objects that draw it, kept in step with the document.
+
+:class:`Scene` owns the renderers (the applied pose, and the uncorrected one that the split view
+and the ghost compare it with, made when first needed) and the multisampled target.  Each frame
+:meth:`Scene.update` re-blends and uploads only what changed since the last frame (compared by
+identity: edits replace arrays and selections, never modify them), and :meth:`Scene.draw` draws
+into the host's framebuffer, setting its own GL state.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from blendatten_core import BlendshapeModel
+
+from ..camera import Camera
+from ..renderer import OffscreenTarget, Renderer, RenderOptions, read_pixels
+from .state import PoseState
+
+
+@dataclass(frozen=True)
+class Shown:
+    """What the view shows beside the pose: the comparisons and overlays the View panel sets."""
+
+    heat_map: bool = False
+    wireframe: bool = False
+    markers: bool = True
+    split: bool = False  # uncorrected left, corrected right, while engaged
+    ghost: bool = False  # the uncorrected pose's wireframe over the corrected one
+    uncorrected: bool = False  # the pose the sliders ask for (while Space is held)
+
+
+class Scene:
+    def __init__(self, ctx, model: BlendshapeModel, *, samples: int = 0):
+        self.ctx = ctx
+        self.samples = samples  # multisampling of the 3D view (0: none)
+        self._multisampled: OffscreenTarget | None = None
+        self._parts: tuple[list[bool], list[bool]] | None = None
+        self.blend_seconds = 0.0
+        self._load(model)
+
+    def _load(self, model: BlendshapeModel) -> None:
+        self.model = model
+        self.renderer = Renderer(self.ctx, model)
+        self._uncorrected: Renderer | None = None
+        self._uncorrected_for: tuple | None = None  # the sliders and heat reference it shows
+        self._uncorrected_scale = 0.0
+        self._shown: tuple | None = None
+        self._rest = np.zeros(model.n_targets)  # the heat map's reference when not engaged
+
+    def set_model(self, model: BlendshapeModel) -> None:
+        self._release_renderers()
+        self._load(model)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) float32 positions of the pose on screen (what picking tests against)."""
+        return self.renderer.positions
+
+    @property
+    def uncorrected(self) -> Renderer:
+        if self._uncorrected is None:
+            self._uncorrected = Renderer(self.ctx, self.model)
+            if self._parts is not None:
+                self._uncorrected.set_parts(*self._parts)
+        return self._uncorrected
+
+    def set_parts(self, visible, pickable) -> None:
+        """Which parts are drawn and which ones picking sees (one bool per model part)."""
+        self._parts = (list(visible), list(pickable))
+        for renderer in (self.renderer, self._uncorrected):
+            if renderer is not None:
+                renderer.set_parts(*self._parts)
+
+    def update(self, state: PoseState, applied: np.ndarray, shown: Shown) -> None:
+        """Re-blend and upload only when the pose (or what the view shows of it) changed."""
+        weights = state.sliders if shown.uncorrected else applied
+        heat_reference = None  # motion since engaging (from the neutral face otherwise)
+        if shown.heat_map:
+            heat_reference = state.reference if state.reference is not None else self._rest
+        heat_scale = None
+        if (shown.split or shown.ghost) and state.engaged:
+            uncorrected = self.uncorrected
+            wanted = (state.sliders, heat_reference)
+            if self._uncorrected_for is None or any(
+                a is not b for a, b in zip(wanted, self._uncorrected_for, strict=True)
+            ):
+                self._uncorrected_scale = uncorrected.update_pose(
+                    state.sliders, reference_weights=heat_reference
+                )
+                self._uncorrected_for = wanted
+            if uncorrected.selection is not state.selection:
+                uncorrected.set_selection(state.selection)
+            if shown.split and heat_reference is not None:
+                # Both halves on the uncorrected motion's scale, so that less heat is less motion.
+                heat_scale = self._uncorrected_scale
+        key = (weights, heat_reference, state.selection, heat_scale)
+        if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
+            return
+        start = time.perf_counter()
+        self.renderer.update_pose(weights, reference_weights=heat_reference, heat_scale=heat_scale)
+        if self._shown is None or state.selection is not self._shown[2]:
+            self.renderer.set_selection(state.selection)
+        self.blend_seconds = time.perf_counter() - start
+        self._shown = key
+
+    def draw(
+        self,
+        framebuffer,
+        framebuffer_size,
+        camera: Camera,
+        shown: Shown,
+        *,
+        engaged: bool,
+        view_span: tuple[float, float],
+    ) -> None:
+        """The 3D view into ``framebuffer``, through a multisampled one when ``samples``.
+        ``view_span``: the horizontal extent of the free view, in framebuffer pixels (the split
+        view halves it)."""
+        size = tuple(int(v) for v in framebuffer_size)
+        if self.samples:
+            if self._multisampled is None or self._multisampled.size != size:
+                if self._multisampled is not None:
+                    self._multisampled.release()
+                self._multisampled = OffscreenTarget(self.ctx, size, samples=self.samples)
+            target = self._multisampled.multisampled
+        else:
+            target = framebuffer
+        target.use()
+        target.viewport = (0, 0, *size)
+        options = RenderOptions(
+            wireframe=shown.wireframe, heat_map=shown.heat_map, markers=shown.markers
+        )
+        comparing = engaged and not shown.uncorrected
+        if shown.split and comparing:
+            self.ctx.clear(*options.background, 1.0, depth=1.0)
+            left, right = (round(v) for v in view_span)
+            half = (right - left) // 2
+            halves = replace(camera, aspect=half / max(size[1], 1))
+            for x, renderer in ((left, self.uncorrected), (left + half, self.renderer)):
+                self.ctx.viewport = (x, 0, half, size[1])
+                renderer.draw(halves, options, clear=False)
+            self.ctx.viewport = (0, 0, *size)
+        else:
+            self.renderer.draw(camera, options)
+            if shown.ghost and comparing:
+                self.uncorrected.draw_ghost(camera)
+        if self.samples:
+            self.ctx.copy_framebuffer(framebuffer, target)  # resolves the samples
+        framebuffer.use()
+
+    @staticmethod
+    def screenshot(framebuffer, framebuffer_size) -> np.ndarray:
+        """(height, width, 3) uint8 pixels of ``framebuffer``, top row first."""
+        return read_pixels(framebuffer, framebuffer_size)
+
+    def _release_renderers(self) -> None:
+        if self._uncorrected is not None:
+            self._uncorrected.release()
+        self.renderer.release()
+
+    def release(self) -> None:
+        if self._multisampled is not None:
+            self._multisampled.release()
+        self._release_renderers()

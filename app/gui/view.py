@@ -1,0 +1,77 @@
+"""How the posing tool shows the model: everything the user sets that is not the document.
+
+:class:`ViewSettings` is one immutable value, replaced through :meth:`PosingApp.set_view` (the
+panels never assign attributes).  It is not undoable; sessions keep the parts of it listed by
+:meth:`ViewSettings.session_fields` (with the camera, which has its own type).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from blendatten_core import BlendshapeModel
+
+from .scene import Shown
+
+#: The brush's default radius, as a fraction of the face (the region the targets move): about
+#: 8 mm on a 20 cm face, an eyelid's width.
+BRUSH_FACE_FRACTION = 0.04
+#: Parts whose names say they are shells over the skin (eyelashes, brows as cards, eyebrows
+#: hair, tear lines): not pickable by default, so clicks reach the skin under them.
+OVERLAY_PART_WORDS = ("lash", "brow_hair", "eyebrowhair", "tear", "cornea", "occlusion")
+
+
+def is_overlay_part(name: str) -> bool:
+    lowered = name.lower().replace("-", "_")
+    return any(word in lowered for word in OVERLAY_PART_WORDS)
+
+
+@dataclass(frozen=True)
+class ViewSettings:
+    units: str = "m"  # what the model's lengths are
+    units_source: str = ""
+    part_visible: tuple[bool, ...] = ()
+    part_pickable: tuple[bool, ...] = ()
+    wireframe: bool = False
+    heat_map: bool = False
+    markers: bool = True  # the selection's markers
+    split: bool = False
+    ghost: bool = False
+    show_interference: bool = False
+    show_help: bool = False
+    filter_text: str = ""  # the sliders panel's filter
+    brush: bool = False
+    brush_radius: float = 0.01  # model units (a fraction of the face, whatever the units)
+    brush_strength: float = 1.0
+
+    @classmethod
+    def for_model(cls, model: BlendshapeModel) -> ViewSettings:
+        """A newly shown model: its units, every part shown, lash-like parts not pickable."""
+        return cls(
+            units=model.units,
+            units_source=model.units_source,
+            part_visible=(True,) * len(model.parts),
+            part_pickable=tuple(not is_overlay_part(part.name) for part in model.parts),
+            brush_radius=BRUSH_FACE_FRACTION * model.moved_span,
+        )
+
+    def shown(self, uncorrected: bool) -> Shown:
+        """What the scene draws beside the pose."""
+        return Shown(
+            heat_map=self.heat_map,
+            wireframe=self.wireframe,
+            markers=self.markers,
+            split=self.split,
+            ghost=self.ghost,
+            uncorrected=uncorrected,
+        )
+
+    def session_fields(self, model: BlendshapeModel) -> dict:
+        """The view as a session records it."""
+        parts = [
+            {"name": part.name, "visible": visible, "pickable": pickable}
+            for part, visible, pickable in zip(
+                model.parts, self.part_visible, self.part_pickable, strict=True
+            )
+        ]
+        return {"wireframe": self.wireframe, "heat_map": self.heat_map, "parts": parts}
