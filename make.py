@@ -117,9 +117,8 @@ def ensure_validator() -> None:
 
 
 def environment() -> dict[str, str]:
-    # OpenBLAS worker threads spin after each product and starve llvmpipe's threads on small
-    # machines; one thread is also faster for the core's small per-frame products.
-    return dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    # The BLAS thread limit is set by every entry point itself (blendatten_core/threads.py).
+    return dict(os.environ)
 
 
 def run(args: list[str]) -> int:

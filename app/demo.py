@@ -121,7 +121,7 @@ def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure
 
     # Fig. 1/3: the eyelid.
     solver = AttenuationSolver(model, eyelid.selection, bounds=bounds)
-    attenuated, a = solver.solve(eyelid.w_slider, eyelid.w_ref), solver.alpha
+    attenuated, a = solver.solve(eyelid.w_slider, eyelid.w_ref).weights, solver.alpha
     reference, request = model.blend(eyelid.w_ref), model.blend(eyelid.w_slider)
     moves = _moves_text(model, eyelid.w_ref, eyelid.w_slider)
     placed = _moves_text(model, np.zeros(model.n_targets), eyelid.w_ref)
@@ -167,7 +167,7 @@ def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure
 
     # Fig. 4: only the height of the mouth corners.
     solver = AttenuationSolver(model, mouth.selection, bounds=bounds)
-    smiled = solver.solve(mouth.w_slider, mouth.w_ref)
+    smiled = solver.solve(mouth.w_slider, mouth.w_ref).weights
     axis = AXES[int(mouth.selection.coordinates[0] % 3)]
     held_points = "the points" if mouth.note else "the mouth corners"
     mouth_figure = Figure(
@@ -201,7 +201,7 @@ def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure
     panels = []
     for label, alpha in (("small", SMALL_ALPHA), ("default", None), ("large", LARGE_ALPHA)):
         solver = AttenuationSolver(model, eyelid.selection, alpha=alpha, bounds=bounds)
-        weights = solver.solve(eyelid.w_slider, eyelid.w_ref)
+        weights = solver.solve(eyelid.w_slider, eyelid.w_ref).weights
         caption = f"{label} a = {solver.alpha:.0f}"
         panels.append(_pose(model, f"alpha_{label}", caption, weights, solver.alpha, heat=True))
     alpha_figure = Figure(

@@ -11,11 +11,8 @@ drawing and the 3D view at the window size, but not a swap to a screen.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
+import os
 import sys
 from pathlib import Path
 

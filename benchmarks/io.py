@@ -12,11 +12,8 @@ entry; the cache is a folder of the run, never the user's.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
+import os
 import shutil
 import sys
 import tempfile

@@ -18,12 +18,9 @@ GPU, the vendor's driver where one is present.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
 import json
+import os
 import statistics
 import sys
 import time

@@ -15,12 +15,12 @@ sixth is dragged smoothly from 0 to 1 and back over 120 frames.
 
 Columns (medians, one run):
   model        G = D^T D and its eigendecomposition, once per model (s)
-  selection    set_selection plus the first solve after it (ms)
+  selection    a selection change (configure) plus the first solve after it (ms)
   alpha        an ``a`` change plus the solve after it (us)
   frame        a solve with new slider values (us)
   drag         a frame of the drag with slider ranges respected (``bounds=True``) (us)
   jump         the dragged slider set far (0.05 <-> 0.95) in one frame, with ranges (us)
-  bsel         set_selection plus the first solve with ranges, mid-drag, selections cycling
+  bsel         a selection change plus the first solve with ranges, mid-drag, selections cycling
                between three clusters, each with its own pose (ms)
   few          a frame of the drag with ranges and the few-sliders preference (FEW_SLIDERS) (us)
   literal      the paper's formula taken literally: P and Q from the 3n rows, then a solve (ms)
@@ -32,14 +32,11 @@ under each policy, and how much of the selected motion it removes.
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see README, "Performance"
-
 import argparse
 import functools
 import itertools
 import json
+import os
 import platform
 import sys
 import time
@@ -136,7 +133,7 @@ def constrained(model: BlendshapeModel, selections, repeat: int) -> dict[str, fl
 
     def change_selection():
         selection, reference, sliders = next(changes)
-        solver.set_selection(selection)
+        solver.configure(selection=selection)
         solver.solve(sliders, reference)
 
     times["bounded_selection_ms"] = timed(change_selection, max(6, repeat // 30)) * 1e3
@@ -160,14 +157,14 @@ def policy_counts() -> list[dict]:
         case = case(face)
         solver = AttenuationSolver(face, case.selection)
         for label, free, bounds, sparse in POLICIES:
-            solver.free, solver.bounds, solver.sparse = free, bounds, sparse
-            applied = solver.solve(case.w_slider, case.w_ref)
+            solver.configure(free=free, bounds=bounds, sparse=sparse)
+            outcome = solver.solve(case.w_slider, case.w_ref)
             rows.append(
                 {
                     "case": name,
                     "policy": label,
-                    "changed": int((np.abs(applied - case.w_slider) > 0.01).sum()),
-                    "removed": solver.metrics.selected_motion_removed,
+                    "changed": int((np.abs(outcome.weights - case.w_slider) > 0.01).sum()),
+                    "removed": outcome.metrics.selected_motion_removed,
                 }
             )
     return rows
@@ -188,8 +185,7 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
     model = synthetic_rig(n, m)
     build = time.perf_counter() - build
     start = time.perf_counter()
-    solver = AttenuationSolver(model)
-    solver.set_selection(cluster_selection(model, 18, seed=1))
+    solver = AttenuationSolver(model, cluster_selection(model, 18, seed=1))
     solver.solve(np.zeros(m))  # G and its eigendecomposition: once per model
     per_model = time.perf_counter() - start
     rows = []
@@ -202,11 +198,11 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
         first = sliders[0]
 
         def change_selection(selections=selections, first=first, reference=reference):
-            solver.set_selection(next(selections))
+            solver.configure(selection=next(selections))
             solver.solve(first, reference)
 
         def change_alpha(alphas=alphas, first=first, reference=reference):
-            solver.alpha = next(alphas)
+            solver.configure(alpha=next(alphas))
             solver.solve(first, reference)
 
         def frame(frames=frames, reference=reference):
@@ -214,7 +210,7 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
 
         selection_time = timed(change_selection, max(3, repeat // 100))
         alpha_time = timed(change_alpha, repeat)
-        solver.alpha = None
+        solver.configure(alpha=None)
         frame_time = timed(frame, repeat)
         held = solver.selection
         bounded = constrained(

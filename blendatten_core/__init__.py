@@ -1,7 +1,7 @@
 """blendatten's numerical core: blendshape models, selections and selected motion attenuation.
 
-Depends on numpy and scipy only; never imports a GL or UI module.  Names are imported lazily, so
-that ``blendatten_core.cli`` can configure OpenBLAS before numpy loads.
+Depends on numpy and scipy (and threadpoolctl, for the BLAS thread limit); never imports a GL or
+UI module.  Names are imported lazily: importing the package costs nothing.
 """
 
 from __future__ import annotations
@@ -18,7 +18,11 @@ _EXPORTS = {
     "BlendshapeModel": "model",
     "Selection": "selection",
     "AttenuationSolver": "solver",
+    "CurveResult": "solver",
     "SolveMetrics": "solver",
+    "SolveResult": "solver",
+    "SolveStatus": "solver",
+    "SolverSettings": "solver",
     "attenuation_factor": "solver",
     "literal_solve": "solver",
     "examples": None,
@@ -27,9 +31,13 @@ __all__ = [
     "TOL",
     "AttenuationSolver",
     "BlendshapeModel",
+    "CurveResult",
     "InputError",
     "Selection",
     "SolveMetrics",
+    "SolveResult",
+    "SolveStatus",
+    "SolverSettings",
     "Tolerances",
     "attenuation_factor",
     "examples",
@@ -51,5 +59,14 @@ if TYPE_CHECKING:
     from .errors import InputError
     from .model import BlendshapeModel
     from .selection import Selection
-    from .solver import AttenuationSolver, SolveMetrics, attenuation_factor, literal_solve
+    from .solver import (
+        AttenuationSolver,
+        CurveResult,
+        SolveMetrics,
+        SolveResult,
+        SolverSettings,
+        SolveStatus,
+        attenuation_factor,
+        literal_solve,
+    )
     from .tolerances import TOL, Tolerances

@@ -81,10 +81,9 @@ def compare_policies(model: BlendshapeModel, case: InterferenceCase) -> list[Pol
                             0.0, 0.0, 0, ())]  # fmt: skip
     solver = AttenuationSolver(model, case.selection)
     for label, policy in POLICIES:
-        for key, value in policy.items():
-            setattr(solver, key, value)
-        applied = solver.solve(case.w_slider, case.w_ref)
-        metrics = solver.metrics
+        solver.configure(**policy)
+        outcome = solver.solve(case.w_slider, case.w_ref)
+        applied, metrics = outcome.weights, outcome.metrics
         change = applied - case.w_slider
         biggest = [int(i) for i in np.argsort(-np.abs(change), kind="stable")[:3]]
         results.append(

@@ -328,7 +328,8 @@ class BlendshapeModel:
     @cached_property
     def active_coordinates(self) -> np.ndarray:
         """(3n,) bool: coordinates that some target moves by more than ``TOL.active_rtol`` of the
-        model's largest |delta| (PAPER.md, decision 2)."""
+        model's largest |delta| (the README's "The method": static geometry must not
+        inflate the default ``a``)."""
         active = np.zeros(3 * self.n_vertices, dtype=bool)
         if self.max_abs_delta == 0.0:
             return active

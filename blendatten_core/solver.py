@@ -1,5 +1,16 @@
 """Selected motion attenuation (Lewis, Mooser, Deng, Neumann, I3D 2005), exact and fast.
 
+Interface
+---------
+:class:`SolverSettings` is the whole configuration (selection, ``a``, which sliders may be
+corrected, slider ranges, few sliders), one frozen value checked as a whole.
+:meth:`AttenuationSolver.configure` applies one (or changes to the current one) in one step and
+rebuilds only what changed, so no option depends on the order the others were set in.
+:meth:`AttenuationSolver.solve` returns a :class:`SolveResult`: the applied ``weights``, a
+:class:`SolveStatus` (``SOLVED``, or why the sliders pass through unchanged, with a ``message``
+for display) and the :class:`SolveMetrics`, computed on first access; ``solve_many`` returns a
+:class:`CurveResult` (weights and status).
+
 General remarks
 ---------------
 The animator's slider move since attenuation was engaged is ``dw1 = w_slider - w_ref``.  The
@@ -72,7 +83,9 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from enum import Enum
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -95,8 +108,142 @@ _INF_WITH_CONSTRAINTS = (
 
 
 @dataclass(frozen=True)
+class SolverSettings:
+    """Everything an :class:`AttenuationSolver` solves with, as one value checked as a whole.
+
+    A change is a new value (:meth:`AttenuationSolver.configure` with the whole settings or with
+    the fields that change), so no option depends on the order the others were set in: ``a =
+    inf`` with slider ranges is refused as a pair, whichever of the two changed, and turning
+    ranges off while raising ``a`` to inf is one step.  What can be checked without the model
+    is checked on construction (each problem a one-line ValueError); what needs the model (slider
+    names and indices, the selection's vertices) by :meth:`resolve`, which ``configure`` calls
+    before it changes anything.
+
+    Fields
+    ------
+    selection : Selection
+        The coordinates to hold (empty: nothing is corrected).
+    alpha : float or None
+        The trade-off ``a`` in [0, inf]; None: the default ratio of unselected to selected active
+        coordinates (:func:`default_alpha`), which follows the selection.  inf holds the selection
+        exactly and is defined only without ``bounds`` and ``sparse``.
+    free : "all", "used" or sequence of names / indices
+        Which sliders may be corrected: all (the paper), only those in use (non-zero in the
+        sliders or the reference, decided per solve), or a list (kept as a tuple).  Others are
+        locked: applied = slider value.
+    bounds : bool
+        Keep the applied weights inside the model's slider ranges.
+    sparse : float
+        Prefer corrections that move few sliders: the strength ``s >= 0`` of an L1 term on the
+        correction (0: none, the least-squares answer).  The term's weight is ``s`` times the
+        steepest initial slope of the objective over the correctable sliders (``s max_i |g_i|``,
+        ``g = a Q dw1``), so it scales with the rig's units and with the size of the requested
+        move exactly as the rest of the objective does: the same ``s`` behaves alike on a metre
+        and a centimetre rig, for small and large moves.  A slider is corrected only while that
+        pays at least ``s`` times as much as the most useful slider would, so the useful range
+        is [0, 1]; larger values are accepted and, like 1, correct nothing.
+        :data:`FEW_SLIDERS` is the toggle's setting.
+    """
+
+    selection: Selection = field(default_factory=Selection)
+    alpha: float | None = None
+    free: str | tuple[str | int, ...] = FREE_ALL
+    bounds: bool = False
+    sparse: float = 0.0
+    # Options still to come (direct manipulation's pinned points and drag targets) are fields
+    # here: checked in __post_init__ and resolve, and rebuilt by AttenuationSolver.configure
+    # only when they change.
+
+    def __post_init__(self) -> None:
+        normal = {
+            "selection": Selection() if self.selection is None else self.selection,
+            "alpha": None if self.alpha is None else float(self.alpha),
+            "free": self.free if isinstance(self.free, str) else _slider_list(self.free),
+            "bounds": bool(self.bounds),
+            "sparse": float(self.sparse),
+        }
+        for name, value in normal.items():
+            object.__setattr__(self, name, value)
+        alpha, sparse = self.alpha, self.sparse
+        if alpha is not None and not alpha >= 0.0:  # also rejects NaN
+            raise ValueError(f"alpha must be >= 0 (inf allowed), got {alpha}")
+        if not 0.0 <= sparse < np.inf:  # also rejects NaN
+            raise ValueError(f"sparse must be a finite number >= 0, got {sparse}")
+        if alpha == np.inf and (self.bounds or sparse > 0.0):
+            raise ValueError(_INF_WITH_CONSTRAINTS)
+        if isinstance(self.free, str) and self.free not in (FREE_ALL, FREE_USED):
+            raise ValueError(f'free must be "all", "used" or a list of sliders, got {self.free!r}')
+
+    def resolve(self, model: BlendshapeModel) -> str | np.ndarray:
+        """Check these settings against ``model`` (ValueError naming the problem) and return the
+        correctable sliders: ``"all"``, ``"used"`` or an (m,) mask."""
+        self.selection.check(model.n_vertices)
+        if isinstance(self.free, str):
+            return self.free
+        mask = np.zeros(model.n_targets, dtype=bool)
+        for item in self.free:
+            if isinstance(item, str):
+                mask[model.target_index(item)] = True
+            elif 0 <= item < model.n_targets:
+                mask[item] = True
+            else:
+                raise ValueError(f"slider index {item} out of range")
+        return mask
+
+
+def _slider_list(spec: Sequence[str | int]) -> tuple[str | int, ...]:
+    return tuple(item if isinstance(item, str) else int(item) for item in spec)
+
+
+def default_alpha(model: BlendshapeModel, selection: Selection) -> float:
+    """The default ``a``: unselected active coordinates over selected ones (soft weights counted
+    as fractions); 1 when nothing or every active coordinate is selected (any ``a > 0`` then
+    gives the same result)."""
+    selection.check(model.n_vertices)
+    return _ratio(*_masses(model, selection))
+
+
+def _masses(model: BlendshapeModel, selection: Selection) -> tuple[float, float]:
+    """The selected and unselected active coordinates, soft weights counted as fractions."""
+    active = model.active_coordinates
+    selected = float(selection.weights[active[selection.coordinates]].sum())
+    return selected, float(active.sum()) - selected
+
+
+def _ratio(selected: float, unselected: float) -> float:
+    if selected == 0.0 or unselected <= 0.0:
+        return 1.0
+    return unselected / selected
+
+
+class SolveStatus(Enum):
+    """What a solve did.  Anything but ``SOLVED`` leaves the sliders as the animator set them,
+    and says why in :attr:`message`."""
+
+    SOLVED = "solved"
+    NOTHING_SELECTED = "nothing selected"
+    SELECTION_UNMOVED = "selection unmoved"  # no target moves a selected coordinate
+    NOTHING_FREE = "nothing free"  # every slider locked, or none in use with free="used"
+
+    @property
+    def message(self) -> str:
+        """One line for display."""
+        return _STATUS_MESSAGES[self]
+
+
+_STATUS_MESSAGES = {
+    SolveStatus.SOLVED: "attenuated",
+    SolveStatus.NOTHING_SELECTED: "nothing selected: weights unchanged",
+    SolveStatus.SELECTION_UNMOVED: (
+        "the selection holds no coordinate that any target moves: weights unchanged"
+    ),
+    SolveStatus.NOTHING_FREE: "no slider may be corrected: weights unchanged",
+}
+
+
+@dataclass(frozen=True)
 class SolveMetrics:
-    """How much the last solve held the selection and how much it bent the rest of the move."""
+    """How much a solve held the selection and how much it bent the rest of the move."""
 
     #: ``|S dw1|``: how far the requested move would take the selected coordinates.
     selected_motion_before: float
@@ -181,30 +328,96 @@ class _Modes:
         return cls(columns, rows, np.minimum(mu, 1.0))
 
 
+@dataclass(frozen=True, eq=False)
+class _Held:
+    """The selection and what follows from it and the model alone: its rows of ``D`` and how many
+    active coordinates it holds.  Built once per selection and never changed, so results can
+    keep it."""
+
+    model: BlendshapeModel
+    selection: Selection
+    rows: np.ndarray  # S, (k, m)
+    weighted_rows: np.ndarray  # L^1/2 S
+    selected_mass: float
+    default_alpha: float
+
+    @classmethod
+    def of(cls, model: BlendshapeModel, selection: Selection) -> _Held:
+        """O(k m) from the sparse rows."""
+        rows = model.selected_rows(selection.coordinates)
+        selected, unselected = _masses(model, selection)
+        weighted = np.sqrt(selection.weights)[:, None] * rows
+        return cls(model, selection, rows, weighted, selected, _ratio(selected, unselected))
+
+    def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
+        """Metrics of the requested move ``dw1`` and the applied ``dw2`` (O(k m + m^2))."""
+        G = self.model.gram
+        S, L = self.rows, self.selection.weights
+        deviation = dw2 - dw1
+
+        def unselected_norm(x: np.ndarray) -> float:
+            # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.
+            return float(np.sqrt(max(x @ G @ x - (L * (S @ x) ** 2).sum(), 0.0)))
+
+        requested = unselected_norm(dw1)
+        root = np.sqrt(L)
+        return SolveMetrics(
+            selected_motion_before=float(np.linalg.norm(S @ dw1)),
+            selected_motion_after=float(np.linalg.norm(S @ dw2)),
+            unselected_deviation=unselected_norm(deviation) / requested if requested > 0 else 0.0,
+            weighted_selected_motion_before=float(np.linalg.norm(root * (S @ dw1))),
+            weighted_selected_motion_after=float(np.linalg.norm(root * (S @ dw2))),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class _Outcome:
+    """What every solve returns: the applied weights and the status."""
+
+    weights: np.ndarray
+    status: SolveStatus
+
+    @property
+    def solved(self) -> bool:
+        """False when the sliders passed through unchanged (:attr:`message` says why)."""
+        return self.status is SolveStatus.SOLVED
+
+    @property
+    def message(self) -> str:
+        return self.status.message
+
+
+@dataclass(frozen=True, eq=False)
+class SolveResult(_Outcome):
+    """What :meth:`AttenuationSolver.solve` returns: ``weights``, the applied (m,) weights;
+    ``status``; and ``metrics``, computed on first access from the moves and the selection of
+    this solve (configuring the solver afterwards does not change them)."""
+
+    _held: _Held = field(repr=False)
+    _requested: np.ndarray = field(repr=False)  # dw1
+    _applied: np.ndarray = field(repr=False)  # dw2
+
+    @cached_property
+    def metrics(self) -> SolveMetrics:
+        """O(k m + m^2), once."""
+        return self._held.metrics(self._requested, self._applied)
+
+
+@dataclass(frozen=True, eq=False)
+class CurveResult(_Outcome):
+    """What :meth:`AttenuationSolver.solve_many` returns: ``weights``, the applied (frames, m)
+    weights, and ``status``.  No metrics: keeping every frame's requested and applied moves for
+    them would double a long curve's memory, and nothing reads them; solve a frame alone for
+    its metrics."""
+
+
 class AttenuationSolver:
     """Corrects slider moves so that selected coordinates move as little as possible.
 
-    Parameters
-    ----------
-    model : BlendshapeModel
-    selection : Selection, optional
-    alpha : float, optional
-        The trade-off ``a`` in [0, inf]; default: the ratio of unselected to selected active
-        coordinates, recomputed whenever the selection changes.
-    free : "all", "used" or sequence of names / indices
-        Which sliders may be corrected: all (the paper), only those in use (non-zero in the
-        sliders or the reference), or a list.  Others are locked: applied = slider value.
-    bounds : bool
-        Keep the applied weights inside the model's slider ranges.
-    sparse : float
-        Prefer corrections that move few sliders: the strength ``s`` in [0, 1] of an L1 term on
-        the correction (0: none, the least-squares answer).  The term's weight is ``s`` times the
-        steepest initial slope of the objective over the correctable sliders (``s max_i |g_i|``,
-        ``g = a Q dw1``), so it scales with the rig's units and with the size of the requested
-        move exactly as the rest of the objective does: the same ``s`` behaves alike on a metre
-        and a centimetre rig, for small and large moves.  A slider is corrected only while that
-        pays at least ``s`` times as much as the most useful slider would; at ``s >= 1`` nothing
-        is.  :data:`FEW_SLIDERS` is the toggle's setting.
+    ``AttenuationSolver(model, selection, alpha=..., free=..., bounds=..., sparse=...)`` starts
+    with those :class:`SolverSettings`; :meth:`configure` changes them, all at once and
+    rebuilding only what changed, and the properties read them.  :meth:`solve` returns a
+    :class:`SolveResult`.
     """
 
     def __init__(
@@ -218,141 +431,103 @@ class AttenuationSolver:
         sparse: float = 0.0,
     ):
         self._model = model
-        self._explicit_alpha: float | None = None
         self._whitenings: OrderedDict[bytes | None, _Whitening] = OrderedDict()
-        self._free_spec: str | np.ndarray = FREE_ALL
-        self._bounds = False
-        self._sparse = 0.0
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # dw1, dw2 of the last solve
+        self._box: OrderedDict[float, QuadraticFaces] = OrderedDict()
         self._qp_state: np.ndarray | None = None  # the last constrained solve's active set
         self._spare_gram: np.ndarray | None = None  # memory for the next H
-        self.status = ""
-        self.set_selection(Selection() if selection is None else selection)
-        self.free = free
-        self.bounds = bounds
-        self.sparse = sparse
-        if alpha is not None:
-            self.alpha = alpha
+        self._settings: SolverSettings | None = None
+        self.configure(SolverSettings(selection, alpha, free, bounds, sparse))
 
     # -- configuration --------------------------------------------------------------------------
+
+    def configure(self, settings: SolverSettings | None = None, /, **changes) -> SolverSettings:
+        """Solve with ``settings`` from now on, or with the current settings and ``changes``
+        (fields of :class:`SolverSettings` by name; with ``settings``, changes to those).
+        Returns the settings in force.
+
+        The whole configuration is checked before anything changes: a refused one (ValueError)
+        leaves the solver as it was.  Only what changed is rebuilt: a new selection its rows of
+        ``D`` (O(k m); modes and factorisations follow at the next solve) and a new active-set
+        guess, a new ``a`` the modes' factors.  The caches for free sliders and the constrained
+        problem are kept per value, so changing ``free``, ``bounds`` or ``sparse`` rebuilds
+        nothing.
+        """
+        new = self._settings if settings is None else settings
+        if changes:
+            new = replace(new, **changes)
+        free = new.resolve(self._model)
+        old = self._settings
+        if old is None or (new.selection is not old.selection and new.selection != old.selection):
+            self._hold(new.selection)
+        elif new.alpha != old.alpha:
+            self._factors.clear()
+        # Options still to come (pinned points, drag targets) rebuild what they affect here.
+        self._settings, self._free_spec = new, free
+        return new
+
+    def _hold(self, selection: Selection) -> None:
+        self._held = _Held.of(self._model, selection)
+        self._modes: dict[bytes | None, _Modes] = {}
+        self._factors: dict[bytes | None, np.ndarray] = {}
+        self._selected_gram: sp.csr_matrix | None = None  # Q = S^T L S, for constrained solves
+        if self._box:  # their m x m memory serves the next selection's H (no fresh page faults)
+            self._spare_gram = next(iter(self._box.values())).H
+        self._box = OrderedDict()
+        self._qp_cold = True  # the next constrained solve guesses its active set afresh
+        self._qp_modal = True  # the last constrained answer was the unconstrained one
 
     @property
     def model(self) -> BlendshapeModel:
         return self._model
 
     @property
-    def selection(self) -> Selection:
-        return self._selection
+    def settings(self) -> SolverSettings:
+        return self._settings
 
-    def set_selection(self, selection: Selection) -> None:
-        """Select the coordinates to hold.  Costs O(k m r); ``a`` returns to its default unless
-        it was set explicitly."""
-        model = self._model
-        selection.check(model.n_vertices)
-        coordinates = selection.coordinates
-        self._selection = selection
-        self._rows = model.selected_rows(coordinates)  # S, (k, m)
-        self._root_weights = np.sqrt(selection.weights)
-        self._weighted_rows = self._root_weights[:, None] * self._rows  # L^1/2 S
-        active = model.active_coordinates
-        self._selected_mass = float(selection.weights[active[coordinates]].sum())
-        self._unselected_mass = float(active.sum()) - self._selected_mass
-        self._modes: dict[bytes | None, _Modes] = {}
-        self._factors: dict[bytes | None, np.ndarray] = {}
-        self._selected_gram: sp.csr_matrix | None = None  # Q = S^T L S, for constrained solves
-        old_box = getattr(self, "_box", None)
-        if old_box:  # their m x m memory serves the next selection's H (no fresh page faults)
-            self._spare_gram = next(iter(old_box.values())).H
-        self._box: OrderedDict[float, QuadraticFaces] = OrderedDict()
-        self._qp_cold = True  # the next constrained solve guesses its active set afresh
-        self._qp_modal = True  # the last constrained answer was the unconstrained one
-        self._last = None
+    @property
+    def selection(self) -> Selection:
+        return self._settings.selection
 
     @property
     def default_alpha(self) -> float:
-        """Unselected active coordinates over selected ones (soft weights counted as fractions);
-        1 when every active coordinate is selected (any ``a > 0`` then gives the same result)."""
-        if self._selected_mass == 0.0:
-            return 1.0
-        if self._unselected_mass <= 0.0:
-            return 1.0
-        return self._unselected_mass / self._selected_mass
+        """:func:`default_alpha` of the selection."""
+        return self._held.default_alpha
 
     @property
     def alpha(self) -> float:
-        return self.default_alpha if self._explicit_alpha is None else self._explicit_alpha
-
-    @alpha.setter
-    def alpha(self, value: float | None) -> None:
-        """Set ``a`` explicitly (kept across selection changes), or ``None`` for the default."""
-        if value is not None:
-            value = float(value)
-            if not (value >= 0.0):  # also rejects NaN
-                raise ValueError(f"alpha must be >= 0 (inf allowed), got {value}")
-            if value == np.inf and self._constrained:
-                raise ValueError(_INF_WITH_CONSTRAINTS)
-        self._explicit_alpha = value
-        self._factors.clear()
+        """The ``a`` in force: the settings', else the default."""
+        explicit = self._settings.alpha
+        return self.default_alpha if explicit is None else explicit
 
     @property
     def alpha_is_default(self) -> bool:
-        return self._explicit_alpha is None
+        return self._settings.alpha is None
 
     @property
     def free(self) -> str | tuple[str, ...]:
+        """``"all"``, ``"used"`` or the names of the correctable sliders."""
         if isinstance(self._free_spec, str):
             return self._free_spec
         return tuple(self._model.names[i] for i in np.flatnonzero(self._free_spec))
 
-    @free.setter
-    def free(self, spec: str | Sequence[str | int]) -> None:
-        if isinstance(spec, str):
-            if spec not in (FREE_ALL, FREE_USED):
-                raise ValueError(f'free must be "all", "used" or a list of sliders, got {spec!r}')
-            self._free_spec = spec
-            return
-        mask = np.zeros(self._model.n_targets, dtype=bool)
-        for item in spec:
-            if isinstance(item, str):
-                mask[self._model.target_index(item)] = True
-            else:
-                if not 0 <= int(item) < self._model.n_targets:
-                    raise ValueError(f"slider index {item} out of range")
-                mask[int(item)] = True
-        self._free_spec = mask
-
     @property
     def bounds(self) -> bool:
-        return self._bounds
-
-    @bounds.setter
-    def bounds(self, value: bool) -> None:
-        if value and self._explicit_alpha == np.inf:
-            raise ValueError(_INF_WITH_CONSTRAINTS)
-        self._bounds = bool(value)
+        return self._settings.bounds
 
     @property
     def sparse(self) -> float:
-        """Strength of the preference for corrections that move few sliders (see the class)."""
-        return self._sparse
-
-    @sparse.setter
-    def sparse(self, value: float) -> None:
-        value = float(value)
-        if not 0.0 <= value < np.inf:  # also rejects NaN
-            raise ValueError(f"sparse must be a finite number >= 0, got {value}")
-        if value > 0.0 and self._explicit_alpha == np.inf:
-            raise ValueError(_INF_WITH_CONSTRAINTS)
-        self._sparse = value
+        """Strength of the preference for corrections that move few sliders."""
+        return self._settings.sparse
 
     @property
     def _constrained(self) -> bool:
-        return self._bounds or self._sparse > 0.0
+        return self.bounds or self.sparse > 0.0
 
     # -- solving --------------------------------------------------------------------------------
 
-    def solve(self, w_slider, w_ref=None) -> np.ndarray:
-        """Applied weights ``w_ref + dw2`` for the slider values ``w_slider`` ((m,) each)."""
+    def solve(self, w_slider, w_ref=None) -> SolveResult:
+        """The applied weights ``w_ref + dw2`` for the slider values ``w_slider`` ((m,) each),
+        with the status and the metrics."""
         model = self._model
         w_slider = model.check_weights(w_slider, what="slider weights")
         w_ref = (
@@ -362,11 +537,10 @@ class AttenuationSolver:
         )
         dw1 = w_slider - w_ref
         free = self._free_mask(w_slider[None], w_ref)
-        applied = self._applied(w_slider[None], self._corrections(dw1[None], w_ref, free), free)[0]
-        self._last = (dw1, applied - w_ref)
-        return applied
+        applied, status = self._solve_frames(w_slider[None], dw1[None], w_ref, free)
+        return SolveResult(applied[0], status, self._held, dw1, applied[0] - w_ref)
 
-    def solve_many(self, w_slider, w_ref=None) -> np.ndarray:
+    def solve_many(self, w_slider, w_ref=None) -> CurveResult:
         """``solve`` for each row of ``w_slider`` ((frames, m)), one selection and reference.
 
         With ``free="used"`` the sliders in use anywhere in the curve (or the reference) are free,
@@ -388,35 +562,7 @@ class AttenuationSolver:
             else model.check_weights(w_ref, what="reference weights")
         )
         free = self._free_mask(frames, w_ref)
-        self._last = None
-        return self._applied(frames, self._corrections(frames - w_ref, w_ref, free), free)
-
-    @property
-    def metrics(self) -> SolveMetrics:
-        """Metrics of the last :meth:`solve`, computed when asked (O(k m + m^2))."""
-        if self._last is None:
-            raise RuntimeError("no solve yet")
-        dw1, dw2 = self._last
-        return self.metrics_of(dw1, dw2)
-
-    def metrics_of(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
-        G = self._model.gram
-        S, L = self._rows, self._selection.weights
-        deviation = dw2 - dw1
-
-        def unselected_norm(x: np.ndarray) -> float:
-            # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.
-            return float(np.sqrt(max(x @ G @ x - (L * (S @ x) ** 2).sum(), 0.0)))
-
-        requested = unselected_norm(dw1)
-        root = np.sqrt(L)
-        return SolveMetrics(
-            selected_motion_before=float(np.linalg.norm(S @ dw1)),
-            selected_motion_after=float(np.linalg.norm(S @ dw2)),
-            unselected_deviation=unselected_norm(deviation) / requested if requested > 0 else 0.0,
-            weighted_selected_motion_before=float(np.linalg.norm(root * (S @ dw1))),
-            weighted_selected_motion_after=float(np.linalg.norm(root * (S @ dw2))),
-        )
+        return CurveResult(*self._solve_frames(frames, frames - w_ref, w_ref, free))
 
     # -- internals ------------------------------------------------------------------------------
 
@@ -428,31 +574,35 @@ class AttenuationSolver:
             return None
         return (frames != 0).any(axis=0) | (w_ref != 0)
 
-    def _applied(self, frames: np.ndarray, corrections: np.ndarray, free) -> np.ndarray:
+    def _status(self, free: np.ndarray | None) -> SolveStatus:
+        if not self._held.selection:
+            return SolveStatus.NOTHING_SELECTED
+        if self._held.selected_mass == 0.0:
+            return SolveStatus.SELECTION_UNMOVED
+        if free is not None and not free.any():
+            return SolveStatus.NOTHING_FREE
+        return SolveStatus.SOLVED
+
+    def _solve_frames(
+        self, frames: np.ndarray, dw1: np.ndarray, w_ref: np.ndarray, free: np.ndarray | None
+    ) -> tuple[np.ndarray, SolveStatus]:
+        """Rows of applied weights for rows of slider values ``frames`` (moves ``dw1``)."""
+        status = self._status(free)
+        solved = status is SolveStatus.SOLVED
+        corrections = self._corrections(dw1, w_ref, free) if solved else np.zeros_like(dw1)
         # Adding the correction to the sliders (not dw2 to w_ref) keeps locked and uncorrected
         # sliders bit-identical to what the animator set.
         applied = frames + corrections
-        if self._bounds and not self.status:
+        if self.bounds and solved:
             mask = slice(None) if free is None else free
             ranges = self._model.ranges[mask]
             applied[:, mask] = np.clip(applied[:, mask], ranges[:, 0], ranges[:, 1])
-        return applied
+        return applied, status
 
     def _corrections(
         self, dw1: np.ndarray, w_ref: np.ndarray, free: np.ndarray | None
     ) -> np.ndarray:
         """Rows of ``dw2 - dw1`` for rows of ``dw1`` (zero for locked sliders)."""
-        unchanged = None
-        if not self._selection:
-            unchanged = "nothing selected"
-        elif self._selected_mass == 0.0:
-            unchanged = "the selection holds no coordinate that any target moves"
-        elif free is not None and not free.any():
-            unchanged = "no slider may be corrected"
-        if unchanged:
-            self.status = f"{unchanged}: weights unchanged"
-            return np.zeros_like(dw1)
-        self.status = ""
         key = None if free is None else np.packbits(free).tobytes()
         if self._constrained:
             return self._box_corrections(dw1, w_ref, free, key)
@@ -489,8 +639,9 @@ class AttenuationSolver:
 
     def _build_modes(self, free: np.ndarray | None, key: bytes | None) -> _Modes:
         whitening = self._whitening(free, key)
-        free_rows = self._weighted_rows if free is None else self._weighted_rows[:, free]
-        return _Modes.of(whitening, free_rows, self._weighted_rows)
+        weighted_rows = self._held.weighted_rows
+        free_rows = weighted_rows if free is None else weighted_rows[:, free]
+        return _Modes.of(whitening, free_rows, weighted_rows)
 
     def _box_faces(self) -> QuadraticFaces:
         """The constrained problem's normal equations ``H = G + (a - 1) Q`` for this selection
@@ -504,8 +655,9 @@ class AttenuationSolver:
             if self._selected_gram is None:
                 # Q = S^T L S from the sparse rows, O(k t^2) for t targets per coordinate; it is
                 # as sparse as the targets that touch the selection.
-                rows = self._model.delta_rows[self._selection.coordinates]
-                weighted = sp.diags(self._selection.weights) @ rows
+                selection = self._held.selection
+                rows = self._model.delta_rows[selection.coordinates]
+                weighted = sp.diags(selection.weights) @ rows
                 gram = (rows.T @ weighted).tocsr()
                 self._selected_gram = (0.5 * (gram + gram.T)).tocsr()
             G = self._model.gram
@@ -534,12 +686,13 @@ class AttenuationSolver:
         # The unconstrained answer from the modes: the answer itself when it stays in range, the
         # first guess of the active set otherwise.  Only where the modes are cheap to have, and
         # with many modes only where it may be the answer or a guess is wanted.
-        modal = self._sparse == 0.0 and (key is None or key in self._modes or int(mask.sum()) <= 64)
+        bounds, sparse = self.bounds, self.sparse
+        modal = sparse == 0.0 and (key is None or key in self._modes or int(mask.sum()) <= 64)
         few_modes = modal and self._modes_of(free, key).mu.size <= 64
         out = np.zeros_like(dw1)
         state = self._qp_state
         for i, move in enumerate(dw1):
-            if self._bounds:
+            if bounds:
                 sliders = w_ref + move
                 lower, upper = low - sliders, high - sliders
             else:
@@ -547,7 +700,7 @@ class AttenuationSolver:
                 upper = np.full(model.n_targets, np.inf)
             lower[locked] = upper[locked] = 0.0
             g = alpha * (Q @ move)
-            lam = self._sparse * float(np.abs(g[mask]).max(initial=0.0))
+            lam = sparse * float(np.abs(g[mask]).max(initial=0.0))
             box = Box(lower, upper, lam)
             if modal and (few_modes or self._qp_modal or state is None or self._qp_cold):
                 guess = self._modal_corrections(move[None], free, key)[0]

@@ -1,7 +1,4 @@
 import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import tempfile
 from pathlib import Path
 
@@ -14,6 +11,9 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from blendatten_core.threads import single_blas_thread
+
+single_blas_thread()  # as every entry point does: see blendatten_core/threads.py
 settings.register_profile("blendatten", deadline=None, derandomize=True, print_blob=True)
 settings.load_profile("blendatten")
 

@@ -62,10 +62,10 @@ def test_attenuate_json_end_to_end(files):
     )
     assert metrics["selected_motion_after_mm"] < metrics["selected_motion_before_mm"]
     # The model is in metres (as the NPZ says): the lengths are a thousand times the solver's.
-    metrics_before = AttenuationSolver(model, selection, bounds=True)
-    metrics_before.solve(w_slider, w_ref)
+    solver = AttenuationSolver(model, selection, bounds=True)
+    metrics_before = solver.solve(w_slider, w_ref).metrics
     assert metrics["selected_motion_before_mm"] == pytest.approx(
-        1000 * metrics_before.metrics.selected_motion_before
+        1000 * metrics_before.selected_motion_before
     )
     # --unbounded: the paper's formula as written.
     result = run(
@@ -129,7 +129,7 @@ def test_attenuate_curve(files):
         applied = solver.solve(
             model.weight_vector({"jawOpen": t[frame], "browUp": t[::-1][frame]}),
             w_ref,
-        )
+        ).weights
         got = dict(zip(header[1:], map(float, row[1:]), strict=True))
         for name, value in got.items():
             assert value == pytest.approx(applied[model.target_index(name)], abs=1e-12)

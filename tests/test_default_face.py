@@ -43,7 +43,7 @@ def test_names_counts_and_bounds(face):
 def test_exact_on_the_real_rig(face, alpha):
     selection, w_slider, w_ref = eyelid_case(face)
     solver = AttenuationSolver(face, selection, alpha=alpha)
-    w = solver.solve(w_slider, w_ref)
+    w = solver.solve(w_slider, w_ref).weights
     expected = dense_solve(face, selection, solver.alpha, w_slider, w_ref)
     assert motion_error(face, w, expected, w_slider, w_ref) < 1e-8
     literal = literal_solve(face, selection, solver.alpha, w_slider, w_ref)
@@ -53,18 +53,18 @@ def test_exact_on_the_real_rig(face, alpha):
 def test_the_eyelid_stays_where_it_was_placed(face):
     selection, w_slider, w_ref = eyelid_case(face)
     solver = AttenuationSolver(face, selection)
-    solver.solve(w_slider, w_ref)
-    metrics = solver.metrics
+    metrics = solver.solve(w_slider, w_ref).metrics
     assert metrics.selected_motion_removed > 0.75
     assert metrics.unselected_deviation < 0.15
     # Restricted to the sliders in use, the correction stays among them and still holds most.
-    solver.free = "used"
-    w = solver.solve(w_slider, w_ref)
-    changed = {face.names[i] for i in np.flatnonzero(w != w_slider)}
+    solver.configure(free="used")
+    result = solver.solve(w_slider, w_ref)
+    changed = {face.names[i] for i in np.flatnonzero(result.weights != w_slider)}
     assert changed <= {"eyeBlinkLeft", "browDownLeft", "eyeSquintLeft", "cheekSquintLeft"}
-    assert solver.metrics.selected_motion_removed > 0.7
+    assert result.metrics.selected_motion_removed > 0.7
     # Within the slider ranges it holds less, but every weight stays in 0..1.
-    solver.free, solver.bounds = "all", True
-    w = solver.solve(w_slider, w_ref)
+    solver.configure(free="all", bounds=True)
+    result = solver.solve(w_slider, w_ref)
+    w = result.weights
     assert w.min() >= 0.0 and w.max() <= 1.0
-    assert solver.metrics.selected_motion_removed > 0.5
+    assert result.metrics.selected_motion_removed > 0.5

@@ -29,7 +29,8 @@ def test_engage_holds_and_release_bakes(face):
         posing.state = edits.set_slider(posing.state, face, face.target_index(name), 1.0)
     applied = posing.applied()
     # Within the slider ranges by default.
-    expected = AttenuationSolver(face, case.selection, bounds=True).solve(case.w_slider, case.w_ref)
+    solver = AttenuationSolver(face, case.selection, bounds=True)
+    expected = solver.solve(case.w_slider, case.w_ref).weights
     assert np.allclose(applied, expected)
     assert posing.metrics.selected_motion_removed > 0.75
     posing.state = edits.release(posing.state, applied, face)

@@ -17,7 +17,7 @@ from reference import (
 import blendatten_core.solver as solver_module
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples, literal_solve
 from blendatten_core.resources import default_model
-from blendatten_core.solver import FEW_SLIDERS
+from blendatten_core.solver import FEW_SLIDERS, SolverSettings, SolveStatus
 
 EXACT = 1e-8
 
@@ -68,7 +68,7 @@ def test_matches_dense_least_squares(rig, log_a):
     model, selection, w_slider, w_ref = rig
     alpha = 10.0**log_a
     solver = AttenuationSolver(model, selection, alpha=alpha)
-    w = solver.solve(w_slider, w_ref)
+    w = solver.solve(w_slider, w_ref).weights
     expected = dense_solve(model, selection, alpha, w_slider, w_ref)
     assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
 
@@ -77,7 +77,7 @@ def test_matches_dense_least_squares(rig, log_a):
 def test_matches_literal_formula_at_default_alpha(rig):
     model, selection, w_slider, w_ref = rig
     solver = AttenuationSolver(model, selection)
-    w = solver.solve(w_slider, w_ref)
+    w = solver.solve(w_slider, w_ref).weights
     literal = literal_solve(model, selection, solver.alpha, w_slider, w_ref)
     assert motion_error(model, w, literal, w_slider, w_ref) < EXACT
 
@@ -86,7 +86,7 @@ def test_matches_literal_formula_at_default_alpha(rig):
 def test_infinite_alpha_holds_the_selection_with_the_least_change(rig):
     model, selection, w_slider, w_ref = rig
     hard = Selection(selection.coordinates)
-    w = AttenuationSolver(model, hard, alpha=np.inf).solve(w_slider, w_ref)
+    w = AttenuationSolver(model, hard, alpha=np.inf).solve(w_slider, w_ref).weights
     expected = dense_solve_infinite_alpha(model, hard, w_slider, w_ref)
     assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
     S = model.deltas.toarray()[hard.coordinates]
@@ -99,7 +99,7 @@ def test_correction_changes_the_sliders_least(rig):
     """Among the weights giving the optimal motion, the solver picks the one nearest w_slider:
     its correction is orthogonal to every weight change that moves nothing."""
     model, selection, w_slider, w_ref = rig
-    w = AttenuationSolver(model, selection).solve(w_slider, w_ref)
+    w = AttenuationSolver(model, selection).solve(w_slider, w_ref).weights
     import scipy.linalg
 
     D = model.deltas.toarray()
@@ -113,13 +113,13 @@ def test_alpha_limits(rng):
     selection = Selection.from_vertices([0, 3, 4])
     w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
     solver = AttenuationSolver(model, selection, alpha=0.0)
-    assert np.array_equal(solver.solve(w_slider, w_ref), w_slider)
-    solver.alpha = 1e-12
-    assert np.allclose(solver.solve(w_slider, w_ref), w_slider, atol=1e-9)
-    solver.alpha = np.inf
-    held = solver.solve(w_slider, w_ref)
-    solver.alpha = 1e12
-    assert motion_error(model, solver.solve(w_slider, w_ref), held, w_slider, w_ref) < 1e-9
+    assert np.array_equal(solver.solve(w_slider, w_ref).weights, w_slider)
+    solver.configure(alpha=1e-12)
+    assert np.allclose(solver.solve(w_slider, w_ref).weights, w_slider, atol=1e-9)
+    solver.configure(alpha=np.inf)
+    held = solver.solve(w_slider, w_ref).weights
+    solver.configure(alpha=1e12)
+    assert motion_error(model, solver.solve(w_slider, w_ref).weights, held, w_slider, w_ref) < 1e-9
 
 
 def test_every_coordinate_selected_means_no_motion(rng):
@@ -129,8 +129,8 @@ def test_every_coordinate_selected_means_no_motion(rng):
     assert solver.default_alpha == 1.0
     w_slider, w_ref = rng.normal(size=4), rng.normal(size=4)
     for alpha in (solver.default_alpha, 1e-3, 1e3):
-        solver.alpha = alpha
-        w = solver.solve(w_slider, w_ref)
+        solver.configure(alpha=alpha)
+        w = solver.solve(w_slider, w_ref).weights
         assert np.allclose(model.deltas @ (w - w_ref), 0.0, atol=1e-9)
 
 
@@ -144,10 +144,10 @@ def test_default_alpha_counts_active_coordinates(rng):
     solver = AttenuationSolver(model, Selection.from_vertices([0, 1]))
     assert solver.default_alpha == pytest.approx((59 - 6) / 6)
     # Inactive coordinates in the selection count for nothing.
-    solver.set_selection(Selection.from_vertices([0, 1, 25]))
+    solver.configure(selection=Selection.from_vertices([0, 1, 25]))
     assert solver.default_alpha == pytest.approx((59 - 6) / 6)
     # Soft weights count as fractions.
-    solver.set_selection(Selection.from_vertices([0], weight=0.5))
+    solver.configure(selection=Selection.from_vertices([0], weight=0.5))
     assert solver.default_alpha == pytest.approx((59 - 1.5) / 1.5)
 
 
@@ -155,17 +155,17 @@ def test_alpha_follows_the_selection_unless_set(rng):
     model = random_model(rng, n=20)
     solver = AttenuationSolver(model, Selection.from_vertices([0]))
     assert solver.alpha_is_default and solver.alpha == pytest.approx(57 / 3)
-    solver.set_selection(Selection.from_vertices([0, 1]))
+    solver.configure(selection=Selection.from_vertices([0, 1]))
     assert solver.alpha == pytest.approx(54 / 6)
-    solver.alpha = 5.0
-    solver.set_selection(Selection.from_vertices([0, 1, 2]))
+    solver.configure(alpha=5.0)
+    solver.configure(selection=Selection.from_vertices([0, 1, 2]))
     assert solver.alpha == 5.0 and not solver.alpha_is_default
-    solver.alpha = None
+    solver.configure(alpha=None)
     assert solver.alpha == pytest.approx(51 / 9)
     with pytest.raises(ValueError, match="alpha"):
-        solver.alpha = -1.0
+        solver.configure(alpha=-1.0)
     with pytest.raises(ValueError, match="alpha"):
-        solver.alpha = float("nan")
+        solver.configure(alpha=float("nan"))
 
 
 def test_selection_without_active_coordinates_leaves_weights_and_says_so(rng):
@@ -175,19 +175,21 @@ def test_selection_without_active_coordinates_leaves_weights_and_says_so(rng):
     w_slider = np.array([0.3, 0.7])
     for selection in (Selection(), Selection.from_vertices([5])):
         solver = AttenuationSolver(model, selection)
-        assert np.array_equal(solver.solve(w_slider, np.array([0.1, 0.0])), w_slider)
-        assert "weights unchanged" in solver.status
-    solver.set_selection(Selection.from_vertices([0]))
-    solver.solve(w_slider)
-    assert solver.status == ""
+        result = solver.solve(w_slider, np.array([0.1, 0.0]))
+        assert np.array_equal(result.weights, w_slider)
+        assert not result.solved and "weights unchanged" in result.message
+    solver.configure(selection=Selection.from_vertices([0]))
+    assert solver.solve(w_slider).solved
 
 
 def test_model_whose_targets_are_all_empty(rng):
     model = BlendshapeModel(rng.normal(size=(5, 3)), np.zeros((3, 5, 3)), ["a", "b", "c"])
     solver = AttenuationSolver(model, Selection.from_vertices([1, 2]))
     w = np.array([0.2, 0.4, 0.6])
-    assert np.array_equal(solver.solve(w), w)
-    assert "weights unchanged" in solver.status
+    result = solver.solve(w)
+    assert np.array_equal(result.weights, w)
+    assert result.status is SolveStatus.SELECTION_UNMOVED
+    assert "weights unchanged" in result.message
 
 
 def test_duplicate_targets_are_corrected_equally(rng):
@@ -196,7 +198,7 @@ def test_duplicate_targets_are_corrected_equally(rng):
     model = BlendshapeModel(np.zeros((12, 3)), deltas, list("abcd"))
     solver = AttenuationSolver(model, Selection.from_vertices([2, 5]))
     w_slider = np.array([0.5, 0.2, 0.1, 0.5])
-    correction = solver.solve(w_slider) - w_slider
+    correction = solver.solve(w_slider).weights - w_slider
     assert correction[0] == pytest.approx(correction[3], abs=1e-12)
     expected = dense_solve(model, solver.selection, solver.alpha, w_slider, np.zeros(4))
     assert motion_error(model, w_slider + correction, expected, w_slider, np.zeros(4)) < EXACT
@@ -209,7 +211,7 @@ def test_only_free_sliders_are_corrected(rig, log_a, data):
     free = np.array(data.draw(st.lists(st.booleans(), min_size=m, max_size=m)))
     alpha = 10.0**log_a
     solver = AttenuationSolver(model, selection, alpha=alpha, free=np.flatnonzero(free).tolist())
-    w = solver.solve(w_slider, w_ref)
+    w = solver.solve(w_slider, w_ref).weights
     assert np.array_equal(w[~free], w_slider[~free])  # locked sliders never change
     if free.any():
         expected = dense_solve(model, selection, alpha, w_slider, w_ref, free=free)
@@ -224,7 +226,7 @@ def test_used_sliders_mode(rng):
     w_slider = w_ref.copy()
     w_slider[[0, 5]] = [0.8, 0.3]
     solver = AttenuationSolver(model, selection, free="used")
-    w = solver.solve(w_slider, w_ref)
+    w = solver.solve(w_slider, w_ref).weights
     used = np.zeros(8, bool)
     used[[0, 2, 5]] = True
     assert np.array_equal(w[~used], w_slider[~used])
@@ -253,10 +255,11 @@ def test_bounds_match_scipy_lsq_linear(rig, log_a, restrict):
     free = np.ones(m, bool) if not restrict else rng.random(m) < 0.6
     alpha = 10.0**log_a
     solver = AttenuationSolver(model, selection, alpha=alpha, bounds=True)
-    solver.free = np.flatnonzero(free).tolist()
-    w = solver.solve(w_slider, w_ref)
+    solver.configure(free=np.flatnonzero(free).tolist())
+    result = solver.solve(w_slider, w_ref)
+    w = result.weights
     assert np.array_equal(w[~free], w_slider[~free])
-    if solver.status:  # nothing to hold or nothing free: the sliders pass through
+    if not result.solved:  # nothing to hold or nothing free: the sliders pass through
         assert np.array_equal(w, w_slider)
         return
     inside = (w[free] >= ranges[free, 0]) & (w[free] <= ranges[free, 1])
@@ -285,9 +288,10 @@ def test_few_sliders_is_exact(rig, log_a, strength, bounds, data):
     solver = AttenuationSolver(
         model, selection, alpha=alpha, bounds=bounds, sparse=strength, free=np.flatnonzero(free)
     )
-    w = solver.solve(w_slider, w_ref)
+    result = solver.solve(w_slider, w_ref)
+    w = result.weights
     assert np.array_equal(w[~free], w_slider[~free])
-    if solver.status:
+    if not result.solved:
         return
     reference, lam = dense_solve_few(
         model, selection, alpha, w_slider, w_ref, strength, free=free, bounds=bounds
@@ -323,22 +327,23 @@ def test_constrained_drags_equal_cold_solves(rig, data):
     sliders = w_ref.copy()
     for frame in range(30):
         if frame == 10:
-            solver.alpha = 10.0 ** rng.uniform(-3, 3)
+            solver.configure(alpha=10.0 ** rng.uniform(-3, 3))
         if frame == 20:
             half = Selection(selection.coordinates[: max(1, selection.coordinates.size // 2)])
-            solver.set_selection(half)
+            solver.configure(selection=half)
         if frame == 15 and m > 1:
-            solver.free = [i for i in range(m) if i != dragged[0]]
+            solver.configure(free=[i for i in range(m) if i != dragged[0]])
         if frame == 25:
-            solver.free = "all"
+            solver.configure(free="all")
         if frame % 7 == 6:  # a jump
             sliders[dragged] = rng.uniform(-2, 2, size=dragged.size)
         else:
             sliders[dragged] += rng.normal(scale=0.05, size=dragged.size)
-        w = solver.solve(sliders, w_ref)
+        result = solver.solve(sliders, w_ref)
+        w = result.weights
         free = solver._free_mask(sliders[None], w_ref)
         free = np.ones(m, bool) if free is None else free
-        if solver.status:
+        if not result.solved:
             assert np.array_equal(w, sliders)
             continue
         alpha, held = solver.alpha, solver.selection
@@ -346,9 +351,13 @@ def test_constrained_drags_equal_cold_solves(rig, data):
         assert stacked_kkt_violation(model, held, alpha, w, sliders, w_ref, lam, free, bounds) < (
             1e-9
         )
-        cold = AttenuationSolver(
-            model, held, alpha=alpha, bounds=bounds, sparse=strength, free=solver.free
-        ).solve(sliders, w_ref)
+        cold = (
+            AttenuationSolver(
+                model, held, alpha=alpha, bounds=bounds, sparse=strength, free=solver.free
+            )
+            .solve(sliders, w_ref)
+            .weights
+        )
         ours = (
             objective(model, held, alpha, w, sliders, w_ref) + 2 * lam * np.abs(w - sliders).sum()
         )
@@ -374,24 +383,24 @@ def test_bounds_warm_start_follows_a_drag(rng):
     for value in np.linspace(0.0, 1.0, 15):
         w_slider = w_ref.copy()
         w_slider[4] = value
-        cold = AttenuationSolver(model, selection, bounds=True).solve(w_slider, w_ref)
-        assert np.allclose(warm.solve(w_slider, w_ref), cold, atol=1e-9)
+        cold = AttenuationSolver(model, selection, bounds=True).solve(w_slider, w_ref).weights
+        assert np.allclose(warm.solve(w_slider, w_ref).weights, cold, atol=1e-9)
 
 
 def test_bounds_reject_infinite_alpha(rng):
     solver = AttenuationSolver(random_model(rng), Selection.from_vertices([0]), alpha=np.inf)
     with pytest.raises(ValueError, match="alpha = inf is defined only without bounds"):
-        solver.bounds = True
+        solver.configure(bounds=True)
     with pytest.raises(ValueError, match="bounds=False"):  # says how to get it
-        solver.sparse = FEW_SLIDERS
+        solver.configure(sparse=FEW_SLIDERS)
     assert not solver.bounds and solver.sparse == 0.0
-    solver.alpha = 3.0
-    solver.sparse = FEW_SLIDERS
+    solver.configure(alpha=3.0)
+    solver.configure(sparse=FEW_SLIDERS)
     with pytest.raises(ValueError, match="inf"):
-        solver.alpha = np.inf
+        solver.configure(alpha=np.inf)
     for bad in (-0.1, np.nan, np.inf):
         with pytest.raises(ValueError, match="sparse"):
-            solver.sparse = bad
+            solver.configure(sparse=bad)
 
 
 def test_wide_ranges_give_the_unconstrained_answer(rng):
@@ -402,9 +411,9 @@ def test_wide_ranges_give_the_unconstrained_answer(rng):
     selection = Selection.from_vertices([1, 2, 3])
     w_slider, w_ref = rng.uniform(0, 1, 8), rng.uniform(0, 1, 8)
     for free in ("all", [0, 2, 3, 5, 6]):
-        plain = AttenuationSolver(model, selection, free=free).solve(w_slider, w_ref)
+        plain = AttenuationSolver(model, selection, free=free).solve(w_slider, w_ref).weights
         bounded = AttenuationSolver(model, selection, free=free, bounds=True)
-        assert np.array_equal(bounded.solve(w_slider, w_ref), plain)
+        assert np.array_equal(bounded.solve(w_slider, w_ref).weights, plain)
 
 
 def test_few_sliders_is_free_of_the_rigs_units_and_the_moves_size(rng):
@@ -417,11 +426,15 @@ def test_few_sliders_is_free_of_the_rigs_units_and_the_moves_size(rng):
     move = np.zeros(9)
     move[[1, 4]] = [0.8, -0.3]
     metres = AttenuationSolver(model, selection, sparse=FEW_SLIDERS)
-    w = metres.solve(w_ref + move, w_ref)
+    w = metres.solve(w_ref + move, w_ref).weights
     assert np.abs(w - (w_ref + move)).max() > 1e-3  # it corrects
-    cm = AttenuationSolver(centimetres, selection, sparse=FEW_SLIDERS).solve(w_ref + move, w_ref)
+    cm = (
+        AttenuationSolver(centimetres, selection, sparse=FEW_SLIDERS)
+        .solve(w_ref + move, w_ref)
+        .weights
+    )
     np.testing.assert_allclose(cm, w, atol=1e-10)
-    half = metres.solve(w_ref + move / 2, w_ref)
+    half = metres.solve(w_ref + move / 2, w_ref).weights
     np.testing.assert_allclose(half - w_ref, (w - w_ref) / 2, atol=1e-10)
 
 
@@ -440,7 +453,7 @@ def test_few_sliders_follows_a_drag_continuously(rng, bounds):
     for value in np.arange(0.0, 1.0, step):
         sliders = w_ref.copy()
         sliders[3] = value
-        applied = solver.solve(sliders, w_ref)
+        applied = solver.solve(sliders, w_ref).weights
         if previous is not None:
             largest = max(largest, np.abs(applied - previous).max() / step)
         previous = applied
@@ -451,11 +464,11 @@ def test_few_sliders_at_full_strength_corrects_nothing(rng):
     model = random_model(rng, m=6)
     solver = AttenuationSolver(model, Selection.from_vertices([0, 1]), sparse=1.0)
     w_slider, w_ref = rng.uniform(0, 1, 6), rng.uniform(0, 1, 6)
-    assert np.array_equal(solver.solve(w_slider, w_ref), w_slider)
-    solver.sparse = 0.0
+    assert np.array_equal(solver.solve(w_slider, w_ref).weights, w_slider)
+    solver.configure(sparse=0.0)
     assert np.array_equal(
-        solver.solve(w_slider, w_ref),
-        AttenuationSolver(model, solver.selection).solve(w_slider, w_ref),
+        solver.solve(w_slider, w_ref).weights,
+        AttenuationSolver(model, solver.selection).solve(w_slider, w_ref).weights,
     )
 
 
@@ -477,10 +490,10 @@ def test_few_sliders_on_the_embedded_face(face, case):
         ("bounded", "all", True, 0.0),
         ("bounded, few", "all", True, FEW_SLIDERS),
     ]:
-        solver.free, solver.bounds, solver.sparse = free, bounds, sparse
-        applied = solver.solve(case.w_slider, case.w_ref)
-        changed[label] = int((np.abs(applied - case.w_slider) > 0.01).sum())
-        removed[label] = solver.metrics.selected_motion_removed
+        solver.configure(free=free, bounds=bounds, sparse=sparse)
+        result = solver.solve(case.w_slider, case.w_ref)
+        changed[label] = int((np.abs(result.weights - case.w_slider) > 0.01).sum())
+        removed[label] = result.metrics.selected_motion_removed
     assert changed["bounded, few"] <= changed["bounded"] / 2
     assert removed["bounded, few"] > 0.7 * removed["bounded"]
     assert removed["bounded, few"] > 0.5
@@ -495,11 +508,11 @@ def test_solve_many_equals_solve_per_frame(rng, bounds, sparse, free):
     frames[:, 5] = 0.0
     w_ref = np.zeros(6)
     solver = AttenuationSolver(model, selection, free=free, bounds=bounds, sparse=sparse)
-    batch = solver.solve_many(frames, w_ref)
+    batch = solver.solve_many(frames, w_ref).weights
     fixed = list(np.flatnonzero(frames.any(axis=0))) if free == "used" else "all"
     single = AttenuationSolver(model, selection, free=fixed, bounds=bounds, sparse=sparse)
     for frame, row in zip(frames, batch, strict=True):
-        assert np.allclose(single.solve(frame, w_ref), row, atol=1e-10)
+        assert np.allclose(single.solve(frame, w_ref).weights, row, atol=1e-10)
 
 
 def test_metrics_match_their_definitions(rng):
@@ -507,12 +520,12 @@ def test_metrics_match_their_definitions(rng):
     selection = Selection.from_vertices([0, 1, 2], "yz")
     solver = AttenuationSolver(model, selection)
     w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
-    w = solver.solve(w_slider, w_ref)
+    result = solver.solve(w_slider, w_ref)
     D = model.deltas.toarray()
     S = D[selection.coordinates]
     others = np.delete(D, selection.coordinates, axis=0)
-    dw1, dw2 = w_slider - w_ref, w - w_ref
-    metrics = solver.metrics
+    dw1, dw2 = w_slider - w_ref, result.weights - w_ref
+    metrics = result.metrics
     assert metrics.selected_motion_before == pytest.approx(np.linalg.norm(S @ dw1))
     assert metrics.selected_motion_after == pytest.approx(np.linalg.norm(S @ dw2))
     expected = np.linalg.norm(others @ (dw2 - dw1)) / np.linalg.norm(others @ dw1)
@@ -540,7 +553,7 @@ def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch, bounds, sp
     monkeypatch.setattr(model, "_deltas", Untouchable())
     monkeypatch.setitem(model.__dict__, "delta_rows", Untouchable())
     for alpha in (None, 3.0, 300.0):
-        solver.alpha = alpha
+        solver.configure(alpha=alpha)
         for _ in range(3):
             solver.solve(rng.normal(size=6), rng.normal(size=6))
     assert built == []  # an a change only re-weights the modes
@@ -554,18 +567,58 @@ def test_bad_solver_input(rng):
     with pytest.raises(ValueError, match="NaN"):
         solver.solve(np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match="out of range"):
-        solver.set_selection(Selection.from_vertices([model.n_vertices]))
+        solver.configure(selection=Selection.from_vertices([model.n_vertices]))
     with pytest.raises(ValueError, match="unknown target"):
-        solver.free = ["nope"]
+        solver.configure(free=["nope"])
     with pytest.raises(ValueError, match="free"):
-        solver.free = "some"
+        solver.configure(free="some")
 
 
 def test_infinite_alpha_and_bounds_are_refused_in_either_order(rng):
     solver = AttenuationSolver(random_model(rng), Selection.from_vertices([0]), bounds=True)
     with pytest.raises(ValueError, match="inf"):
-        solver.alpha = np.inf
+        solver.configure(alpha=np.inf)
     assert solver.alpha != np.inf
+
+
+def test_configure_applies_a_whole_configuration_at_once(rng, monkeypatch):
+    """Options that only fit together change together; a refused configuration changes nothing;
+    only what changed is rebuilt."""
+    model = random_model(rng)
+    solver = AttenuationSolver(model, Selection.from_vertices([0, 1]), bounds=True)
+    before = solver.settings
+    with pytest.raises(ValueError, match="unknown target"):
+        solver.configure(alpha=3.0, free=["nope"])
+    assert solver.settings is before and solver.alpha_is_default
+    settings = solver.configure(alpha=np.inf, bounds=False)
+    assert solver.settings is settings and solver.alpha == np.inf and not solver.bounds
+    built = []
+    original = solver_module._Held.of
+    monkeypatch.setattr(solver_module._Held, "of", lambda *a: built.append(1) or original(*a))
+    same = Selection.from_vertices([0, 1])  # an equal selection: nothing to rebuild
+    solver.configure(SolverSettings(same, alpha=2.0, free=(0, 2, 3), sparse=FEW_SLIDERS))
+    assert built == [] and solver.free == tuple(model.names[i] for i in (0, 2, 3))
+    solver.configure(selection=Selection.from_vertices([2]))
+    assert built == [1]
+
+
+def test_a_result_keeps_its_own_metrics(rng):
+    """Metrics are computed when first read, from the solve that made them: configuring the
+    solver in between changes nothing."""
+    model = random_model(rng)
+    w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
+    solver = AttenuationSolver(model, Selection.from_vertices([0, 1]))
+    first = solver.solve(w_slider, w_ref)
+    solver.configure(selection=Selection.from_vertices([4, 5, 6]), alpha=7.0, bounds=True)
+    second = solver.solve(w_slider, w_ref)
+    fresh = AttenuationSolver(model, Selection.from_vertices([0, 1])).solve(w_slider, w_ref)
+    assert first.metrics == fresh.metrics and first.metrics is first.metrics
+    assert second.metrics != first.metrics
+    assert first.status is SolveStatus.SOLVED and first.solved
+    curve = solver.solve_many(np.stack([w_slider, w_ref]), w_ref)
+    assert curve.solved and curve.weights.shape == (2, 7)
+    nothing = AttenuationSolver(model).solve_many(np.stack([w_slider]), w_ref)
+    assert nothing.status is SolveStatus.NOTHING_SELECTED and "unchanged" in nothing.message
 
 
 def test_weights_beyond_any_rig_are_refused(rng):

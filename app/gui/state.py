@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection
-from blendatten_core.solver import SolveMetrics
+from blendatten_core.solver import SolveMetrics, SolveResult, SolverSettings, default_alpha
 
 FREE_MODES = ("all", "used")
 
@@ -136,7 +136,7 @@ class Posing:
         self.solve_seconds = 0.0
         self._solved_for: PoseState | None = None
         self._applied = self.state.sliders
-        self._metrics: SolveMetrics | None = None
+        self._result: SolveResult | None = None  # the last solve, while engaged
 
     def applied(self) -> np.ndarray:
         """The weights the face shows: the sliders, corrected while attenuation is engaged."""
@@ -144,52 +144,52 @@ class Posing:
         if state is self._solved_for:
             return self._applied
         start = time.perf_counter()
-        self._metrics = None
+        self._result = None
         if not state.engaged:
             self._applied = state.sliders
         else:
-            self._sync_solver(state)
-            self._applied = self.solver.solve(state.sliders, state.reference)
+            self.solver.configure(self.solver_settings(state))
+            self._result = self.solver.solve(state.sliders, state.reference)
+            self._applied = self._result.weights
         self.solve_seconds = time.perf_counter() - start
         self._solved_for = state
         return self._applied
 
-    def _sync_solver(self, state: PoseState) -> None:
-        solver = self.solver
-        if solver.selection is not state.selection:
-            solver.set_selection(state.selection)
-        if state.alpha != (None if solver.alpha_is_default else solver.alpha):
-            # a = inf is only defined without bounds or the few-sliders term; set again below
-            solver.bounds, solver.sparse = False, 0.0
-            solver.alpha = state.alpha
-        # Bounds and the few-sliders term need a finite a (the GUI's slider never reaches inf; a
-        # session file might).
-        finite = bool(np.isfinite(solver.alpha))
-        solver.bounds = state.bounds and finite
-        solver.sparse = state.sparse if finite else 0.0
-        m = self.model.n_targets
-        free = np.ones(m, dtype=bool)
+    def solver_settings(self, state: PoseState) -> SolverSettings:
+        """What the solver solves with for ``state`` (engaged)."""
+        # Ranges and the few-sliders term need a finite a (the GUI's slider never reaches inf; a
+        # session file might): an infinite a holds the selection exactly without them.
+        finite = state.alpha is None or bool(np.isfinite(state.alpha))
+        free = np.ones(self.model.n_targets, dtype=bool)
         if state.free_mode == "used":
             free = (state.sliders != 0) | (state.reference != 0)
         if state.locked:
             free[list(state.locked)] = False
-        solver.free = "all" if free.all() else np.flatnonzero(free).tolist()
+        return SolverSettings(
+            state.selection,
+            alpha=state.alpha,
+            free="all" if free.all() else tuple(np.flatnonzero(free).tolist()),
+            bounds=state.bounds and finite,
+            sparse=state.sparse if finite else 0.0,
+        )
+
+    @property
+    def result(self) -> SolveResult | None:
+        """The solve behind :meth:`applied` while engaged, else None."""
+        self.applied()
+        return self._result
 
     @property
     def metrics(self) -> SolveMetrics | None:
-        """The last solve's metrics while engaged (computed on demand), else None."""
-        self.applied()
-        if not self.state.engaged or self.solver.status:
+        """The last solve's metrics while engaged and solved (computed on demand), else None."""
+        result = self.result
+        if result is None or not result.solved:
             return None
-        if self._metrics is None:
-            self._metrics = self.solver.metrics
-        return self._metrics
+        return result.metrics
 
     @property
     def default_alpha(self) -> float:
-        if self.solver.selection is not self.state.selection:
-            self.solver.set_selection(self.state.selection)
-        return self.solver.default_alpha
+        return default_alpha(self.model, self.state.selection)
 
     @property
     def alpha(self) -> float:
