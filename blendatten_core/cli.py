@@ -6,13 +6,8 @@ line on stderr naming the file and the problem and exit status 2; nothing is wri
 
 from __future__ import annotations
 
-import os
-
-# Before numpy loads: OpenBLAS worker threads spin after each small product and starve other
-# threads (the software rasteriser's among them); the core's products gain nothing from them.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -22,6 +17,7 @@ import numpy as np
 
 from .errors import InputError, SetupError
 from .solver import FEW_SLIDERS
+from .threads import single_blas_thread
 from .units import UNIT_NAMES, UNITS, UP_AXES, format_mm
 
 EXIT_BAD_INPUT = 2
@@ -642,6 +638,7 @@ def _window(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    single_blas_thread()
     parser = _parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] and argv[0] in COMMANDS:

@@ -197,8 +197,9 @@ def _case(model, title, selection, placed: dict[int, float], moves: dict[int, fl
 
 
 def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
-    """PAPER.md's Fig. 1/3 case: the left upper eyelid placed half closed, then the brow, squint
-    and cheek sliders that drag it.  ValueError when the rig has no such targets."""
+    """The paper's Fig. 1/3 case (Lewis et al. 2005): the left upper eyelid placed half closed,
+    then the brow, squint and cheek sliders that drag it.  ValueError when the rig has no such
+    targets."""
     names = NameIndex(model.names)
     blink = names.find("eyeBlinkLeft")
     moves = [
@@ -216,7 +217,7 @@ def eyelid_case(model: BlendshapeModel) -> InterferenceCase:
 
 
 def mouth_corners_case(model: BlendshapeModel) -> InterferenceCase:
-    """PAPER.md's Fig. 4 case: only the height (y) of the mouth corners held, then a wide smile
+    """The paper's Fig. 4 case: only the height (y) of the mouth corners held, then a wide smile
     that lifts and stretches them: attenuated, they widen but keep their height.  ValueError
     when the rig has no such targets."""
     names = NameIndex(model.names)
