@@ -413,13 +413,7 @@ class BlendshapeModel:
         w = np.asarray(weights, dtype=np.float64)
         if w.shape != (self.n_targets,):
             raise ValueError(f"{what} must have shape ({self.n_targets},), got {w.shape}")
-        if not np.isfinite(w).all():
-            raise ValueError(f"{what} contain NaN or Inf")
-        if w.size and np.abs(w).max() > TOL.max_weight:
-            raise ValueError(
-                f"{what} must lie within +-{TOL.max_weight:g}, got {np.abs(w).max():g}"
-            )
-        return w
+        return check_weight_values(w, what)
 
     def selected_rows(self, coordinates: np.ndarray) -> np.ndarray:
         """Dense (k, m) rows of ``D`` for the given coordinate indices (the paper's ``S``)."""
@@ -466,6 +460,18 @@ class BlendshapeModel:
 
     def indices_of(self, names: Iterable[str]) -> np.ndarray:
         return np.array([self.target_index(name) for name in names], dtype=np.int64)
+
+
+def check_weight_values(values, what: str = "weights") -> np.ndarray:
+    """``values`` (any shape) as float64, or a ValueError when one is NaN or infinite or beyond
+    +-``TOL.max_weight``: the one check every weight input goes through."""
+    w = np.asarray(values, dtype=np.float64)
+    if w.size and np.abs(w).max() > TOL.max_weight:  # also inf (1e400 parses as inf)
+        largest = np.abs(w).max()
+        raise ValueError(f"{what} must lie within +-{TOL.max_weight:g}, got {largest:g}")
+    if not np.isfinite(w).all():
+        raise ValueError(f"{what} contain NaN or Inf")
+    return w
 
 
 def _unknown_name_message(name: str, names: Sequence[str]) -> str:

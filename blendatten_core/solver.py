@@ -91,7 +91,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .boxqp import Box, QuadraticFaces, solve_box_qp
-from .model import BlendshapeModel
+from .model import BlendshapeModel, check_weight_values
 from .selection import Selection
 from .tolerances import TOL
 
@@ -552,10 +552,7 @@ class AttenuationSolver:
             raise ValueError(
                 f"frames must have shape (frames, {model.n_targets}), got {frames.shape}"
             )
-        if not np.isfinite(frames).all():
-            raise ValueError("frames contain NaN or Inf")
-        if frames.size and np.abs(frames).max() > TOL.max_weight:
-            raise ValueError(f"frame weights must lie within +-{TOL.max_weight:g}")
+        check_weight_values(frames, "frame weights")
         w_ref = (
             np.zeros(model.n_targets)
             if w_ref is None

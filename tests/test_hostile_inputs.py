@@ -573,7 +573,7 @@ def test_huge_numbers_in_weights_and_selections_are_one_line(rig):
         (["attenuate", npz, "--select", rig / "v.json", "--weights", rig / "w1e400.json",
           "--out", rig / "o.json"], "v.json: selection entry 0: vertex must be an integer"),
         (["attenuate", npz, "--select", sel, "--weights", rig / "c.csv", "--out",
-          rig / "o.csv"], "c.csv: line 2: a weight is beyond +-1e+06"),
+          rig / "o.csv"], "c.csv: line 2: weights must lie within +-1e+06"),
     ]  # fmt: skip
     batch = run_batch([argv for argv, _ in cases])
     for (_, message), result in zip(cases, batch.results, strict=True):
