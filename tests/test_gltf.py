@@ -1,7 +1,12 @@
 """glTF/GLB morph targets: the Khronos samples, every accessor feature, round trips, bad files."""
 
+import copy
 import json
+import random
+import re
+import shutil
 import struct
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -262,6 +267,38 @@ def test_default_face_asset():
 
 # -- bad files ---------------------------------------------------------------------------------
 
+#: The text of a Python exception (its type's name, or how Python words one): a reader's message
+#: is its own, so that it never carries any of these.
+PYTHON_ERROR = re.compile(
+    r"\w*Error\b|\w*Exception\b|unhashable|object is not|NoneType|has no attribute|"
+    r"not supported between|indices must be integers or slices|unsupported operand|"
+    r"can only concatenate|invalid literal|could not convert|int too large|Exceeds the limit|"
+    r"division by zero|could not be broadcast|cannot reshape|object of type|argument must be|"
+    r"list index out of range|mismatch in its core dimension|buffer is too small"
+)
+
+
+def assert_own_message(error: InputError) -> None:
+    """The message is one line of the reader's own, not a Python exception's text."""
+    found = PYTHON_ERROR.search(error.problem)
+    assert found is None, f"{found.group()!r} in the message: {error}"
+    assert "\n" not in str(error), str(error)
+
+
+def test_python_exception_texts_are_recognised():
+    """The check above can fail: the issue's message, and others Python words, are caught."""
+    for problem in [
+        "malformed glTF (TypeError: unhashable type: 'dict')",
+        "malformed glTF (KeyError: 'buffer')",
+        "'NoneType' object is not subscriptable",
+        "could not convert string to float: ''",
+        "object of type 'int' has no len()",
+        "list indices must be integers or slices, not str",
+    ]:
+        with pytest.raises(AssertionError):
+            assert_own_message(InputError("f.gltf", problem))
+    assert_own_message(InputError("f.gltf", "meshes[0].primitives[0].indices must be an integer"))
+
 
 def valid_glb(rng) -> bytes:
     return glb_bytes(random_model(rng, n=12, m=2, faces=True))
@@ -342,6 +379,152 @@ def test_bad_documents(tmp_path, change, message):
         read_gltf(document_with(tmp_path, change))
 
 
+def primitive(document):
+    return document["meshes"][0]["primitives"][0]
+
+
+def overflowing_transforms(document):
+    """A parent and its child each scale by 1e300: finite each, infinite together."""
+    document["nodes"][0]["scale"] = [1e300] * 3
+    document["nodes"].append({"children": [0], "scale": [1e300] * 3})
+    document["scenes"][0]["nodes"] = [1]
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        # The issue's case: a dict where a code or an index is expected (unhashable).
+        (
+            lambda d: d["accessors"][0].update(componentType={}),
+            r"\(accessors\[0\]\): unknown componentType \{\}",
+        ),
+        (lambda d: d["accessors"][2].update(type={"a": 1}), r"unknown type \{'a': 1\}"),
+        (
+            lambda d: d["nodes"][0].update(mesh={}),
+            r"^\S+: nodes\[0\]\.mesh must be an integer >= 0, got \{\}$",
+        ),
+        (lambda d: d.update(scene={}), r"scene must be an integer >= 0, got \{\}"),
+        (
+            lambda d: d["scenes"][0].update(nodes=[[0]]),
+            r"scenes\[0\]\.nodes\[0\] must be an integer",
+        ),
+        (lambda d: d.update(extensionsRequired=[{}]), r"extensionsRequired\[0\] must be a string"),
+        (
+            lambda d: primitive(d).update(mode={}),
+            r"meshes\[0\]\.primitives\[0\]\.mode must be an integer from 0 to 6, got \{\}",
+        ),
+        (lambda d: primitive(d).update(mode=9), r"\.mode must be an integer from 0 to 6, got 9"),
+        (
+            lambda d: primitive(d).update(targets=[5]),
+            r"meshes\[0\]\.primitives\[0\]\.targets\[0\] must be an object",
+        ),
+        (
+            lambda d: primitive(d).update(targets=3),
+            r"meshes\[0\]\.primitives\[0\]\.targets must be a list",
+        ),
+        (
+            lambda d: primitive(d).update(indices={}),
+            r"meshes\[0\]\.primitives\[0\]\.indices must be an integer >= 0, got \{\}",
+        ),
+        (
+            lambda d: primitive(d)["targets"][0].update(POSITION=[2]),
+            r"targets\[0\]\.POSITION must be an integer >= 0, got \[2\]",
+        ),
+        (
+            lambda d: d["nodes"][0].update(children=[{}]),
+            r"nodes\[0\]\.children\[0\] must be an integer",
+        ),
+        (
+            lambda d: d["nodes"][0].update(children=[5]),
+            r"nodes\[0\]\.children\[0\]: nodes index 5 is out of range \(1 nodes\)",
+        ),
+        (
+            lambda d: d["nodes"][0].update(translation=[10**400, 0, 0]),
+            r"nodes\[0\]\.translation must be 3 finite numbers",
+        ),
+        (overflowing_transforms, r"meshes\[0\] is placed by a node transform that is not finite"),
+        (lambda d: d["meshes"][0].update(name=7), r"meshes\[0\]\.name must be a string, got 7"),
+        (
+            lambda d: d["accessors"][0].update(normalized="yes"),
+            r"\(accessors\[0\]\)\.normalized must be true or false",
+        ),
+        (
+            lambda d: d["accessors"][0].update(bufferView=[0]),
+            r"\(accessors\[0\]\)\.bufferView must be an integer",
+        ),
+        (
+            lambda d: d["bufferViews"][0].update(buffer={}),
+            r"bufferViews\[0\]\.buffer must be an integer",
+        ),
+        (
+            lambda d: primitive(d).update(indices=json.loads("[" * 500 + "]" * 500)),
+            r"indices must be an integer >= 0, got \[\[\[\[\.\.\.\]\]\]\]$",
+        ),
+        (lambda d: d["buffers"][0].update(uri="http://[::1"), "is not a valid URI"),
+        # Path.exists() raised OSError here, out of the reader.
+        (
+            lambda d: d["buffers"][0].update(uri="a" * 300 + ".bin"),
+            "cannot read: File name too long",
+        ),
+        (
+            lambda d: d["accessors"][2].update(
+                sparse={
+                    "count": 1,
+                    "indices": {"bufferView": {}, "componentType": 5123},
+                    "values": {"bufferView": 0},
+                }
+            ),
+            r"\(accessors\[2\]\)\.sparse\.indices\.bufferView must be an integer",
+        ),
+        (
+            lambda d: d["accessors"][2].update(
+                sparse={"count": 1, "indices": {"bufferView": 1, "componentType": {}}, "values": {}}
+            ),
+            "sparse indices must be unsigned integers",
+        ),
+        (
+            lambda d: d.update(extras={"targetRanges": {"t": [{}, 1]}}),
+            r"extras\.targetRanges\['t'\] must be two finite numbers",
+        ),
+        (
+            lambda d: d["meshes"][0].update(extras={"targetNames": ["t" * 2000]}),
+            "2000 characters, beyond the limit of 1024",
+        ),
+        (lambda d: d.update(asset={"version": ["2.0"]}), r"asset\.version must be a string"),
+    ],
+)
+def test_bad_values_are_named_by_their_json_path(tmp_path, change, message):
+    """Each value the reader uses is checked where it is used: one line naming its JSON path."""
+    with pytest.raises(InputError, match=message) as error:
+        read_gltf(document_with(tmp_path, change))
+    assert_own_message(error.value)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda d: d["meshes"][0].update(weights=[{}]),  # default weights that are not numbers
+        lambda d: d["nodes"][0].update(weights=[True]),
+        lambda d: d["meshes"][0].update(extras=[1]),  # extras of any type are allowed
+        lambda d: d.update(extras="x"),
+        lambda d: d.update(extras={"targetRanges": {"t": "x", "other": [0, {}]}}),
+    ],
+)
+def test_values_that_do_not_matter_are_ignored(tmp_path, change):
+    model = read_gltf(document_with(tmp_path, change))
+    assert model.n_targets == 1 and model.default_weights.tolist() == [0.0]
+
+
+def test_signed_indices_that_are_negative_are_refused(tmp_path):
+    b = Builder()
+    positions, indices = quad()
+    prim = {"attributes": {"POSITION": b.accessor(positions)}, "indices": b.accessor(indices - 1, "<i1", minmax=False),
+            "targets": [{"POSITION": b.accessor(np.ones((4, 3)))}]}  # fmt: skip
+    b.node(mesh=b.mesh([prim]))
+    with pytest.raises(InputError, match=r"meshes\[0\]\.primitives\[0\]: an index is negative"):
+        read_gltf(b.write_gltf(tmp_path / "signed.gltf"))
+
+
 def test_missing_bin_names_it(tmp_path):
     with pytest.raises(InputError, match=r"missing buffer file doc\.bin"):
         read_gltf(document_with(tmp_path, lambda d: None, bin_too=False))
@@ -380,8 +563,8 @@ def test_fuzzed_glb_bytes_fail_cleanly(tmp_path_factory, data):
     path.write_bytes(bytes(glb))
     try:
         read_gltf(path)
-    except InputError:
-        pass
+    except InputError as error:
+        assert_own_message(error)
 
 
 json_values = st.recursive(
@@ -421,8 +604,128 @@ def test_fuzzed_documents_fail_cleanly(tmp_path_factory, data):
 
     try:
         read_gltf(document_with(folder, change))
-    except InputError:
-        pass
+    except InputError as error:
+        assert_own_message(error)
+
+
+#: Values of every JSON type (and numbers Python's JSON accepts), put where a document holds
+#: others: objects, lists, strings (NaN-like too), integers (negative, beyond 32 bits, beyond a
+#: float), fractions, non-finite numbers, null and booleans.
+MUTANTS = ({}, {"a": 1}, [], [0], [{}], [[]], "", "x", "NaN", "-Infinity", "0", 0, 1, 2, 3, -1,
+           2**31, 10**30, 10**400, 0.5, -0.5, 1e308, float("nan"), float("inf"), None, True, False)  # fmt: skip
+
+
+def value_paths(node, prefix=()):
+    """The path of every value inside ``node`` (accessor bounds left out: nothing reads them)."""
+    if prefix:
+        yield prefix
+    if isinstance(node, dict):
+        items = node.items()
+    elif isinstance(node, list):
+        items = enumerate(node)
+    else:
+        return
+    for key, value in items:
+        if key not in ("min", "max"):
+            yield from value_paths(value, (*prefix, key))
+
+
+def mutate(document, rng: random.Random, kinds: Counter) -> None:
+    """One or two values replaced by a value of another type, or a member deleted."""
+    for _ in range(rng.choice((1, 1, 2))):
+        *parents, key = rng.choice(list(value_paths(document)))
+        parent = document
+        for step in parents:
+            parent = parent[step]
+        before = type(parent[key]).__name__
+        if isinstance(parent, dict) and rng.random() < 0.1:
+            del parent[key]
+            kinds[before, "deleted"] += 1
+        else:
+            parent[key] = copy.deepcopy(rng.choice(MUTANTS))
+            kinds[before, type(parent[key]).__name__] += 1
+
+
+def glb_of(document: dict, binary: bytes) -> bytes:
+    text = json.dumps(document).encode()
+    text += b" " * ((-len(text)) % 4)
+    body = struct.pack("<II", len(text), 0x4E4F534A) + text + binary
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
+def mutation_sources(folder: Path) -> list[tuple[str, dict, bytes | None, int]]:
+    """Valid documents to mutate: (file name, document, GLB binary chunk or None, cases).
+    A .gltf's buffers lie in ``folder``."""
+    sources = []
+    document = json.loads(document_with(folder, lambda d: None).read_text())
+    sources.append(("doc.gltf", document, None, 600))
+    # Interleaved, sparse and NORMAL targets, names, weights, a strip, node transforms, a
+    # child, a skin, the root's slider order and ranges, a required extension.
+    b = Builder()
+    positions, indices = quad()
+    position, normal = b.interleaved(positions, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    smile = b.sparse(4, rows=[1, 3], values=[[0.0, 0.5, 0.0], [0.25, 0.0, 0.0]])
+    frown = b.accessor(np.tile([0.0, -0.1, 0.0], (4, 1)))
+    bend = b.accessor(np.tile([0.0, 0.1, 0.0], (4, 1)))
+    prim = {"attributes": {"POSITION": position, "NORMAL": normal}, "indices": b.accessor(indices, "<u2", minmax=False),
+            "targets": [{"POSITION": smile, "NORMAL": bend}, {"POSITION": frown, "NORMAL": bend}]}  # fmt: skip
+    mesh = b.mesh(
+        [prim, dict(prim, mode=5)], names=["smile", "frown"], weights=[0.25, 0.0], name="head"
+    )
+    child = b.node(root=False, mesh=mesh, weights=[0.5, 0.5], translation=[1, 2, 3],
+                   rotation=[0, 0, 0.6, 0.8], scale=[1, -1, 1])  # fmt: skip
+    b.node(children=[child], matrix=[1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1], name="root")
+    b.node(mesh=mesh, skin=0)
+    b.doc["extras"] = {"targetNames": ["frown", "smile"], "targetRanges": {"smile": [-1, 2]}}
+    b.doc["extensionsUsed"] = b.doc["extensionsRequired"] = ["KHR_mesh_quantization"]
+    glb = b.glb()
+    (length,) = struct.unpack_from("<I", glb, 12)
+    sources.append(("rich.glb", json.loads(glb[20 : 20 + length]), glb[20 + length :], 600))
+    embedded = json.loads(b.write_gltf(folder / "embedded.gltf", embed=True).read_text())
+    sources.append(("embedded.gltf", embedded, None, 400))
+    sceneless = {key: value for key, value in embedded.items() if key not in ("scene", "scenes")}
+    sources.append(("sceneless.gltf", sceneless, None, 300))
+    face = default_face_path().read_bytes()
+    (length,) = struct.unpack_from("<I", face, 12)
+    sources.append(("face.glb", json.loads(face[20 : 20 + length]), face[20 + length :], 150))
+    for sample in ("SimpleMorph", "AnimatedMorphCube", "MorphPrimitivesTest"):
+        given = SAMPLES / sample / "glTF"
+        if given.is_dir():
+            for file in given.glob("*.bin"):
+                shutil.copyfile(file, folder / file.name)
+            sources.append(
+                (f"{sample}.gltf", json.loads((given / f"{sample}.gltf").read_text()), None, 400)
+            )
+    return sources
+
+
+def test_mutated_documents_load_or_fail_with_our_own_message(tmp_path):
+    """Valid documents (the builder's, the embedded face's, Khronos samples where present) with
+    values replaced by values of other JSON types, thousands of times: each loads as a model or
+    fails with one InputError line of the reader's own (the issue's mutations ended 34 of 600
+    times as 'malformed glTF (TypeError: unhashable type: 'dict')')."""
+    rng = random.Random(20240607)
+    kinds, outcomes, unclean = Counter(), Counter(), []
+    for name, document, binary, cases in mutation_sources(tmp_path):
+        text, path = json.dumps(document), tmp_path / f"mutated-{name}"
+        for _ in range(cases):
+            mutated = json.loads(text)
+            mutate(mutated, rng, kinds)
+            data = json.dumps(mutated).encode() if binary is None else glb_of(mutated, binary)
+            path.write_bytes(data)
+            try:
+                read_gltf(path)
+                outcomes["model"] += 1
+            except InputError as error:
+                outcomes["InputError"] += 1
+                if PYTHON_ERROR.search(error.problem) or "\n" in str(error):
+                    unclean.append(f"{name}: {error.problem}")
+    assert not unclean, f"{len(unclean)} messages are Python's: {unclean[:10]}"
+    total = sum(outcomes.values())
+    assert total >= 2000 and outcomes["model"] > 0.08 * total, outcomes  # not all refused
+    # The mutations reach what the issue found: objects and lists where an index or a code is.
+    assert kinds["int", "dict"] > 50 and kinds["int", "list"] > 100, kinds
+    assert kinds["dict", "int"] > 100 and kinds["list", "str"] > 40, kinds
 
 
 def test_an_independent_reader_sees_the_same_rig(tmp_path):

@@ -39,6 +39,9 @@ from ..tolerances import LIMITS, TOL
 
 #: Temporaries of atomic writes are ``.<name>.<random>`` + this, beside the file being written.
 TEMPORARY_SUFFIX = ".tmp"
+#: The problem of a file that is not there (a reader that says more about a missing file, such
+#: as a glTF's buffer, tells it by this).
+NO_SUCH_FILE = "no such file"
 
 
 def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool = False) -> None:
@@ -53,7 +56,7 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
             prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, dir=path.parent or "."
         )
     except OSError as error:
-        raise InputError(path, f"cannot write here: {_reason(error)}") from None
+        raise InputError(path, f"cannot write here: {reason_of(error)}") from None
     try:
         # mkstemp makes the file owner-only; give it the mode a plain open() would (or the one
         # of the file it replaces).
@@ -66,7 +69,7 @@ def write_atomic(path: str | Path, write: Callable[[Any], None], *, binary: bool
         os.replace(temporary, path)
     except OSError as error:
         Path(temporary).unlink(missing_ok=True)
-        raise InputError(path, f"cannot write: {_reason(error)}") from None
+        raise InputError(path, f"cannot write: {reason_of(error)}") from None
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
@@ -98,7 +101,7 @@ def staged_folder(out: str | Path) -> Iterator[Path]:
             )
         )
     except OSError as error:
-        raise InputError(out, f"cannot write here: {_reason(error)}") from None
+        raise InputError(out, f"cannot write here: {reason_of(error)}") from None
     try:
         try:
             yield staging
@@ -116,7 +119,7 @@ def staged_folder(out: str | Path) -> Iterator[Path]:
                 os.chmod(staging, 0o777 & ~_umask())
                 os.rename(staging, out)
         except OSError as error:
-            raise InputError(out, f"cannot write: {_reason(error)}") from None
+            raise InputError(out, f"cannot write: {reason_of(error)}") from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -151,7 +154,7 @@ def _fsync_folder(folder: Path, path: Path) -> None:
             os.close(handle)
     except OSError as error:
         if error.errno not in (errno.EINVAL, errno.ENOTSUP):
-            problem = f"written, but its folder cannot be synced: {_reason(error)}"
+            problem = f"written, but its folder cannot be synced: {reason_of(error)}"
             raise InputError(path, problem) from None
 
 
@@ -162,8 +165,10 @@ def _is_dir(path: Path) -> bool:
         return False
 
 
-def _reason(error: OSError) -> str:
-    return error.strerror or str(error)
+def reason_of(error: Exception) -> str:
+    """Why an operating-system call failed, for a message: its ``strerror`` ("Permission
+    denied"), else the error's text (a symlink loop's RuntimeError)."""
+    return getattr(error, "strerror", None) or str(error)
 
 
 def _umask() -> int:
@@ -209,9 +214,9 @@ def open_regular(path: str | Path, kind: str, *, limit: int = LIMITS.max_file_by
         _check_regular(path, os.stat(path), kind, limit)
         handle = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
     except FileNotFoundError:
-        raise InputError(path, "no such file") from None
+        raise InputError(path, NO_SUCH_FILE) from None
     except OSError as error:
-        raise InputError(path, f"cannot read: {_reason(error)}") from None
+        raise InputError(path, f"cannot read: {reason_of(error)}") from None
     try:
         _check_regular(path, os.fstat(handle), kind, limit)
         os.set_blocking(handle, True)
@@ -249,7 +254,7 @@ def read_file(
         try:
             data = file.read(wanted)
         except OSError as error:
-            raise InputError(path, f"cannot read: {_reason(error)}") from None
+            raise InputError(path, f"cannot read: {reason_of(error)}") from None
     if len(data) != wanted:
         raise InputError(path, f"changed while being read ({len(data)} of {wanted} bytes)")
     return data
@@ -257,10 +262,15 @@ def read_file(
 
 def read_text(path: str | Path, kind: str) -> str:
     """A UTF-8 text file (a byte-order mark is allowed), at most ``LIMITS.max_text_bytes``."""
+    return decode_text(read_file(path, kind, limit=LIMITS.max_text_bytes), path)
+
+
+def decode_text(data: bytes, source: str | Path) -> str:
+    """UTF-8 bytes as text (a byte-order mark is allowed); else an InputError on ``source``."""
     try:
-        return read_file(path, kind, limit=LIMITS.max_text_bytes).decode("utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        raise InputError(path, "not UTF-8 text") from None
+        raise InputError(source, "not UTF-8 text") from None
 
 
 def _json_integer(text: str) -> int | float:
@@ -269,15 +279,21 @@ def _json_integer(text: str) -> int | float:
     return int(text) if len(text) <= 18 else float(text)
 
 
-def read_json(path: str | Path) -> Any:
-    path = Path(path)
-    text = read_text(path, "a JSON file")
+def parse_json(data: bytes | str, source: str | Path) -> Any:
+    """The JSON value in UTF-8 bytes or text, integers too long for a float parsed as floats;
+    else an InputError on ``source`` saying why (not UTF-8, where it does not parse, nested too
+    deeply).  Every JSON reader goes through it: a JSON file, a glTF document."""
+    text = decode_text(data, source) if isinstance(data, bytes) else data
     try:
         return json.loads(text, parse_int=_json_integer)
     except json.JSONDecodeError as error:
-        raise InputError(path, f"malformed JSON: {error.msg} at line {error.lineno}") from None
+        raise InputError(source, f"malformed JSON: {error.msg} at line {error.lineno}") from None
     except RecursionError:
-        raise InputError(path, "malformed JSON: nested too deeply") from None
+        raise InputError(source, "malformed JSON: nested too deeply") from None
+
+
+def read_json(path: str | Path) -> Any:
+    return parse_json(read_text(path, "a JSON file"), path)
 
 
 def weights_from_json(obj: Any, model: BlendshapeModel, source: str | Path) -> np.ndarray:

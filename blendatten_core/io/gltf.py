@@ -18,13 +18,20 @@ and every malformed input ends in one :class:`InputError`.  What it reads:
 
 Vertices keep the file's order within each primitive: nothing is merged or reordered.
 
+How it reads: :class:`_Reader` holds the document's buffers and decodes its accessors;
+:func:`_mesh_instances` walks the default scene; :func:`_add_instance` and :func:`_add_primitive`
+add each instance's primitives and targets to one :class:`_Combined`, which becomes the model.
+Every value is checked where it is used (its JSON type, an index in range) and a bad one is named
+by its JSON path (``meshes[2].primitives[0].mode must be an integer from 0 to 6, got {}``):
+messages are the reader's own, never a Python exception's.
+
 Hostile files are refused before they cost anything: external buffers resolve only to regular
 files inside the model's folder (after symlinks; never an absolute path, a URL or ``..`` out of
 it), their size checked against ``byteLength`` before reading; data URIs are decoded only up to
 ``byteLength``; every accessor is backed by the file's bytes (only morph targets may be zeros
 plus sparse values, with their primitive's vertex count); vertex, triangle, target, non-zero and
-decoded-value counts are capped by :data:`blendatten_core.tolerances.LIMITS`; a mesh whose
-``extras.targetNames`` repeats a name is refused (its targets would silently merge).
+decoded-value counts and name lengths are capped by :data:`blendatten_core.tolerances.LIMITS`; a
+mesh whose ``extras.targetNames`` repeats a name is refused (its targets would silently merge).
 """
 
 from __future__ import annotations
@@ -32,11 +39,12 @@ from __future__ import annotations
 import base64
 import json
 import math
+import reprlib
 import struct
 import urllib.parse
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,7 +53,7 @@ from ..errors import InputError
 from ..geometry import vertex_normals
 from ..model import BlendshapeModel, MeshPart
 from ..tolerances import LIMITS
-from .files import read_file, write_atomic
+from .files import NO_SUCH_FILE, parse_json, read_file, write_atomic
 from .gltf_source import GltfOrigin, slider_extras, source_glb_bytes
 
 GLB_MAGIC = 0x46546C67
@@ -82,29 +90,72 @@ def _fail(problem: str):
     raise _MalformedError(problem)
 
 
+# -- checks: each names the JSON path of the value it checks ---------------------------------
+
+
+_SHORT = reprlib.Repr()  # a few levels and items of a value, not all of it
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict, _SHORT.maxstring = 3, 4, 3, 40
+
+
+def _shown(value: Any) -> str:
+    """``value`` for a message, cut short: a message stays one readable line, and a value nested
+    as deeply as JSON allows is not recursed into."""
+    return _SHORT.repr(value)
+
+
 def _obj(value: Any, what: str) -> dict:
     if not isinstance(value, dict):
         _fail(f"{what} must be an object")
     return value
 
 
-def _int(value: Any, what: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        _fail(f"{what} must be an integer >= {minimum}, got {value!r}")
+def _list(value: Any, what: str) -> list:
+    if not isinstance(value, list):
+        _fail(f"{what} must be a list")
     return value
 
 
-def _item(document: dict, kind: str, index: Any) -> dict:
+def _int(value: Any, what: str, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        _fail(f"{what} must be an integer >= {minimum}, got {_shown(value)}")
+    return value
+
+
+def _indices(value: Any, what: str) -> list[int]:
+    """A list of indices (a scene's nodes, a node's children)."""
+    return [_int(index, f"{what}[{k}]") for k, index in enumerate(_list(value, what))]
+
+
+def _finite(value: Any) -> bool:
+    """Whether ``value`` is a JSON number that is finite as a float (true and false are not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return math.isfinite(value) if isinstance(value, float) else abs(value) < 1e308
+
+
+def _code(value: Any, known: dict, problem: str):
+    """``value`` when it is one of the keys of ``known`` (codes: integers or strings)."""
+    if isinstance(value, bool) or not isinstance(value, (int, str)) or value not in known:
+        _fail(f"{problem} {_shown(value)}")
+    return value
+
+
+def _item(document: dict, kind: str, index: int, where: str) -> dict:
+    """``document[kind][index]``; ``where``: the JSON path of the reference, for messages."""
     array = document.get(kind)
     if not isinstance(array, list):
-        _fail(f"the file has no {kind}")
-    index = _int(index, f"{kind} index")
+        _fail(f"{where}: the file has no {kind}")
     if index >= len(array):
-        _fail(f"{kind} index {index} is out of range ({len(array)} {kind})")
+        _fail(f"{where}: {kind} index {index} is out of range ({len(array)} {kind})")
     return _obj(array[index], f"{kind}[{index}]")
 
 
+# -- buffers and accessors -----------------------------------------------------------------------
+
+
 class _Reader:
+    """A document's buffers (read once, through the sandbox) and decoded accessors."""
+
     def __init__(self, path: Path, document: dict, glb_buffer: bytes | None):
         self.path = path
         self.document = document
@@ -112,12 +163,11 @@ class _Reader:
         self._buffers: dict[int, bytes] = {}
         self._decoded = 0  # values decoded so far, against LIMITS.max_decoded_values
 
-    # -- buffers and accessors -----------------------------------------------------------
-
-    def buffer(self, index: int) -> bytes:
+    def buffer(self, reference: Any, where: str = "buffer") -> bytes:
+        index = _int(reference, where)
         if index in self._buffers:
             return self._buffers[index]
-        spec = _item(self.document, "buffers", index)
+        spec = _item(self.document, "buffers", index, where)
         length = _int(spec.get("byteLength"), f"buffers[{index}].byteLength", 1)
         uri = spec.get("uri")
         if uri is None:
@@ -133,7 +183,7 @@ class _Reader:
             try:
                 data = read_file(file, "a glTF buffer", length=length)
             except InputError as error:
-                if not file.exists():
+                if error.problem == NO_SUCH_FILE:
                     _fail(f"missing buffer file {file.name} (buffers[{index}])")
                 _fail(f"buffers[{index}] ({file.name}) {error.problem}")
         if len(data) < length:
@@ -143,7 +193,10 @@ class _Reader:
 
     def external_file(self, uri: str, what: str) -> Path:
         """The file a relative ``uri`` names, which must lie inside the model's folder."""
-        parts = urllib.parse.urlsplit(uri)
+        try:
+            parts = urllib.parse.urlsplit(uri)
+        except ValueError:  # a malformed host ("http://[::1")
+            _fail(f"{what}.uri {uri!r} is not a valid URI")
         relative = urllib.parse.unquote(uri)
         if parts.scheme or parts.netloc or relative.startswith("/") or "\0" in relative:
             _fail(f"{what}.uri {uri!r}: only files in the model's folder (or data: URIs) are read")
@@ -156,91 +209,62 @@ class _Reader:
             _fail(f"{what}.uri {uri!r} points outside the model's folder")
         return file
 
-    def _view(self, index: Any) -> tuple[bytes, int, int, int | None]:
-        view = _item(self.document, "bufferViews", index)
-        data = self.buffer(_int(view.get("buffer"), "bufferView.buffer"))
-        offset = _int(view.get("byteOffset", 0), "bufferView.byteOffset")
-        length = _int(view.get("byteLength"), "bufferView.byteLength", 1)
+    def _view(self, reference: Any, where: str) -> tuple[bytes, int, int, int | None]:
+        index = _int(reference, where)
+        view = _item(self.document, "bufferViews", index, where)
+        at = f"bufferViews[{index}]"
+        data = self.buffer(view.get("buffer"), f"{at}.buffer")
+        offset = _int(view.get("byteOffset", 0), f"{at}.byteOffset")
+        length = _int(view.get("byteLength"), f"{at}.byteLength", 1)
         if offset + length > len(data):
-            _fail(f"bufferViews[{index}] runs past the end of its buffer")
+            _fail(f"{at} runs past the end of its buffer")
         stride = view.get("byteStride")
         if stride is not None:
-            stride = _int(stride, "bufferView.byteStride", 4)
+            stride = _int(stride, f"{at}.byteStride", 4)
         return data, offset, length, stride
 
-    def _strided(self, view_index, byte_offset, count, dtype, width, what) -> np.ndarray:
-        data, view_offset, view_length, stride = self._view(view_index)
+    def _strided(self, view_reference, byte_offset, count, dtype, width, what) -> np.ndarray:
+        """(count, width) elements of ``dtype`` in a buffer view, read in place."""
+        data, view_offset, view_length, stride = self._view(view_reference, f"{what}.bufferView")
         element = dtype.itemsize * width
         stride = stride or element
         if stride < element:
             _fail(f"{what}: byteStride {stride} is smaller than an element ({element} bytes)")
         start = view_offset + _int(byte_offset, f"{what}.byteOffset")
-        if count and start + stride * (count - 1) + element > view_offset + view_length:
+        if start + stride * (count - 1) + element > view_offset + view_length:
             _fail(f"{what} runs past the end of its buffer view")
-        if count == 0:
-            return np.zeros((0, width), dtype=dtype)
         return np.ndarray(
             (count, width), dtype=dtype, buffer=data, offset=start, strides=(stride, dtype.itemsize)
         )
 
     def accessor(
-        self, index: Any, what: str, *, integers: bool = False, count: int | None = None
+        self, reference: Any, where: str, what: str, *, integers=False, count: int | None = None
     ) -> np.ndarray:
-        """(count, width) float64 values (integers: (count,) int64).  ``count``: the number of
-        elements the accessor must have (a morph target's: its primitive's vertices); only such
-        an accessor may lack a buffer view (zeros plus its sparse values)."""
-        spec = _item(self.document, "accessors", index)
+        """(count, width) float64 values (integers: (count,) int64) of the accessor that
+        ``reference`` (the value at JSON path ``where``) names; ``what`` names it in messages.
+        ``count``: the number of elements the accessor must have (a morph target's: its
+        primitive's vertices); only such an accessor may lack a buffer view (zeros plus its
+        sparse values)."""
+        index = _int(reference, where)
+        spec = _item(self.document, "accessors", index, where)
         what = f"{what} (accessors[{index}])"
-        kind = spec.get("componentType")
-        if kind not in COMPONENT_TYPES:
-            _fail(f"{what}: unknown componentType {kind!r}")
-        width = TYPE_WIDTHS.get(spec.get("type"))
-        if width is None:
-            _fail(f"{what}: unknown type {spec.get('type')!r}")
-        expected, count = count, _int(spec.get("count"), f"{what}.count", 1)
-        if expected is not None and count != expected:
-            _fail(f"{what} has {count} elements, its primitive has {expected} vertices")
-        self._decoded += count * width
-        if self._decoded > LIMITS.max_decoded_values:
-            _fail(
-                f"{what}: the accessors decode to more than {LIMITS.max_decoded_values} values "
-                "(the limit; are accessors reused many times?)"
-            )
-        dtype = COMPONENT_TYPES[kind]
+        kind, width = self._layout(spec, what, integers, count)
+        count, dtype = spec["count"], COMPONENT_TYPES[kind]
         if "bufferView" in spec:
             raw = self._strided(
                 spec["bufferView"], spec.get("byteOffset", 0), count, dtype, width, what
             )
             values = raw.astype(np.int64 if integers else np.float64)
         else:
-            # Its size is not backed by the file's bytes: only a morph target's count is known.
-            if expected is None:
-                _fail(f"{what} has no buffer view (only morph targets may be sparse over zeros)")
             values = np.zeros((count, width), dtype=np.int64 if integers else np.float64)
         if "sparse" in spec:
-            sparse = _obj(spec["sparse"], f"{what}.sparse")
-            changed = _int(sparse.get("count"), f"{what}.sparse.count", 1)
-            where = _obj(sparse.get("indices"), f"{what}.sparse.indices")
-            index_type = where.get("componentType")
-            if index_type not in (5121, 5123, 5125):
-                _fail(f"{what}: sparse indices must be unsigned integers")
-            rows = self._strided(
-                where.get("bufferView"), where.get("byteOffset", 0), changed,
-                COMPONENT_TYPES[index_type], 1, f"{what}.sparse.indices",
-            )[:, 0].astype(np.int64)  # fmt: skip
-            if rows.size and rows.max() >= count:
-                _fail(f"{what}: a sparse index is out of range")
-            given = _obj(sparse.get("values"), f"{what}.sparse.values")
-            replacement = self._strided(
-                given.get("bufferView"), given.get("byteOffset", 0), changed, dtype, width,
-                f"{what}.sparse.values",
-            )  # fmt: skip
-            values[rows] = replacement
+            self._apply_sparse(values, _obj(spec["sparse"], f"{what}.sparse"), dtype, what)
         if integers:
-            if kind == 5126:
-                _fail(f"{what}: indices must be integers")
             return values[:, 0]
-        if spec.get("normalized"):
+        normalized = spec.get("normalized", False)
+        if not isinstance(normalized, bool):
+            _fail(f"{what}.normalized must be true or false, got {_shown(normalized)}")
+        if normalized:
             if kind not in NORMALIZED_DIVISOR:
                 _fail(f"{what}: only integer components can be normalized")
             values = np.maximum(values / NORMALIZED_DIVISOR[kind], -1.0)
@@ -248,51 +272,46 @@ class _Reader:
             _fail(f"{what} contains NaN or Inf")
         return values
 
-    # -- scene traversal -----------------------------------------------------------------
+    def _layout(self, spec: dict, what: str, integers: bool, expected: int | None):
+        """An accessor's componentType and width, once its type, count and the decoded total
+        are checked (``expected``: the count it must have, if any)."""
+        kind = _code(spec.get("componentType"), COMPONENT_TYPES, f"{what}: unknown componentType")
+        width = TYPE_WIDTHS[_code(spec.get("type"), TYPE_WIDTHS, f"{what}: unknown type")]
+        if integers and kind == 5126:
+            _fail(f"{what}: indices must be integers")
+        count = _int(spec.get("count"), f"{what}.count", 1)
+        if expected is not None and count != expected:
+            _fail(f"{what} has {count} elements, its primitive has {expected} vertices")
+        # Without a buffer view its size is not backed by the file's bytes: only a morph
+        # target's count is known.
+        if "bufferView" not in spec and expected is None:
+            _fail(f"{what} has no buffer view (only morph targets may be sparse over zeros)")
+        self._decoded += count * width
+        if self._decoded > LIMITS.max_decoded_values:
+            _fail(
+                f"{what}: the accessors decode to more than {LIMITS.max_decoded_values} values "
+                "(the limit; are accessors reused many times?)"
+            )
+        return kind, width
 
-    def mesh_instances(self) -> list[tuple[dict, int, np.ndarray, bool]]:
-        """(node, mesh index, world matrix, skinned) for every mesh instance, depth-first."""
-        document = self.document
-        nodes = document.get("nodes", [])
-        if not isinstance(nodes, list):
-            _fail("nodes must be a list")
-        scenes = document.get("scenes")
-        if isinstance(scenes, list) and scenes:
-            scene = _item(document, "scenes", document.get("scene", 0))
-            roots = scene.get("nodes", [])
-        else:  # no scene: every node that is nobody's child
-            children = {
-                c for node in nodes if isinstance(node, dict) for c in node.get("children", [])
-            }
-            roots = [i for i in range(len(nodes)) if i not in children]
-            if not nodes:
-                meshes = document.get("meshes", [])
-                return [
-                    ({}, i, np.eye(4), False)
-                    for i in range(len(meshes) if isinstance(meshes, list) else 0)
-                ]
-        if not isinstance(roots, list):
-            _fail("scene.nodes must be a list")
-        instances = []
-        # Depth-first in listed order, without recursion (deep files must not overflow the
-        # stack).  glTF nodes form trees: a node reached twice is a cycle or a shared child.
-        seen: set[int] = set()
-        stack = [(root, np.eye(4)) for root in reversed(roots)]
-        while stack:
-            index, parent = stack.pop()
-            node = _item(document, "nodes", index)
-            if index in seen:
-                _fail(f"node {index} is reached twice: the node hierarchy is not a tree")
-            seen.add(index)
-            world = parent @ _local_matrix(node, index)
-            if "mesh" in node:
-                mesh = _int(node["mesh"], f"nodes[{index}].mesh")
-                instances.append((node, mesh, world, "skin" in node))
-            children = node.get("children", [])
-            if not isinstance(children, list):
-                _fail(f"nodes[{index}].children must be a list")
-            stack.extend((child, world) for child in reversed(children))
-        return instances
+    def _apply_sparse(self, values: np.ndarray, sparse: dict, dtype, what: str) -> None:
+        """Replace the rows of ``values`` that an accessor's ``sparse`` object lists."""
+        changed = _int(sparse.get("count"), f"{what}.sparse.count", 1)
+        where = _obj(sparse.get("indices"), f"{what}.sparse.indices")
+        index_type = where.get("componentType")
+        if isinstance(index_type, bool) or index_type not in (5121, 5123, 5125):
+            _fail(f"{what}: sparse indices must be unsigned integers")
+        rows = self._strided(
+            where.get("bufferView"), where.get("byteOffset", 0), changed,
+            COMPONENT_TYPES[index_type], 1, f"{what}.sparse.indices",
+        )[:, 0].astype(np.int64)  # fmt: skip
+        if rows.max() >= len(values):
+            _fail(f"{what}: a sparse index is out of range")
+        given = _obj(sparse.get("values"), f"{what}.sparse.values")
+        values[rows] = self._strided(
+            given.get("bufferView"), given.get("byteOffset", 0), changed, dtype,
+            values.shape[1], f"{what}.sparse.values",
+        )  # fmt: skip
 
 
 def _data_uri(uri: str, length: int, what: str) -> bytes:
@@ -311,55 +330,7 @@ def _data_uri(uri: str, length: int, what: str) -> bytes:
         _fail(f"{what} has a malformed data URI")
 
 
-def _local_matrix(node: dict, index: int) -> np.ndarray:
-    def numbers(key, size, default):
-        value = node.get(key, default)
-        if (
-            not isinstance(value, list)
-            or len(value) != size
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-            or not all(math.isfinite(v) for v in value)
-        ):
-            _fail(f"nodes[{index}].{key} must be {size} finite numbers")
-        return np.array(value, dtype=np.float64)
-
-    if "matrix" in node:
-        return numbers("matrix", 16, None).reshape(4, 4).T  # stored column-major
-    t = numbers("translation", 3, [0, 0, 0])
-    x, y, z, w = numbers("rotation", 4, [0, 0, 0, 1])
-    s = numbers("scale", 3, [1, 1, 1])
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if norm == 0.0:
-        _fail(f"nodes[{index}].rotation is a zero quaternion")
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    rotation = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    matrix = np.eye(4)
-    matrix[:3, :3] = rotation * s[None, :]
-    matrix[:3, 3] = t
-    return matrix
-
-
-def _triangles(mode: int, indices: np.ndarray) -> np.ndarray:
-    if mode == TRIANGLES:
-        return indices[: len(indices) // 3 * 3].reshape(-1, 3)
-    if mode == TRIANGLE_STRIP:
-        i = np.arange(max(len(indices) - 2, 0))
-        even = (i % 2) == 0
-        a = np.where(even, indices[i], indices[i + 1])
-        b = np.where(even, indices[i + 1], indices[i])
-        return np.column_stack([a, b, indices[i + 2]]) if i.size else np.zeros((0, 3), np.int64)
-    if mode == TRIANGLE_FAN:
-        i = np.arange(1, max(len(indices) - 1, 1))
-        if not i.size:
-            return np.zeros((0, 3), np.int64)
-        return np.column_stack([np.full(i.size, indices[0]), indices[i], indices[i + 1]])
-    return np.zeros((0, 3), np.int64)  # points and lines: vertices kept, nothing to shade
+# -- the document, the scene and its nodes -------------------------------------------------------
 
 
 def _parse_container(path: Path, data: bytes) -> tuple[dict, bytes | None]:
@@ -389,26 +360,463 @@ def _parse_container(path: Path, data: bytes) -> tuple[dict, bytes | None]:
         text = data
         binary = None
     try:
-        document = json.loads(text.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        _fail(f"not a glTF file (its JSON does not parse: {error})")
+        document = parse_json(text, path)
+    except InputError as error:
+        _fail(f"not a glTF file ({error.problem})")
     return _obj(document, "the glTF document"), binary
 
 
+def _check_version(document: dict) -> None:
+    version = _obj(document.get("asset", {}), "asset").get("version", "")
+    if isinstance(version, bool) or not isinstance(version, (str, int, float)):
+        _fail(f"asset.version must be a string, got {_shown(version)}")
+    version = str(version)
+    if not version.startswith("2."):
+        _fail(f"glTF version {version or '(missing)'}; only glTF 2.0 is supported")
+
+
 def _check_extensions(document: dict) -> None:
-    required = document.get("extensionsRequired", [])
-    if not isinstance(required, list):
-        _fail("extensionsRequired must be a list")
-    for name in required:
+    required = _list(document.get("extensionsRequired", []), "extensionsRequired")
+    for k, name in enumerate(required):
+        if not isinstance(name, str):
+            _fail(f"extensionsRequired[{k}] must be a string, got {_shown(name)}")
         if name in COMPRESSION_ADVICE:
             _fail(
                 f"uses {name}, which blendatten does not decode; decompress it first, "
                 f"e.g. {COMPRESSION_ADVICE[name]}"
             )
-        if name not in SUPPORTED_EXTENSIONS and not str(name).startswith(
-            HARMLESS_EXTENSION_PREFIXES
-        ):
+        if name not in SUPPORTED_EXTENSIONS and not name.startswith(HARMLESS_EXTENSION_PREFIXES):
             _fail(f"requires the unsupported extension {name}")
+
+
+class _Instance(NamedTuple):
+    """One mesh placed in the scene."""
+
+    node: dict  # {} for the meshes of a file without nodes
+    where: str  # its node's JSON path (its mesh's, without nodes)
+    mesh: int  # the mesh index
+    world: np.ndarray  # (4, 4) the node's world matrix
+    skinned: bool  # placed by its skin's joints: the node transform does not apply
+
+
+def _mesh_instances(document: dict) -> list[_Instance]:
+    """Every mesh instance of the default scene, depth-first over its nodes in listed order."""
+    nodes = _list(document.get("nodes", []), "nodes")
+    scenes = document.get("scenes")
+    has_scene = isinstance(scenes, list) and bool(scenes)
+    if not has_scene and not nodes:  # a bare list of meshes
+        meshes = document.get("meshes", [])
+        count = len(meshes) if isinstance(meshes, list) else 0
+        return [_Instance({}, f"meshes[{i}]", i, np.eye(4), False) for i in range(count)]
+    instances = []
+    # Depth-first in listed order, without recursion (deep files must not overflow the stack).
+    # glTF nodes form trees: a node reached twice is a cycle or a shared child.
+    seen: set[int] = set()
+    roots = _scene_roots(document) if has_scene else _orphans(nodes)
+    stack = [(index, where, np.eye(4)) for index, where in reversed(roots)]
+    while stack:
+        index, reference, parent = stack.pop()
+        node = _item(document, "nodes", index, reference)
+        if index in seen:
+            _fail(f"node {index} is reached twice: the node hierarchy is not a tree")
+        seen.add(index)
+        where = f"nodes[{index}]"
+        world = parent @ _local_matrix(node, index)
+        if "mesh" in node:
+            mesh = _int(node["mesh"], f"{where}.mesh")
+            instances.append(_Instance(node, where, mesh, world, "skin" in node))
+        children = _indices(node.get("children", []), f"{where}.children")
+        stack.extend(
+            (child, f"{where}.children[{k}]", world)
+            for k, child in reversed(list(enumerate(children)))
+        )
+    return instances
+
+
+def _scene_roots(document: dict) -> list[tuple[int, str]]:
+    """The default scene's root nodes, each with the JSON path that lists it."""
+    index = _int(document.get("scene", 0), "scene")
+    scene = _item(document, "scenes", index, "scene")
+    where = f"scenes[{index}].nodes"
+    return [
+        (root, f"{where}[{k}]") for k, root in enumerate(_indices(scene.get("nodes", []), where))
+    ]
+
+
+def _orphans(nodes: list) -> list[tuple[int, str]]:
+    """Without a scene, the roots are the nodes that are nobody's child."""
+    children: set[int] = set()
+    for index, node in enumerate(nodes):
+        node = _obj(node, f"nodes[{index}]")
+        children.update(_indices(node.get("children", []), f"nodes[{index}].children"))
+    return [(index, f"nodes[{index}]") for index in range(len(nodes)) if index not in children]
+
+
+def _local_matrix(node: dict, index: int) -> np.ndarray:
+    def numbers(key, size, default):
+        value = node.get(key, default)
+        if not isinstance(value, list) or len(value) != size or not all(map(_finite, value)):
+            _fail(f"nodes[{index}].{key} must be {size} finite numbers")
+        return np.array(value, dtype=np.float64)
+
+    if "matrix" in node:
+        return numbers("matrix", 16, None).reshape(4, 4).T  # stored column-major
+    t = numbers("translation", 3, [0, 0, 0])
+    x, y, z, w = numbers("rotation", 4, [0, 0, 0, 1])
+    s = numbers("scale", 3, [1, 1, 1])
+    norm = math.hypot(x, y, z, w)  # without overflow, however large the components
+    if norm == 0.0:
+        _fail(f"nodes[{index}].rotation is a zero quaternion")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    rotation = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation * s[None, :]
+    matrix[:3, 3] = t
+    return matrix
+
+
+class _Placement(NamedTuple):
+    """How one mesh instance's local values map into the model."""
+
+    matrix: np.ndarray  # (4, 4) positions
+    linear: np.ndarray  # (3, 3) deltas, by the linear part
+    normal: np.ndarray  # (3, 3) normals and normal deltas, by its inverse transpose
+    flip: bool  # a mirroring transform: triangle winding is reversed
+
+
+def _placement(instance: _Instance, at: str) -> _Placement:
+    matrix = np.eye(4) if instance.skinned else instance.world
+    if not np.isfinite(matrix).all():
+        _fail(f"{at} is placed by a node transform that is not finite ({instance.where})")
+    linear = matrix[:3, :3]
+    try:
+        normal = np.linalg.inv(linear).T
+    except np.linalg.LinAlgError:
+        _fail(f"{at} is placed by a singular node transform")
+    return _Placement(matrix, linear, normal, bool(np.linalg.det(linear) < 0))
+
+
+def _triangles(mode: int, indices: np.ndarray) -> np.ndarray:
+    if mode == TRIANGLES:
+        return indices[: len(indices) // 3 * 3].reshape(-1, 3)
+    if mode == TRIANGLE_STRIP:
+        i = np.arange(max(len(indices) - 2, 0))
+        even = (i % 2) == 0
+        a = np.where(even, indices[i], indices[i + 1])
+        b = np.where(even, indices[i + 1], indices[i])
+        return np.column_stack([a, b, indices[i + 2]]) if i.size else np.zeros((0, 3), np.int64)
+    if mode == TRIANGLE_FAN:
+        i = np.arange(1, max(len(indices) - 1, 1))
+        if not i.size:
+            return np.zeros((0, 3), np.int64)
+        return np.column_stack([np.full(i.size, indices[0]), indices[i], indices[i + 1]])
+    return np.zeros((0, 3), np.int64)  # points and lines: vertices kept, nothing to shade
+
+
+# -- combining the mesh instances into one model -------------------------------------------------
+
+
+class _Triplets:
+    """The (row, column, value) triplets of a (3n, m) matrix, gathered a block at a time."""
+
+    def __init__(self):
+        self.rows: list[np.ndarray] = []
+        self.columns: list[np.ndarray] = []
+        self.values: list[np.ndarray] = []
+        self.count = 0
+
+    def add(self, delta: np.ndarray, first_vertex: int, column: int) -> None:
+        """The non-zeros of one (n, 3) target block whose vertices start at ``first_vertex``."""
+        vertex, axis = np.nonzero(delta)
+        self.rows.append(3 * (vertex + first_vertex) + axis)
+        self.columns.append(np.full(vertex.size, column))
+        self.values.append(delta[vertex, axis])
+        self.count += vertex.size
+
+    def matrix(self, shape: tuple[int, int]) -> sp.csc_matrix:
+        if not self.values:
+            return sp.csc_matrix(shape)
+        rows, columns = np.concatenate(self.rows), np.concatenate(self.columns)
+        return sp.csc_matrix((np.concatenate(self.values), (rows, columns)), shape=shape)
+
+
+class _Combined:
+    """What the mesh instances add up to, in order: one model's vertices, triangles, parts,
+    sliders (by name) and deltas."""
+
+    def __init__(self, listed: list[str]):
+        self.names: list[str] = []
+        self.name_index: dict[str, int] = {}
+        self.defaults: dict[str, float] = {}  # name -> default weight, the first given
+        self.positions: list[np.ndarray] = []
+        self.normals: list[np.ndarray] = []
+        self.faces: list[np.ndarray] = []
+        self.parts: list[MeshPart] = []
+        self.deltas = _Triplets()
+        self.normal_deltas = _Triplets()
+        #: mesh index -> the slider name of each of its targets (for writing the document back)
+        self.mesh_targets: dict[int, tuple[str, ...]] = {}
+        self.vertex_count = self.face_count = 0
+        self.all_normals = self.all_normal_targets = True
+        self.columns(listed, "extras.targetNames")  # the slider order, where the file gives one
+
+    def columns(self, names: list[str], where: str) -> list[int]:
+        """The slider of each name, new names added in order."""
+        for name in names:
+            if name not in self.name_index:
+                if len(name) > LIMITS.max_name_length:
+                    limit = LIMITS.max_name_length
+                    _fail(f"{where}: a name of {len(name)} characters, beyond the limit of {limit}")
+                self.name_index[name] = len(self.names)
+                self.names.append(name)
+        if len(self.names) > LIMITS.max_targets:
+            _fail(f"more than {LIMITS.max_targets} targets (the limit)")
+        return [self.name_index[name] for name in names]
+
+    def add_geometry(self, name: str, positions, normals, triangles) -> None:
+        """One primitive's vertices (normals: None where it has none) and local triangles."""
+        n, first = len(positions), self.vertex_count
+        if first + n > LIMITS.max_vertices:
+            _fail(f"the scene has more than {LIMITS.max_vertices} vertices (the limit)")
+        if self.face_count + len(triangles) > LIMITS.max_triangles:
+            _fail(f"the scene has more than {LIMITS.max_triangles} triangles (the limit)")
+        self.positions.append(positions)
+        self.all_normals &= normals is not None
+        self.normals.append(np.zeros((n, 3)) if normals is None else normals)
+        self.faces.append(triangles + first)
+        self.parts.append(
+            MeshPart(name, first, first + n, self.face_count, self.face_count + len(triangles))
+        )
+        self.vertex_count += n
+        self.face_count += len(triangles)
+
+    def model(self, path: Path, reader: _Reader) -> BlendshapeModel:
+        if self.vertex_count == 0:
+            _fail("the default scene has no mesh")
+        if not self.names:
+            _fail("no morph targets: nothing to pose")
+        shape = (3 * self.vertex_count, len(self.names))
+        normal_deltas = None
+        if self.all_normal_targets and self.normal_deltas.values:
+            normal_deltas = self.normal_deltas.matrix(shape)
+        try:
+            return BlendshapeModel(
+                np.concatenate(self.positions),
+                self.deltas.matrix(shape),
+                self.names,
+                faces=np.concatenate(self.faces),
+                ranges=_target_ranges(reader.document, self.name_index),
+                normals=np.concatenate(self.normals) if self.all_normals else None,
+                normal_deltas=normal_deltas,
+                default_weights=[self.defaults.get(name, 0.0) for name in self.names],
+                parts=self.parts,
+                units="m",
+                units_source="glTF: metres by the specification",
+                up="y",
+                up_source="glTF: y up by the specification",
+                origin=GltfOrigin(path, reader.document, reader, self.mesh_targets),
+            )
+        except ValueError as error:  # the model's own checks: magnitudes, NaN, weights
+            _fail(str(error))
+
+
+class _Primitive(NamedTuple):
+    """One primitive of a mesh: an object, whose targets are a list of objects."""
+
+    spec: dict
+    where: str  # its JSON path
+    targets: list[dict]
+
+
+def _primitives(mesh: dict, at: str) -> list[_Primitive]:
+    primitives = mesh.get("primitives")
+    if not isinstance(primitives, list) or not primitives:
+        _fail(f"{at} has no primitives")
+    checked = []
+    for p, spec in enumerate(primitives):
+        where = f"{at}.primitives[{p}]"
+        spec = _obj(spec, where)
+        targets = _list(spec.get("targets", []), f"{where}.targets")
+        targets = [_obj(target, f"{where}.targets[{k}]") for k, target in enumerate(targets)]
+        checked.append(_Primitive(spec, where, targets))
+    return checked
+
+
+def _target_names(mesh: dict, at: str, count: int) -> list[str]:
+    """``extras.targetNames`` where it names every target (else ``target_0``, ...)."""
+    extras = mesh.get("extras")
+    names = extras.get("targetNames") if isinstance(extras, dict) else None
+    if not (
+        isinstance(names, list)
+        and len(names) == count
+        and all(isinstance(name, str) and name for name in names)
+    ):
+        return [f"target_{k}" for k in range(count)]
+    if len(set(names)) != len(names):
+        # Two targets of one mesh would silently add up into one slider.
+        repeated = next(name for k, name in enumerate(names) if name in names[:k])
+        _fail(f"{at}.extras.targetNames lists {repeated!r} twice")
+    return names
+
+
+def _listed_names(document: dict) -> list[str]:
+    """The slider order in the root's ``extras.targetNames`` (which this project writes): an
+    order only, so repeats merge nothing; none where it is not a list of names."""
+    extras = document.get("extras")
+    listed = extras.get("targetNames") if isinstance(extras, dict) else None
+    if isinstance(listed, list) and all(isinstance(name, str) and name for name in listed):
+        return list(dict.fromkeys(listed))
+    return []
+
+
+def _add_defaults(combined: _Combined, instance: _Instance, mesh: dict, names: list[str]):
+    """Default weights from ``node.weights``, else ``mesh.weights``: where there is one per
+    target, each finite number is its target's default, unless an earlier mesh gave one."""
+    weights = instance.node.get("weights", mesh.get("weights", []))
+    if isinstance(weights, list) and len(weights) == len(names):
+        for name, value in zip(names, weights, strict=True):
+            if _finite(value):
+                combined.defaults.setdefault(name, float(value))
+
+
+def _part_name(instance: _Instance, mesh: dict, at: str) -> str:
+    """The mesh's name, else its node's, else ``mesh<index>``."""
+    for owner, where in ((mesh, at), (instance.node, instance.where)):
+        name = owner.get("name")
+        if name is not None and not isinstance(name, str):
+            _fail(f"{where}.name must be a string, got {_shown(name)}")
+        if name:
+            return name
+    return f"mesh{instance.mesh}"
+
+
+def _add_instance(combined: _Combined, reader: _Reader, instance: _Instance) -> None:
+    """One mesh instance: each primitive a part, each target a slider by name."""
+    mesh = _item(reader.document, "meshes", instance.mesh, f"{instance.where}.mesh")
+    at = f"meshes[{instance.mesh}]"
+    placement = _placement(instance, at)
+    primitives = _primitives(mesh, at)
+    counts = {len(primitive.targets) for primitive in primitives}
+    if len(counts) > 1:
+        _fail(f"{at}: its primitives have different numbers of targets")
+    names = _target_names(mesh, at, counts.pop())
+    combined.mesh_targets[instance.mesh] = tuple(names)
+    _add_defaults(combined, instance, mesh, names)
+    columns = combined.columns(names, f"{at}.extras.targetNames")
+    name = _part_name(instance, mesh, at)
+    for p, primitive in enumerate(primitives):
+        part = name if len(primitives) == 1 else f"{name}.{p}"
+        _add_primitive(combined, reader, primitive, placement, columns, part)
+
+
+def _add_primitive(
+    combined: _Combined,
+    reader: _Reader,
+    primitive: _Primitive,
+    placement: _Placement,
+    columns: list[int],
+    name: str,
+) -> None:
+    where = primitive.where
+    attributes = _obj(primitive.spec.get("attributes"), f"{where}.attributes")
+    if "POSITION" not in attributes:
+        _fail(f"{where} has no POSITION")
+    local = reader.accessor(attributes["POSITION"], f"{where}.attributes.POSITION", "POSITION")
+    if local.shape[1] != 3:
+        _fail(f"{where}.attributes.POSITION must be VEC3")
+    n, first = len(local), combined.vertex_count
+    normals = _primitive_normals(reader, attributes, where, n, placement)
+    triangles = _primitive_triangles(reader, primitive, n)
+    if placement.flip:
+        triangles = triangles[:, ::-1]
+    positions = local @ placement.linear.T + placement.matrix[:3, 3]
+    combined.add_geometry(name, positions, normals, triangles)
+    _add_targets(combined, reader, primitive, placement, columns, first, n)
+
+
+def _primitive_normals(
+    reader: _Reader, attributes: dict, where: str, n: int, placement: _Placement
+):
+    """A primitive's (n, 3) unit normals, placed; None where it has none."""
+    if "NORMAL" not in attributes:
+        return None
+    normal = reader.accessor(attributes["NORMAL"], f"{where}.attributes.NORMAL", "NORMAL", count=n)
+    if normal.shape[1] < 3:
+        _fail(f"{where}.attributes.NORMAL must be VEC3")
+    normal = normal[:, :3] @ placement.normal.T
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    return np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+
+
+def _primitive_triangles(reader: _Reader, primitive: _Primitive, n: int) -> np.ndarray:
+    """A primitive's triangles over its own ``n`` vertices (points and lines: none)."""
+    spec, where = primitive.spec, primitive.where
+    mode = spec.get("mode", TRIANGLES)
+    if isinstance(mode, bool) or not isinstance(mode, int) or not POINTS <= mode <= TRIANGLE_FAN:
+        _fail(f"{where}.mode must be an integer from 0 to 6, got {_shown(mode)}")
+    if "indices" in spec:
+        indices = reader.accessor(spec["indices"], f"{where}.indices", "indices", integers=True)
+    else:
+        indices = np.arange(n, dtype=np.int64)
+    if indices.size and indices.max() >= n:
+        _fail(f"{where}: an index exceeds its {n} vertices")
+    if indices.size and indices.min() < 0:
+        _fail(f"{where}: an index is negative (indices must be unsigned)")
+    return _triangles(mode, indices)
+
+
+def _add_targets(
+    combined: _Combined,
+    reader: _Reader,
+    primitive: _Primitive,
+    placement: _Placement,
+    columns: list[int],
+    first: int,
+    n: int,
+) -> None:
+    """A primitive's POSITION and NORMAL targets, into the slider columns of its mesh."""
+    for k, target in enumerate(primitive.targets):
+        where = f"{primitive.where}.targets[{k}]"
+        if "POSITION" in target:
+            delta = reader.accessor(
+                target["POSITION"], f"{where}.POSITION", "target POSITION", count=n
+            )
+            if delta.shape[1] != 3:
+                _fail(f"{where}.POSITION must be VEC3")
+            combined.deltas.add(delta @ placement.linear.T, first, columns[k])
+            if combined.deltas.count > LIMITS.max_delta_nonzeros:
+                _fail(f"more than {LIMITS.max_delta_nonzeros} non-zero deltas (the limit)")
+        if "NORMAL" in target:
+            delta = reader.accessor(target["NORMAL"], f"{where}.NORMAL", "target NORMAL", count=n)
+            if delta.shape[1] != 3:
+                _fail(f"{where}.NORMAL must be VEC3")
+            combined.normal_deltas.add(delta @ placement.normal.T, first, columns[k])
+        else:
+            combined.all_normal_targets = False
+
+
+def _target_ranges(document: dict, sliders: dict[str, int]) -> dict | None:
+    """Slider ranges stored in the root extras by this project's writer (else 0..1)."""
+    extras = document.get("extras")
+    stored = extras.get("targetRanges") if isinstance(extras, dict) else None
+    if not isinstance(stored, dict):
+        return None
+    ranges = {}
+    for name, bounds in stored.items():
+        if name in sliders and isinstance(bounds, list) and len(bounds) == 2:
+            if not all(map(_finite, bounds)):
+                _fail(f"extras.targetRanges[{name!r}] must be two finite numbers")
+            ranges[name] = (float(bounds[0]), float(bounds[1]))
+    return ranges
+
+
+# -- reading -------------------------------------------------------------------------------------
 
 
 def read_gltf(
@@ -424,219 +832,24 @@ def read_gltf(
             return _read(path, data, progress)
     except _MalformedError as error:
         raise InputError(path, str(error)) from None
-    except ValueError as error:  # from BlendshapeModel: shapes, NaN, names
-        raise InputError(path, str(error)) from None
-    except RecursionError:
-        raise InputError(path, "malformed glTF (nested too deeply)") from None
     except MemoryError:
         raise InputError(path, "malformed glTF (asks for more memory than there is)") from None
-    except (
-        KeyError,
-        IndexError,
-        TypeError,
-        AttributeError,
-        OverflowError,
-        FloatingPointError,
-    ) as error:
-        raise InputError(path, f"malformed glTF ({type(error).__name__}: {error})") from None
 
 
 def _read(path: Path, data: bytes, progress) -> BlendshapeModel:
     document, binary = _parse_container(path, data)
-    asset = _obj(document.get("asset", {}), "asset")
-    version = str(asset.get("version", ""))
-    if not version.startswith("2."):
-        _fail(f"glTF version {version or '(missing)'}; only glTF 2.0 is supported")
+    _check_version(document)
     _check_extensions(document)
     reader = _Reader(path, document, binary)
-
-    # Slider order: the root's extras.targetNames (which this project writes), then first seen.
-    root_extras = document.get("extras")
-    listed = root_extras.get("targetNames") if isinstance(root_extras, dict) else None
-    names: list[str] = []
-    if isinstance(listed, list) and all(isinstance(t, str) and t for t in listed):
-        names = list(dict.fromkeys(listed))  # only an order: repeats merge nothing
-    name_index = {name: k for k, name in enumerate(names)}
-    nonzeros = 0
-    defaults: dict[str, float] = {}
-    positions, normals, faces, parts = [], [], [], []
-    delta_rows, delta_cols, delta_vals = [], [], []
-    normal_rows, normal_cols, normal_vals = [], [], []
-    all_normals, all_normal_targets = True, True
-    vertex_count = face_count = 0
-    instances = reader.mesh_instances()
-    mesh_targets: dict[int, tuple[str, ...]] = {}  # for writing the document back
-    for number, (node, mesh_index, world, skinned) in enumerate(instances):
+    combined = _Combined(_listed_names(document))
+    instances = _mesh_instances(document)
+    for number, instance in enumerate(instances):
         if progress:
             progress(number, len(instances))
-        mesh = _item(document, "meshes", mesh_index)
-        matrix = np.eye(4) if skinned else world
-        linear = matrix[:3, :3]
-        try:
-            normal_matrix = np.linalg.inv(linear).T
-        except np.linalg.LinAlgError:
-            _fail(f"meshes[{mesh_index}] is placed by a singular node transform")
-        flip = np.linalg.det(linear) < 0
-        primitives = mesh.get("primitives")
-        if not isinstance(primitives, list) or not primitives:
-            _fail(f"meshes[{mesh_index}] has no primitives")
-        target_counts = {len(p.get("targets", [])) for p in primitives if isinstance(p, dict)}
-        if len(target_counts) > 1:
-            _fail(f"meshes[{mesh_index}]: its primitives have different numbers of targets")
-        extras = mesh.get("extras") if isinstance(mesh.get("extras"), dict) else {}
-        target_names = extras.get("targetNames")
-        count = target_counts.pop() if target_counts else 0
-        if not (
-            isinstance(target_names, list)
-            and len(target_names) == count
-            and all(isinstance(t, str) and t for t in target_names)
-        ):
-            target_names = [f"target_{k}" for k in range(count)]
-        if len(set(target_names)) != len(target_names):
-            # Two targets of one mesh would silently add up into one slider.
-            repeated = next(t for k, t in enumerate(target_names) if t in target_names[:k])
-            _fail(f"meshes[{mesh_index}].extras.targetNames lists {repeated!r} twice")
-        mesh_targets[mesh_index] = tuple(target_names)
-        weights = node.get("weights", mesh.get("weights", []))
-        if isinstance(weights, list) and len(weights) == count:
-            for name, value in zip(target_names, weights, strict=True):
-                if isinstance(value, (int, float)) and math.isfinite(value):
-                    defaults.setdefault(name, float(value))
-        for name in target_names:
-            if name not in name_index:
-                name_index[name] = len(names)
-                names.append(name)
-        if len(names) > LIMITS.max_targets:
-            _fail(f"more than {LIMITS.max_targets} targets (the limit)")
-        mesh_name = mesh.get("name") or node.get("name") or f"mesh{mesh_index}"
-        for p, primitive in enumerate(primitives):
-            primitive = _obj(primitive, f"meshes[{mesh_index}].primitives[{p}]")
-            attributes = _obj(primitive.get("attributes"), "primitive.attributes")
-            if "POSITION" not in attributes:
-                _fail(f"meshes[{mesh_index}].primitives[{p}] has no POSITION")
-            local = reader.accessor(attributes["POSITION"], "POSITION")
-            if local.shape[1] != 3:
-                _fail("POSITION must be VEC3")
-            n = len(local)
-            if vertex_count + n > LIMITS.max_vertices:
-                _fail(f"the scene has more than {LIMITS.max_vertices} vertices (the limit)")
-            positions.append(local @ linear.T + matrix[:3, 3])
-            if "NORMAL" in attributes:
-                normal = reader.accessor(attributes["NORMAL"], "NORMAL", count=n)
-                normal = normal[:, :3] @ normal_matrix.T
-                length = np.linalg.norm(normal, axis=1, keepdims=True)
-                normals.append(
-                    np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
-                )
-            else:
-                all_normals = False
-                normals.append(np.zeros((n, 3)))
-            if "indices" in primitive:
-                indices = reader.accessor(primitive["indices"], "indices", integers=True)
-            else:
-                indices = np.arange(n, dtype=np.int64)
-            if indices.size and indices.max() >= n:
-                _fail(f"meshes[{mesh_index}].primitives[{p}]: an index exceeds its {n} vertices")
-            mode = primitive.get("mode", TRIANGLES)
-            triangles = _triangles(mode, indices)
-            if face_count + len(triangles) > LIMITS.max_triangles:
-                _fail(f"the scene has more than {LIMITS.max_triangles} triangles (the limit)")
-            if flip:
-                triangles = triangles[:, ::-1]
-            faces.append(triangles + vertex_count)
-            targets = primitive.get("targets", [])
-            if not isinstance(targets, list):
-                _fail("primitive.targets must be a list")
-            for k, target in enumerate(targets):
-                target = _obj(target, "morph target")
-                column = name_index[target_names[k]]
-                if "POSITION" in target:
-                    delta = reader.accessor(target["POSITION"], "target POSITION", count=n)
-                    if delta.shape != (n, 3):
-                        _fail(f"a POSITION target has {len(delta)} vertices, its primitive has {n}")
-                    _collect(
-                        delta @ linear.T, vertex_count, column, delta_rows, delta_cols, delta_vals
-                    )
-                    nonzeros += delta_vals[-1].size
-                    if nonzeros > LIMITS.max_delta_nonzeros:
-                        _fail(f"more than {LIMITS.max_delta_nonzeros} non-zero deltas (the limit)")
-                if "NORMAL" in target:
-                    delta = reader.accessor(target["NORMAL"], "target NORMAL", count=n)
-                    if delta.shape != (n, 3):
-                        _fail(f"a NORMAL target has {len(delta)} vertices, its primitive has {n}")
-                    _collect(
-                        delta @ normal_matrix.T,
-                        vertex_count,
-                        column,
-                        normal_rows,
-                        normal_cols,
-                        normal_vals,
-                    )
-                else:
-                    all_normal_targets = False
-            name = mesh_name if len(primitives) == 1 else f"{mesh_name}.{p}"
-            parts.append(
-                MeshPart(
-                    name, vertex_count, vertex_count + n, face_count, face_count + len(triangles)
-                )
-            )
-            vertex_count += n
-            face_count += len(triangles)
+        _add_instance(combined, reader, instance)
     if progress:
         progress(len(instances), len(instances))
-    if vertex_count == 0:
-        _fail("the default scene has no mesh")
-    if not names:
-        _fail("no morph targets: nothing to pose")
-    shape = (3 * vertex_count, len(names))
-    deltas = _sparse(delta_rows, delta_cols, delta_vals, shape)
-    normal_deltas = None
-    if all_normal_targets and normal_vals:
-        normal_deltas = _sparse(normal_rows, normal_cols, normal_vals, shape)
-    ranges = _target_ranges(document, names)
-    return BlendshapeModel(
-        np.concatenate(positions),
-        deltas,
-        names,
-        faces=np.concatenate(faces),
-        ranges=ranges,
-        normals=np.concatenate(normals) if all_normals else None,
-        normal_deltas=normal_deltas,
-        default_weights=[defaults.get(name, 0.0) for name in names],
-        parts=parts,
-        units="m",
-        units_source="glTF: metres by the specification",
-        up="y",
-        up_source="glTF: y up by the specification",
-        origin=GltfOrigin(path, document, reader, mesh_targets),
-    )
-
-
-def _collect(delta, first_vertex, column, rows, cols, vals):
-    vertex, axis = np.nonzero(delta)
-    rows.append(3 * (vertex + first_vertex) + axis)
-    cols.append(np.full(vertex.size, column))
-    vals.append(delta[vertex, axis])
-
-
-def _sparse(rows, cols, vals, shape) -> sp.csc_matrix:
-    if not vals:
-        return sp.csc_matrix(shape)
-    return sp.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape
-    )
-
-
-def _target_ranges(document: dict, names: list[str]):
-    """Slider ranges stored in the root extras by this project's writer (else 0..1)."""
-    extras = document.get("extras")
-    if not isinstance(extras, dict) or not isinstance(extras.get("targetRanges"), dict):
-        return None
-    ranges = {}
-    for name, bounds in extras["targetRanges"].items():
-        if name in names and isinstance(bounds, list) and len(bounds) == 2:
-            ranges[name] = tuple(float(b) for b in bounds)
-    return ranges
+    return combined.model(path, reader)
 
 
 # -- writing ---------------------------------------------------------------------------------

@@ -50,7 +50,7 @@ from ..errors import InputError
 from ..model import BlendshapeModel, MeshPart
 from ..tolerances import LIMITS, TOL
 from .cache import cache_key, load_cached, store
-from .files import read_file, write_atomic
+from .files import read_file, reason_of, write_atomic
 
 _VERTEX = re.compile(rb"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _VERTEX_LINE = re.compile(rb"^[ \t]*v[ \t]", re.M)  # every v line, well formed or not
@@ -304,8 +304,7 @@ def target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
         return _target_files(model_path, targets)
     except (OSError, RuntimeError) as error:  # an unlistable folder, a symlink loop
         where = getattr(error, "filename", None) or targets or model_path.parent / "targets"
-        reason = getattr(error, "strerror", None) or str(error)
-        raise InputError(where, f"cannot list the target files: {reason}") from None
+        raise InputError(where, f"cannot list the target files: {reason_of(error)}") from None
 
 
 def _target_files(model_path: Path, targets: str | Path | None) -> list[Path]:
