@@ -1,24 +1,40 @@
-"""GLSL programs from the packaged shaders/ folder, read once."""
+"""GLSL programs of the renderer, read once.
+
+In an installed wheel the shaders ship inside this package (``glsl/``, pyproject.toml's
+force-include); in a source checkout or an editable install they are the repository's top-level
+``shaders/`` folder.
+"""
 
 from __future__ import annotations
 
 from functools import cache
-
-from blendatten_core.resources import resource_dir, resource_path
+from pathlib import Path
 
 #: Program name -> the shader stems it is built from (``<stem>.vert`` and ``<stem>.frag``).
 PROGRAMS = ("mesh", "markers", "wire")
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@cache
+def shaders_dir() -> Path:
+    for candidate in (_PACKAGE / "glsl", _PACKAGE.parent / "shaders"):
+        if (candidate / "mesh.vert").is_file():
+            return candidate
+    raise FileNotFoundError("blendatten's shaders are missing from this installation")
+
 
 @cache
 def shader_source(filename: str) -> str:
-    return resource_path("shaders", filename).read_text(encoding="utf-8")
+    path = shaders_dir() / filename
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing from this installation")
+    return path.read_text(encoding="utf-8")
 
 
 def shader_files() -> list[str]:
-    return sorted(
-        path.name for path in resource_dir("shaders").iterdir() if path.suffix in (".vert", ".frag")
-    )
+    folder = shaders_dir()
+    return sorted(path.name for path in folder.iterdir() if path.suffix in (".vert", ".frag"))
 
 
 def build_program(ctx, name: str):

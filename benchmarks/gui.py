@@ -22,12 +22,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from blendatten_app.gui import state as edits  # noqa: E402
+from blendatten_app.gui.window import HeadlessHost  # noqa: E402
+from blendatten_app.picking import pick  # noqa: E402
 from render import grid_rig  # noqa: E402
 from timing import timed  # noqa: E402
 
-from app.gui import state as edits  # noqa: E402
-from app.gui.window import HeadlessHost  # noqa: E402
-from app.picking import pick  # noqa: E402
 from blendatten_core import Selection  # noqa: E402
 from blendatten_core.resources import default_model  # noqa: E402
 
@@ -85,7 +85,7 @@ def main() -> int:
         measure("embedded face", default_model(), size, args.frames),
         measure("synthetic 26k", grid_rig(26_719, 57), size, args.frames),
     ]
-    from app.renderer import create_offscreen_context
+    from blendatten_app.renderer import create_offscreen_context
 
     ctx = create_offscreen_context()
     print(f"# {ctx.info['GL_RENDERER']}, {os.cpu_count()} cores, {size[0]}x{size[1]}; medians, ms")

@@ -32,10 +32,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from blendatten_app.camera import Camera  # noqa: E402
+from blendatten_app.renderer import (  # noqa: E402
+    OffscreenTarget,
+    Renderer,
+    RenderOptions,
+    create_offscreen_context,
+)
 from solver import synthetic_rig  # noqa: E402
 
-from app.camera import Camera  # noqa: E402
-from app.renderer import OffscreenTarget, Renderer, RenderOptions, create_offscreen_context  # noqa: E402
 from blendatten_core import BlendshapeModel, Selection  # noqa: E402
 from blendatten_core.resources import default_model  # noqa: E402
 

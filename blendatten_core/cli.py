@@ -1,4 +1,9 @@
-"""The ``blendatten`` command.
+"""The ``blendatten`` command's core: the commands that need only numpy and scipy (info,
+convert, export, attenuate, example), and the command line every other one builds on.
+
+The app adds its own commands (render, demo) and the posing tool through an :class:`Extension`
+(``blendatten_app.cli``, where the console script points), so this module names no other
+package; ``python -m blendatten_core.cli`` runs the core's commands alone.
 
 Bad input (a missing or malformed file, an unknown target, a vertex out of range) ends with one
 line on stderr naming the file and the problem and exit status 2; nothing is written.
@@ -10,7 +15,8 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,21 +50,30 @@ def _alpha(text: str) -> float:
     return value
 
 
-#: The commands besides the posing tool, with their one-line help.
+#: The core's commands, with their one-line help.
 COMMANDS = {
     "info": "describe a model: meshes, units, bounds, targets",
     "convert": "write a model as GLB (morph targets) or NPZ",
     "export": "write the mesh posed at given weights",
-    "render": "render one pose offscreen to a PNG (EGL, no display)",
-    "demo": "reproduce the paper's figures (interference before and after) as PNGs",
     "attenuate": "correct a pose or an animation curve so that selected coordinates stay put",
     "example": "show interference and its correction on a rig, in numbers",
 }
 
+
+@dataclass(frozen=True)
+class Extension:
+    """Commands another package adds to ``blendatten``: ``commands`` (name -> one-line help),
+    ``add(subparsers)`` adding their parsers (handlers set with ``set_defaults(handler=...)``),
+    and ``default()``, the parser of a command line that names no command (the posing tool)."""
+
+    commands: dict[str, str] = field(default_factory=dict)
+    add: Callable[[argparse._SubParsersAction], None] | None = None
+    default: Callable[[], argparse.ArgumentParser] | None = None
+
 MODEL_HELP = "model file (.glb, .gltf, .npz, or a neutral .obj); default: the embedded face"
 
 
-def _model_options() -> argparse.ArgumentParser:
+def model_options() -> argparse.ArgumentParser:
     """MODEL and the options of OBJ target sets, shared by every command that reads a model."""
     options = argparse.ArgumentParser(add_help=False)
     options.add_argument("model", metavar="MODEL", nargs="?", help=MODEL_HELP)
@@ -79,7 +94,7 @@ def _model_options() -> argparse.ArgumentParser:
     return options
 
 
-def _view_options() -> argparse.ArgumentParser:
+def view_options() -> argparse.ArgumentParser:
     """How a model is shown: its up axis (shared by render, demo and the posing tool)."""
     options = argparse.ArgumentParser(add_help=False)
     options.add_argument(
@@ -91,73 +106,31 @@ def _view_options() -> argparse.ArgumentParser:
     return options
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
+    """The command line of the core's commands and those of ``extension``."""
+    top = argparse.ArgumentParser(
         prog="blendatten",
         description="Pose blendshape faces without interference (selected motion attenuation).",
     )
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    model_options = _model_options()
-    view_options = _view_options()
+    commands = top.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    shared = model_options()
 
-    info = commands.add_parser("info", parents=[model_options], help=COMMANDS["info"])
+    info = commands.add_parser("info", parents=[shared], help=COMMANDS["info"])
     info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(handler=_info)
 
-    convert = commands.add_parser("convert", parents=[model_options], help=COMMANDS["convert"])
+    convert = commands.add_parser("convert", parents=[shared], help=COMMANDS["convert"])
     convert.add_argument("out", metavar="OUT.glb|OUT.npz")
     convert.set_defaults(handler=_convert)
 
-    export = commands.add_parser("export", parents=[model_options], help=COMMANDS["export"])
+    export = commands.add_parser("export", parents=[shared], help=COMMANDS["export"])
     export.add_argument("--weights", required=True, metavar="W.json", help="the pose")
     export.add_argument("--out", required=True, metavar="POSED.obj|.ply|.glb|.stl|.off")
     export.set_defaults(handler=_export)
 
-    render = commands.add_parser(
-        "render",
-        parents=[model_options, view_options],
-        help=COMMANDS["render"],
-    )
-    render.add_argument("--weights", required=True, metavar="W.json", help="the pose")
-    render.add_argument("--select", metavar="SEL.json", help="draw these selected coordinates")
-    render.add_argument(
-        "--view", default="front", choices=("front", "left", "right", "three-quarter")
-    )
-    render.add_argument(
-        "--frame",
-        default="face",
-        choices=("face", "all", "selection"),
-        help="what the view frames: what the targets move (default), the whole model, or the "
-        "--select points",
-    )
-    render.add_argument("--size", default="800x800", type=parse_size, metavar="WxH")
-    render.add_argument(
-        "--heatmap", metavar="REF.json", help="colour by how far each vertex moved from REF"
-    )
-    render.add_argument("--wireframe", action="store_true", help="draw the edges over the mesh")
-    render.add_argument("--flat", action="store_true", help="flat shading")
-    render.add_argument("--out", required=True, metavar="PNG")
-    render.set_defaults(handler=_gl_command("render_command"))
-
-    demo = commands.add_parser(
-        "demo",
-        parents=[model_options, view_options],
-        help=COMMANDS["demo"],
-    )
-    demo.add_argument("--out", required=True, metavar="DIR")
-    demo.add_argument(
-        "--unbounded",
-        action="store_true",
-        help="correct by the paper's formula as written (default: within the slider ranges)",
-    )
-    demo.add_argument(
-        "--size", default="400x400", type=parse_size, metavar="WxH", help="of each panel"
-    )
-    demo.set_defaults(handler=_gl_command("demo_command"))
-
     attenuate = commands.add_parser(
         "attenuate",
-        parents=[model_options],
+        parents=[shared],
         help=COMMANDS["attenuate"],
         description=(
             "Correct the slider move from REF to WEIGHTS so that the selected coordinates move as "
@@ -206,7 +179,7 @@ def _parser() -> argparse.ArgumentParser:
 
     example = commands.add_parser(
         "example",
-        parents=[model_options],
+        parents=[shared],
         help=COMMANDS["example"],
         description=(
             "Place the left upper eyelid, move three sliders that disturb it, and compare the "
@@ -216,7 +189,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     example.add_argument("--out", metavar="DIR", help="write sel.json, w.json and ref.json here")
     example.set_defaults(handler=_example)
-    return parser
+    if extension is not None and extension.add is not None:
+        extension.add(commands)
+    return top
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -228,21 +203,6 @@ def parse_size(text: str) -> tuple[int, int]:
     if not (16 <= width <= 8192 and 16 <= height <= 8192):
         raise argparse.ArgumentTypeError(f"size must be between 16 and 8192 pixels, got {text}")
     return width, height
-
-
-def _gl_command(name: str):
-    """A handler that loads the GL side only when the command runs."""
-
-    def handler(args: argparse.Namespace) -> int:
-        try:
-            import app.commands as commands
-        except ImportError as error:
-            raise SetupError(
-                f"the rendering extras are missing ({error}); pip install 'blendatten[gui]'"
-            ) from None
-        return getattr(commands, name)(args, _load(args))
-
-    return handler
 
 
 class _Progress:
@@ -269,7 +229,8 @@ class _Progress:
         print(message, end=end, file=sys.stderr, flush=True)
 
 
-def _load(args: argparse.Namespace):
+def load_model_arguments(args: argparse.Namespace):
+    """The model a command line names (MODEL and the model options), or the embedded face."""
     from .io import load_model
     from .io.models import with_chosen_axes
     from .resources import default_model
@@ -291,7 +252,7 @@ def _load(args: argparse.Namespace):
 def _info(args: argparse.Namespace) -> int:
     import json
 
-    model = _load(args)
+    model = load_model_arguments(args)
     low, high = model.neutral.min(axis=0), model.neutral.max(axis=0)
     moved_low, moved_high = model.moved_bounds
     triangles = 0 if model.faces is None else len(model.faces)
@@ -394,7 +355,7 @@ def _convert(args: argparse.Namespace) -> int:
     if writer is None:
         raise InputError(out, "the output must be a .glb or .npz file")
     _check_output_folder(out)
-    model = _load(args)
+    model = load_model_arguments(args)
     writer(out, model)
     print(f"wrote {out}: {model.n_vertices} vertices, {model.n_targets} targets")
     return 0
@@ -407,7 +368,7 @@ def _export(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_posed_suffix(out)
     _check_output_folder(out)
-    model = _load(args)
+    model = load_model_arguments(args)
     write_posed_mesh(out, model, read_weights(args.weights, model))
     print(f"wrote {out}: the pose of {args.weights}")
     return 0
@@ -446,7 +407,7 @@ def _attenuate(args: argparse.Namespace) -> int:
     )
     from .solver import AttenuationSolver
 
-    model = _load(args)
+    model = load_model_arguments(args)
     selection = read_selection(args.select, model)
     curve = Path(args.weights).suffix.lower() == ".csv"
     out = Path(args.out)
@@ -525,7 +486,7 @@ def _example(args: argparse.Namespace) -> int:
 
     if args.out:  # before the work
         check_output_folder(args.out, args.out)
-    model = _load(args)
+    model = load_model_arguments(args)
     try:
         case = held_case(model)
     except ValueError as error:
@@ -552,7 +513,7 @@ def _example(args: argparse.Namespace) -> int:
             write_json(staging / "sel.json", case.selection.to_json())
             write_json(staging / "w.json", {"weights": nonzero(case.w_slider)})
             write_json(staging / "ref.json", {"weights": nonzero(case.w_ref)})
-        command = ["blendatten", "attenuate", *_model_arguments(args)]
+        command = ["blendatten", "attenuate", *model_arguments(args)]
         command += ["--select", out / "sel.json", "--weights", out / "w.json"]
         command += ["--ref", out / "ref.json", "--out", out / "out.json"]
         print(
@@ -562,7 +523,7 @@ def _example(args: argparse.Namespace) -> int:
     return 0
 
 
-def _model_arguments(args: argparse.Namespace) -> list[str]:
+def model_arguments(args: argparse.Namespace) -> list[str]:
     """The MODEL and model options of this command line, to repeat in a suggested one."""
     words: list[str] = []
     if args.model is not None:
@@ -576,75 +537,15 @@ def _model_arguments(args: argparse.Namespace) -> list[str]:
     return words
 
 
-def _window_parser() -> argparse.ArgumentParser:
-    listing = "\n".join(f"  {name:<10} {text}" for name, text in COMMANDS.items())
-    parser = argparse.ArgumentParser(
-        prog="blendatten",
-        usage="blendatten [MODEL] [options]\n       blendatten COMMAND [options] (below)",
-        parents=[_model_options(), _view_options()],
-        description="Pose blendshape faces without interference: open the posing tool (with no "
-        "MODEL, on the embedded face).",
-        epilog=f"commands (blendatten COMMAND --help for each):\n{listing}",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--session", metavar="FILE", help="reopen a saved session")
-    parser.add_argument("--frames", type=int, metavar="N", help="run N frames, then exit")
-    parser.add_argument("--screenshot", metavar="PNG", help="with --frames: save the last frame")
-    parser.add_argument(
-        "--size", default="1280x800", type=parse_size, metavar="WxH", help="window size"
-    )
-    parser.add_argument(
-        "--msaa",
-        type=int,
-        choices=(0, 2, 4, 8),
-        help="multisampling of the 3D view (default: 4 on a GPU, 0 on a software renderer)",
-    )
-    parser.set_defaults(handler=_window)
-    return parser
-
-
-def _window(args: argparse.Namespace) -> int:
-    try:
-        from app.gui.window import run_window
-    except ImportError as error:
-        raise SetupError(
-            f"the GUI extras are missing ({error}); pip install 'blendatten[gui]'"
-        ) from None
-    if args.screenshot and args.frames is None:
-        raise InputError(None, "--screenshot needs --frames N")
-    if args.screenshot and Path(args.screenshot).suffix.lower() != ".png":
-        raise InputError(args.screenshot, "the screenshot must be a .png file")
-    error = ""
-    try:
-        model = _load(args)
-        title = args.model or "embedded face"
-    except InputError as problem:
-        # The window still opens, on the embedded face, and shows what went wrong.
-        from .resources import default_model
-
-        model, title, error = default_model(), "embedded face", str(problem)
-    screenshot = Path(args.screenshot) if args.screenshot else None
-    from app.gui.session import Source
-
-    source = (
-        Source()
-        if args.model is None or error
-        else Source(str(Path(args.model).resolve()), args.targets, args.delta)
-    )
-    return run_window(
-        model, title=title, error=error, frames=args.frames, screenshot=screenshot, size=args.size,
-        samples=args.msaa, source=source, session=Path(args.session) if args.session else None,
-    )  # fmt: skip
-
-
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, extension: Extension | None = None) -> int:
+    """Run a command line: the core's commands, and ``extension``'s."""
     single_blas_thread()
-    parser = _parser()
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] and argv[0] in COMMANDS:
-        args = parser.parse_args(argv)
+    names = {**COMMANDS, **(extension.commands if extension else {})}
+    if not (argv[:1] and argv[0] in names) and extension is not None and extension.default:
+        args = extension.default().parse_args(argv)
     else:
-        args = _window_parser().parse_args(argv)
+        args = parser(extension).parse_args(argv)
     try:
         return args.handler(args)
     except InputError as error:

@@ -1,7 +1,8 @@
-"""Files that ship with the package: shaders/ and assets/ (the embedded default face).
+"""The data the core ships: the embedded default face and its licence (assets/README.md).
 
 In an installed wheel they live in ``blendatten_core/_resources/`` (pyproject.toml's
-force-include); in a source checkout or an editable install, at the repository's top level.
+force-include, which leaves out the script that rebuilds the face); in a source checkout or an
+editable install, in the repository's top-level ``assets/`` folder.
 """
 
 from __future__ import annotations
@@ -15,23 +16,16 @@ _PACKAGE = Path(__file__).resolve().parent
 
 
 @cache
-def resource_dir(kind: str) -> Path:
-    """The folder of ``kind`` ("shaders" or "assets")."""
-    for candidate in (_PACKAGE / "_resources" / kind, _PACKAGE.parent / kind):
-        if candidate.is_dir():
+def assets_dir() -> Path:
+    """The folder that holds the embedded face."""
+    for candidate in (_PACKAGE / "_resources", _PACKAGE.parent / "assets"):
+        if (candidate / DEFAULT_FACE).is_file():
             return candidate
-    raise FileNotFoundError(f"blendatten's {kind}/ folder is missing from this installation")
-
-
-def resource_path(kind: str, name: str) -> Path:
-    path = resource_dir(kind) / name
-    if not path.exists():
-        raise FileNotFoundError(f"{path} is missing from this installation")
-    return path
+    raise FileNotFoundError(f"blendatten's {DEFAULT_FACE} is missing from this installation")
 
 
 def default_face_path() -> Path:
-    return resource_path("assets", DEFAULT_FACE)
+    return assets_dir() / DEFAULT_FACE
 
 
 @lru_cache(maxsize=1)

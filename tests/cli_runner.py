@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 def run(*args, cwd=None, env=None, timeout=300):
     return subprocess.run(
-        [sys.executable, "-m", "blendatten_core.cli", *map(str, args)],
+        [sys.executable, "-m", "blendatten_app.cli", *map(str, args)],
         capture_output=True,
         text=True,
         cwd=cwd,
@@ -30,7 +30,7 @@ import contextlib, io, json, sys, time, traceback
 import numpy as np
 import blendatten_core.io  # loaded before the clocks start
 from blendatten_core import InputError
-from blendatten_core.cli import main
+from blendatten_app.cli import main
 
 def load(path):
     model = blendatten_core.io.load_model(path)

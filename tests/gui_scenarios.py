@@ -17,7 +17,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from app.gui import state as edits
+from blendatten_app.gui import state as edits
+
 from blendatten_core import Selection, examples
 
 SIZE = (1280, 800)
@@ -132,7 +133,7 @@ def box_select_takes_only_visible_vertices(driver, face):
 
 
 def every_shortcut_does_something(driver, face):
-    from app.gui.shortcuts import SHORTCUTS
+    from blendatten_app.gui.shortcuts import SHORTCUTS
 
     app = driver.app
 
@@ -368,9 +369,9 @@ PROCESS_SCENARIOS = {
 
 
 if __name__ == "__main__":  # the window variant: python tests/gui_scenarios.py NAME [ARG]
+    from blendatten_app.gui.window import WindowHost
     from gui_driver import Driver
 
-    from app.gui.window import WindowHost
     from blendatten_core.resources import default_model
 
     name, args = sys.argv[1], sys.argv[2:]

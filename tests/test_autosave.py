@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 import pytest
+from blendatten_app.gui import state as edits
+from blendatten_app.gui.autosave import Autosave, InstanceLock, find_orphans
 
-from app.gui import state as edits
-from app.gui.autosave import Autosave, InstanceLock, find_orphans
 from blendatten_core.resources import default_model
 
 
@@ -29,7 +29,7 @@ def state_dir(tmp_path, monkeypatch):
 @pytest.fixture
 def hosts():
     """Posing tools that autosave and offer orphans, as a person's window does."""
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
 
     made = []
 
@@ -239,7 +239,7 @@ def test_the_tool_keeps_working_when_the_state_folder_is_a_file(tmp_path, monkey
 
 
 def test_recent_files_survive_a_malformed_list(state_dir, tmp_path):
-    from app.gui.session import recent_files, remember_recent
+    from blendatten_app.gui.session import recent_files, remember_recent
 
     state_dir.mkdir(parents=True)
     for content in ('{"recent": null}', "[1, 2]", '{"recent": [3, "", null]}', "{bad"):
@@ -278,7 +278,7 @@ def test_scripted_runs_never_touch_other_autosaves(state_dir, xvfb_display, host
     env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(state_dir)}
     for extra in ([], ["--session", str(tmp_path / "none.json")]):
         result = subprocess.run(
-            [sys.executable, "-m", "blendatten_core.cli", "--frames", "3", "--screenshot",
+            [sys.executable, "-m", "blendatten_app.cli", "--frames", "3", "--screenshot",
              str(tmp_path / "x.png"), *extra],
             capture_output=True, text=True, env=env, timeout=120,
         )  # fmt: skip

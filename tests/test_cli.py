@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from blendatten_app.cli import main
 from cli_runner import run
 from reference import dense_solve, random_model
 
 from blendatten_core import AttenuationSolver, Selection
-from blendatten_core.cli import main
 from blendatten_core.io import read_npz, write_npz
 
 

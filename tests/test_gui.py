@@ -15,7 +15,8 @@ HERE = Path(__file__).resolve().parent
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_on_egl(scenario):
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
+
     from blendatten_core.resources import default_model
 
     host = HeadlessHost(default_model(), size=SIZE)
@@ -37,10 +38,10 @@ def test_in_a_window(scenario, xvfb_display, tmp_path):
 def test_window_command_screenshot(xvfb_display, tmp_path):
     out = tmp_path / "shot.png"
     env = {**os.environ, "DISPLAY": xvfb_display}
-    result = subprocess.run([sys.executable, "-m", "blendatten_core.cli", "--frames", "3", "--screenshot", str(out)],
+    result = subprocess.run([sys.executable, "-m", "blendatten_app.cli", "--frames", "3", "--screenshot", str(out)],
                             capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
     assert result.returncode == 0, result.stderr
-    from app.images import load_png
+    from blendatten_app.images import load_png
 
     image = load_png(out)
     assert image.shape == (800, 1280, 3) and image.std() > 10
@@ -51,7 +52,7 @@ def test_a_model_that_fails_to_load_opens_the_window_with_the_error(xvfb_display
     bad.write_bytes(b"glTF junk")
     out = tmp_path / "shot.png"
     env = {**os.environ, "DISPLAY": xvfb_display}
-    result = subprocess.run([sys.executable, "-m", "blendatten_core.cli", str(bad), "--frames", "3", "--screenshot", str(out)],
+    result = subprocess.run([sys.executable, "-m", "blendatten_app.cli", str(bad), "--frames", "3", "--screenshot", str(out)],
                             capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert out.exists()
@@ -61,7 +62,7 @@ def test_no_display_is_one_clear_line(tmp_path):
     env = {key: value for key, value in os.environ.items() if key != "DISPLAY"}
     env["WAYLAND_DISPLAY"] = ""
     result = subprocess.run(
-        [sys.executable, "-m", "blendatten_core.cli", "--frames", "1"],
+        [sys.executable, "-m", "blendatten_app.cli", "--frames", "1"],
         capture_output=True,
         text=True,
         env=env,

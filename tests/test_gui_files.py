@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from blendatten_app.gui import state as edits
 
-from app.gui import state as edits
 from blendatten_core import Selection, examples
 from blendatten_core.resources import default_model
 
@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 
 @pytest.fixture
 def host():
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
 
     host = HeadlessHost(default_model(), size=(1280, 800))
     host.frame()
@@ -60,7 +60,7 @@ def same_document(a, b):
 
 
 def test_session_round_trip(host, tmp_path):
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
 
     app = host.app
     posed(app)
@@ -112,7 +112,7 @@ def test_poses_selections_exports_and_screenshots(host, tmp_path):
     assert not app.files.export_mesh(tmp_path / "posed.fbx") and "the posed mesh is written as" in app.error
     app.files.save_screenshot(tmp_path / "shot.png")
     host.frame()
-    from app.images import load_png
+    from blendatten_app.images import load_png
 
     assert load_png(tmp_path / "shot.png").shape == (800, 1280, 3)
     app.action_clear_selection()
@@ -214,7 +214,7 @@ def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
 
 
 def test_autosave_is_debounced_and_removed_on_a_clean_exit(tmp_path):
-    from app.gui.autosave import Autosave
+    from blendatten_app.gui.autosave import Autosave
 
     first, second = object(), object()
     autosave = Autosave(first, folder=tmp_path, delay=0.0)
@@ -274,7 +274,7 @@ def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
     command = [
         sys.executable,
         "-m",
-        "blendatten_core.cli",
+        "blendatten_app.cli",
         "--session",
         str(tmp_path / "work.json"),
         "--frames",
@@ -284,7 +284,7 @@ def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
     ]
     result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
     assert result.returncode == 0, result.stderr
-    from app.images import load_png
+    from blendatten_app.images import load_png
 
     image = load_png(tmp_path / "s.png").astype(int)
     default = subprocess.run(

@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
+from blendatten_app.camera import Camera
+from blendatten_app.gui import state as edits
+from blendatten_app.gui.panels import slider_groups
+from blendatten_app.gui.shortcuts import SHORTCUTS
+from blendatten_app.gui.state import History, Posing
+from blendatten_app.picking import brush_weights, in_rectangle, pick, visible_vertices
 
-from app.camera import Camera
-from app.gui import state as edits
-from app.gui.panels import slider_groups
-from app.gui.shortcuts import SHORTCUTS
-from app.gui.state import History, Posing
-from app.picking import brush_weights, in_rectangle, pick, visible_vertices
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
 from blendatten_core.resources import default_model
 
@@ -176,7 +176,7 @@ def test_slider_groups():
 
 
 def test_shortcut_table_is_unambiguous():
-    from app.gui.app import PosingApp
+    from blendatten_app.gui.app import PosingApp
 
     combos = [(s.key, s.ctrl, s.shift, s.alt) for s in SHORTCUTS]
     assert len(combos) == len(set(combos))

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+from blendatten_app.gui import state as edits
+from blendatten_app.gui.panels import selection_influence, target_overlap
 from gui_driver import Driver
 
-from app.gui import state as edits
-from app.gui.panels import selection_influence, target_overlap
 from blendatten_core import examples
 from blendatten_core.resources import default_model
 
@@ -13,7 +13,7 @@ from blendatten_core.resources import default_model
 @pytest.fixture
 def engaged():
     """The eyelid case, engaged, the later moves made: correction acting."""
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
 
     host = HeadlessHost(default_model(), size=(1280, 800))
     app = host.app

@@ -1,4 +1,5 @@
-"""Packaging: the core stays free of GL/UI, and a wheel built from the repo works on its own."""
+"""Packaging: the core stands alone (no GL, no UI, no app), the wheel ships each package's files
+under its own import name, and an installed wheel works on its own, outside the checkout."""
 
 import json
 import os
@@ -19,12 +20,34 @@ def test_core_imports_no_gl_or_ui_module():
         "import sys, blendatten_core, blendatten_core.cli, blendatten_core.io, "
         "blendatten_core.resources\n"
         "blendatten_core.resources.default_model()\n"
-        f"print([m for m in sys.modules if m.split('.')[0] in {GL_AND_UI!r}])"
+        f"print([m for m in sys.modules if m.split('.')[0] in {(*GL_AND_UI, 'blendatten_app')!r}])"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
     assert result.stdout.strip() == "[]"
+
+
+def test_the_core_names_no_app_module():
+    import re
+
+    for path in (ROOT / "blendatten_core").rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        imports = re.findall(r"^\s*(?:from|import)\s+(blendatten_app|app)\b", text, re.M)
+        assert not imports, path
+
+
+def test_the_core_command_runs_with_the_app_and_the_gui_extras_blocked():
+    code = (
+        "import sys\n"
+        "for name in ('blendatten_app', 'app', 'moderngl', 'glfw', 'imgui_bundle', 'PIL'):\n"
+        "    sys.modules[name] = None\n"
+        "from blendatten_core.cli import main\n"
+        "sys.exit(main(['info']) + main(['example']))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "vertices   4842" in result.stdout and "held points" in result.stdout
 
 
 def _files_below(folder: Path) -> set[str]:
@@ -57,26 +80,42 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
-def test_wheel_ships_shaders_and_assets(wheel):
+def test_wheel_ships_each_package_under_its_own_name(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    for kind in ("shaders", "assets"):
-        shipped = {
-            n.split(f"_resources/{kind}/", 1)[1] for n in names if f"_resources/{kind}/" in n
-        }
-        assert shipped == _files_below(ROOT / kind), kind
-    assert "blendatten_core/solver.py" in names
+    packages = {name.split("/")[0] for name in names if not name.startswith("blendatten-")}
+    assert packages == {"blendatten_core", "blendatten_app"}  # no top-level "app"
+    assert "blendatten_core/solver.py" in names and "blendatten_app/gui/app.py" in names
+    # The shaders ship with the app, the face and its licence (only) with the core.
+    shaders = {n.split("blendatten_app/glsl/", 1)[1] for n in names if "/glsl/" in n}
+    assert shaders == _files_below(ROOT / "shaders")
+    resources = {n.split("_resources/", 1)[1] for n in names if "_resources/" in n}
+    assert resources == {"default_face.glb", "README.md"}
+    assert not any(name.endswith("build_default_face.py") for name in names)
 
 
 def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
+    import site
+
     environment = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True).create(environment)
     python = environment / "bin" / "python"
+    # The wheel itself, without its dependencies: those come from this environment's packages
+    # (a path file; the checkout's own editable entries there are path files too, and path
+    # files are not read from a folder a path file adds), so the test needs no package index.
     subprocess.run(
-        [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", f"{wheel}[gui]"],
+        [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
+         "--no-index", str(wheel)],
         check=True,
-    )
+    )  # fmt: skip
+    packages = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    (Path(packages) / "dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
     work = tmp_path / "elsewhere"
     work.mkdir()
+    # A module named "app" where the command runs must not shadow anything of blendatten's.
+    (work / "app.py").write_text("raise ImportError('a user module named app')\n")
     env = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}
     blendatten = str(environment / "bin" / "blendatten")
     example = subprocess.run(
@@ -101,12 +140,20 @@ def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
     )
     assert demo.returncode == 0, demo.stderr
     assert (work / "demo" / "figure_freeze.png").stat().st_size > 1000
-    where = "import blendatten_core.resources as r; print(r.resource_dir('assets'), r.resource_dir('shaders'))"
+    where = (
+        "import blendatten_core.resources as r, blendatten_app.shaders as s; "
+        "print(r.assets_dir(), s.shaders_dir())"
+    )
     located = subprocess.run(
         [str(python), "-c", where], cwd=work, env=env, capture_output=True, text=True, check=True
     )
     assets, shaders = located.stdout.split()
     assert assets.startswith(str(environment)) and shaders.startswith(str(environment))
+    core = subprocess.run(
+        [str(python), "-m", "blendatten_core.cli", "info"], cwd=work, env=env,
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert core.returncode == 0 and "vertices   4842" in core.stdout, core.stderr
 
 
 def test_lazy_exports_resolve():

@@ -105,8 +105,8 @@ def test_render_heat_legend_is_in_true_millimetres(cm_rig, tmp_path):
 
 def _covered_columns(path) -> tuple[int, int]:
     """Leftmost and rightmost image columns that are not background."""
-    from app.images import load_png
-    from app.renderer import BACKGROUND
+    from blendatten_app.images import load_png
+    from blendatten_app.renderer import BACKGROUND
 
     image = load_png(path).astype(float) / 255
     background = np.array(BACKGROUND)  # cleared as it is (only the shading is gamma-encoded)
@@ -125,7 +125,7 @@ def test_render_frames_the_face_of_a_full_body_avatar(avatar, tmp_path):
         assert result.returncode == 0, result.stderr
     # The body is 1.5 m under a 15 cm head: framed whole, the head is a few pixels wide; framed
     # as the face (the region the targets move), the head fills most of the width.
-    from app.images import load_png
+    from blendatten_app.images import load_png
 
     face = load_png(tmp_path / "face.png")
     left, right = _covered_columns(tmp_path / "face.png")
@@ -152,7 +152,7 @@ def test_a_z_up_file_renders_face_on_like_its_y_up_twin(cm_rig, zup_rig, tmp_pat
             "render", rig, "--weights", tmp_path / "w.json", "--out", out, "--size", "96x96", *extra
         )
         assert result.returncode == 0, result.stderr
-        from app.images import load_png
+        from blendatten_app.images import load_png
 
         images[name] = load_png(out).astype(int)
     # The up axis is guessed from the targets that move the face down (jawOpen, the blinks).
@@ -289,8 +289,8 @@ def test_demo_on_a_rig_whose_names_do_not_map_says_so(tmp_path):
 
 
 def test_slider_groups_and_mirrored_poses_in_any_convention():
-    from app.gui import state as edits
-    from app.gui.panels import slider_groups
+    from blendatten_app.gui import state as edits
+    from blendatten_app.gui.panels import slider_groups
 
     model = rigs.head_model(naming="dot")
     groups = dict(slider_groups(model.names))
@@ -310,8 +310,8 @@ def test_slider_groups_and_mirrored_poses_in_any_convention():
 
 @pytest.fixture
 def cm_host(cm_rig):
-    from app.gui.session import Source
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.session import Source
+    from blendatten_app.gui.window import HeadlessHost
 
     host = HeadlessHost(load_model(cm_rig), size=(1280, 800))
     host.app.files.source = Source(str(cm_rig))
@@ -338,7 +338,7 @@ def test_tool_lengths_follow_the_units(cm_host):
 
 
 def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
-    from app.picking import pick
+    from blendatten_app.picking import pick
 
     app = cm_host.app
     model = app.posing.model
@@ -395,7 +395,7 @@ def test_a_session_never_opens_on_a_model_that_changed_under_it(cm_host, tmp_pat
 
 
 def test_split_view_shows_heat_on_both_halves(tmp_path):
-    from app.gui.window import HeadlessHost
+    from blendatten_app.gui.window import HeadlessHost
 
     model = rigs.head_model()
     host = HeadlessHost(model, size=(1280, 800))
@@ -428,7 +428,7 @@ def test_the_window_without_gui_extras_is_one_line(tmp_path):
     code = (
         "import sys\n"
         "for name in ('moderngl', 'glfw', 'imgui_bundle'): sys.modules[name] = None\n"
-        "from blendatten_core.cli import main\n"
+        "from blendatten_app.cli import main\n"
         "sys.exit(main(['--frames', '1']))\n"
     )
     result = subprocess.run(

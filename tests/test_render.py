@@ -5,11 +5,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from blendatten_app.camera import Camera
+from blendatten_app.demo import build_figures, close_up, render_panels, write_demo
+from blendatten_app.images import load_png, save_png
+from blendatten_app.renderer import (
+    BACKGROUND,
+    OffscreenTarget,
+    Renderer,
+    RenderOptions,
+    heat_values,
+)
 
-from app.camera import Camera
-from app.demo import build_figures, close_up, render_panels, write_demo
-from app.images import load_png, save_png
-from app.renderer import BACKGROUND, OffscreenTarget, Renderer, RenderOptions, heat_values
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
 from blendatten_core.resources import default_model
 
@@ -256,7 +262,7 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
     assert held["held_motion_mm"] < 0.1 * panels["mouth_without"]["held_motion_mm"]
     assert held["free_motion_mm"] > 0.7 * panels["mouth_without"]["free_motion_mm"]
     assert frozen["selection_edge_strain"] > 1.5 * attenuated["selection_edge_strain"]
-    from app.images import load_png as read
+    from blendatten_app.images import load_png as read
 
     assert read(tmp_path / "eyelid_with.png").shape == (96, 96, 3)
 

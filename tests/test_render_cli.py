@@ -3,10 +3,11 @@
 import json
 
 import pytest
+from blendatten_app import cli
+from blendatten_app.images import load_png
 from cli_runner import run
 
-from app.images import load_png
-from blendatten_core import cli
+from blendatten_core.cli import EXIT_SETUP
 
 
 def test_render_a_pose(tmp_path):
@@ -76,6 +77,6 @@ def test_no_egl_is_one_clear_line(monkeypatch, tmp_path, capsys):
         ["render", "--weights", str(tmp_path / "w.json"), "--out", str(tmp_path / "p.png")]
     )
     err = capsys.readouterr().err.strip().splitlines()
-    assert status == cli.EXIT_SETUP and len(err) == 1
+    assert status == EXIT_SETUP and len(err) == 1
     assert "apt-get install libegl1 libgl1 libgl1-mesa-dri" in err[0]
     assert not (tmp_path / "p.png").exists()

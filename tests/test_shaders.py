@@ -1,8 +1,7 @@
 """Every shader compiles on the pinned software renderer and exposes what the renderer sets."""
 
 import pytest
-
-from app.shaders import PROGRAMS, build_program, shader_files
+from blendatten_app.shaders import PROGRAMS, build_program, shader_files
 
 EXPECTED = {
     "mesh": {

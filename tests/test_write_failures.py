@@ -13,11 +13,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from blendatten_app.cli import main
 from cli_runner import run_batch
 from reference import random_model
 from test_hostile_inputs import one_line
 
-from blendatten_core.cli import main
 from blendatten_core.io import write_json, write_npz
 from blendatten_core.io.files import staged_folder, temporary_files, write_atomic
 

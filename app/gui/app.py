@@ -178,6 +178,9 @@ class PosingApp:
             entry = self._cache[name] = (key, compute())
         return entry[1]
 
+    def dismiss_error(self) -> None:
+        self.error = ""
+
     def release(self) -> None:
         self.scene.release()
 

@@ -497,8 +497,8 @@ def error_popup(app, imgui) -> None:
     if imgui.begin_popup_modal("Error", None, imgui.WindowFlags_.always_auto_resize)[0]:
         imgui.text(app.error)
         if imgui.button("OK"):
-            app.error = ""
             imgui.close_current_popup()
+            app.dismiss_error()
         imgui.end_popup()
 
 

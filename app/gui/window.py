@@ -22,7 +22,7 @@ from .session import Source
 #: Renderers that rasterise on the CPU, where multisampling would double the frame time.
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 #: What the window needs beyond the core (the "gui" extras).
-GUI_MODULES = ("moderngl", "imgui_bundle", "glfw")
+GUI_MODULES = ("moderngl", "imgui_bundle", "glfw", "PIL")
 
 
 def require_gui_extras() -> None:

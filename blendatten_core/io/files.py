@@ -33,7 +33,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ..errors import InputError
-from ..model import BlendshapeModel
+from ..model import BlendshapeModel, check_weight_values
 from ..selection import Selection
 from ..tolerances import LIMITS, TOL
 
@@ -371,10 +371,10 @@ def read_frames_csv(
             values = np.array([float(cell) for cell in row[1:]])
         except ValueError:
             raise InputError(path, f"line {line}: a weight is not a number") from None
-        if values.size and np.abs(values).max() > TOL.max_weight:  # 1e400 parses as inf
-            raise InputError(path, f"line {line}: a weight is beyond +-{TOL.max_weight:g}")
-        if not np.isfinite(values).all():
-            raise InputError(path, f"line {line}: a weight is not finite")
+        try:
+            check_weight_values(values, f"line {line}: weights")
+        except ValueError as error:
+            raise InputError(path, str(error)) from None
         frames[line - 2, indices] = values
     return labels, columns, frames
 
