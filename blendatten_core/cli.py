@@ -70,6 +70,7 @@ class Extension:
     add: Callable[[argparse._SubParsersAction], None] | None = None
     default: Callable[[], argparse.ArgumentParser] | None = None
 
+
 MODEL_HELP = "model file (.glb, .gltf, .npz, or a neutral .obj); default: the embedded face"
 
 

@@ -80,7 +80,9 @@ def the_papers_workflow(driver, face):
     image = driver.host.image().astype(int)
     for vertex in chosen:
         px, py = (
-            app.camera.project(app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+            app.camera.project(
+                app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size
+            )[0]
             .round()
             .astype(int)
         )
@@ -155,7 +157,11 @@ def every_shortcut_does_something(driver, face):
         if shortcut.action == "redo":  # something to redo
             app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
             app.action_undo()
-        app.files.prompt, app.files.question, app.should_exit = None, None, False  # close any dialog
+        app.files.prompt, app.files.question, app.should_exit = (
+            None,
+            None,
+            False,
+        )  # close any dialog
         driver.frames(2)
         before = fingerprint()
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
@@ -236,7 +242,9 @@ def the_papers_keystrokes(driver, face):
     driver.key("z", ctrl=True)  # undo it
     assert app.posing.state.sliders[brow] == 0.0
     for k, vertex in enumerate(case.selection.vertices):  # select what it disturbed
-        x, y = app.camera.project(app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size)[0]
+        x, y = app.camera.project(
+            app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size
+        )[0]
         driver.click(x, y, shift=k > 0)
     held = app.posing.state.selection.vertices
     assert held.size >= 3

@@ -133,7 +133,9 @@ def test_nothing_changes_the_document_while_the_question_is_open(state_dir, host
     second.app.files.restore()
     assert second.app.files.session()["state"] == saved["state"]
     second.frame()  # the drop waits no more: the restored work is unsaved, so it asks
-    assert second.app.files.question is not None and second.app.files.question.verb == "open other.glb"
+    assert (
+        second.app.files.question is not None and second.app.files.question.verb == "open other.glb"
+    )
     second.app.files.answer("cancel")
     assert second.app.files.session()["state"] == saved["state"]
 
@@ -233,7 +235,9 @@ def test_the_tool_keeps_working_when_the_state_folder_is_a_file(tmp_path, monkey
     app.edit(edits.set_slider, app.posing.model, 1, 0.5)
     host.frame()
     assert "cannot autosave into" in app.files.warning
-    assert app.files.save_session(tmp_path / "s.json")  # the recent list cannot be written: no matter
+    assert app.files.save_session(
+        tmp_path / "s.json"
+    )  # the recent list cannot be written: no matter
     assert app.error == ""
     app.files.finish()
 

@@ -103,13 +103,18 @@ def test_poses_selections_exports_and_screenshots(host, tmp_path):
     app = host.app
     posed(app)
     applied = app.posing.applied().copy()
-    assert app.files.save_pose(tmp_path / "pose.json") and app.files.save_selection(tmp_path / "sel.json")
+    assert app.files.save_pose(tmp_path / "pose.json") and app.files.save_selection(
+        tmp_path / "sel.json"
+    )
     for suffix in (".obj", ".ply", ".glb", ".stl", ".off"):
         assert (
             app.files.export_mesh(tmp_path / f"posed{suffix}")
             and (tmp_path / f"posed{suffix}").stat().st_size > 1000
         )
-    assert not app.files.export_mesh(tmp_path / "posed.fbx") and "the posed mesh is written as" in app.error
+    assert (
+        not app.files.export_mesh(tmp_path / "posed.fbx")
+        and "the posed mesh is written as" in app.error
+    )
     app.files.save_screenshot(tmp_path / "shot.png")
     host.frame()
     from blendatten_app.images import load_png
@@ -117,7 +122,8 @@ def test_poses_selections_exports_and_screenshots(host, tmp_path):
     assert load_png(tmp_path / "shot.png").shape == (800, 1280, 3)
     app.action_clear_selection()
     assert (
-        app.files.load_selection(tmp_path / "sel.json") and app.posing.state.selection.vertices.size == 7
+        app.files.load_selection(tmp_path / "sel.json")
+        and app.posing.state.selection.vertices.size == 7
     )
     app.action_toggle_attenuation()  # release
     app.edit(lambda s: edits.replace(s, sliders=np.zeros_like(s.sliders)))
@@ -140,7 +146,8 @@ def test_dropped_files_open_by_kind(host, tmp_path):
     assert app.files.question is not None and app.files.source.model is None  # unsaved: asks first
     app.files.answer("discard")
     assert (
-        app.files.source.model == str((tmp_path / "rig.glb").resolve()) and not app.posing.state.selection
+        app.files.source.model == str((tmp_path / "rig.glb").resolve())
+        and not app.posing.state.selection
     )
     app.files.dropped([str(tmp_path / "session.json")])
     assert app.files.session_path == tmp_path / "session.json" and app.posing.state.engaged
@@ -199,7 +206,10 @@ def test_undo_and_redo_restore_every_kind_of_edit(host, edit, tmp_path):
         "release": lambda: app.action_toggle_attenuation(),
         "options": lambda: app.edit(edits.set_options, free_mode="used", bounds=True),
         "lock": lambda: app.edit(edits.toggle_lock, 2),
-        "pose": lambda: (app.files.save_pose(tmp_path / "p.json"), app.files.load_pose(tmp_path / "p.json")),
+        "pose": lambda: (
+            app.files.save_pose(tmp_path / "p.json"),
+            app.files.load_pose(tmp_path / "p.json"),
+        ),
     }[edit]
     action()
     after = app.posing.state

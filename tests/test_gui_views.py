@@ -39,7 +39,9 @@ def test_holding_space_shows_the_uncorrected_pose(engaged):
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, True))
     driver.frames(1)
     assert app.show_uncorrected
-    assert np.allclose(app.scene.renderer.positions, app.posing.model.blend(case.w_slider), atol=1e-6)
+    assert np.allclose(
+        app.scene.renderer.positions, app.posing.model.blend(case.w_slider), atol=1e-6
+    )
     driver.frames(1, lambda io: io.add_key_event(imgui.Key.space, False))
     driver.frames(1)
     assert not app.show_uncorrected and np.array_equal(app.scene.renderer.positions, corrected)
