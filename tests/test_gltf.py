@@ -701,8 +701,9 @@ def mutation_sources(folder: Path) -> list[tuple[str, dict, bytes | None, int]]:
 
 def test_mutated_documents_load_or_fail_with_our_own_message(tmp_path):
     """Valid documents (the builder's, the embedded face's, Khronos samples where present) with
-    values replaced by values of other JSON types, thousands of times: each loads as a model or
-    fails with one InputError line of the reader's own (the issue's mutations ended 34 of 600
+    values replaced by values of other JSON types, thousands of times: each loads as a model
+    (which is written back as GLB, the source document copied) or fails with one InputError line
+    of the reader's (or writer's) own (the issue's mutations ended 34 of 600
     times as 'malformed glTF (TypeError: unhashable type: 'dict')')."""
     rng = random.Random(20240607)
     kinds, outcomes, unclean = Counter(), Counter(), []
@@ -714,8 +715,12 @@ def test_mutated_documents_load_or_fail_with_our_own_message(tmp_path):
             data = json.dumps(mutated).encode() if binary is None else glb_of(mutated, binary)
             path.write_bytes(data)
             try:
-                read_gltf(path)
+                model = read_gltf(path)
                 outcomes["model"] += 1
+                # Written back (convert, a posed export): a GLB, or one line of our own.
+                glb_bytes(model)
+                glb_bytes(model, pose=np.full(model.n_targets, 0.5))
+                outcomes["written back"] += 1
             except InputError as error:
                 outcomes["InputError"] += 1
                 if PYTHON_ERROR.search(error.problem) or "\n" in str(error):
@@ -723,6 +728,7 @@ def test_mutated_documents_load_or_fail_with_our_own_message(tmp_path):
     assert not unclean, f"{len(unclean)} messages are Python's: {unclean[:10]}"
     total = sum(outcomes.values())
     assert total >= 2000 and outcomes["model"] > 0.08 * total, outcomes  # not all refused
+    assert outcomes["written back"] > 0.9 * outcomes["model"], outcomes
     # The mutations reach what the issue found: objects and lists where an index or a code is.
     assert kinds["int", "dict"] > 50 and kinds["int", "list"] > 100, kinds
     assert kinds["dict", "int"] > 100 and kinds["list", "str"] > 40, kinds

@@ -73,19 +73,29 @@ def source_glb_bytes(model, origin: GltfOrigin, *, pose=None) -> bytes:
 
 
 def _merged_buffers(document: dict, origin: GltfOrigin) -> bytearray:
-    """One buffer out of all of them, and the images inside it; ``document`` is updated."""
+    """One buffer out of all of them, and the images inside it; ``document`` is updated.  Parts
+    of the document the reader did not need (views nothing uses, images) are checked here."""
+    from .gltf import _fail, _int
+
     blob = bytearray()
     starts = []
-    for index, spec in enumerate(document.get("buffers") or []):
-        data = origin.reader.buffer(index)[: spec["byteLength"]]
+    for index in range(len(_list(document, "buffers"))):
+        data = origin.reader.buffer(index)  # checked: an object, its uri, byteLength, the bytes
+        data = data[: _int(document["buffers"][index].get("byteLength"), "byteLength", 1)]
         blob += b"\0" * ((-len(blob)) % BUFFER_ALIGNMENT)
         starts.append(len(blob))
         blob += data
-    views = document.get("bufferViews") or []
-    for view in views:
-        view["byteOffset"] = view.get("byteOffset", 0) + starts[view["buffer"]]
+    views = _list(document, "bufferViews")
+    for number, view in enumerate(views):
+        if not isinstance(view, dict):
+            _fail(f"bufferViews[{number}] must be an object")
+        buffer = _int(view.get("buffer"), f"bufferViews[{number}].buffer")
+        if buffer >= len(starts):
+            _fail(f"bufferViews[{number}].buffer {buffer} is out of range")
+        offset = _int(view.get("byteOffset", 0), f"bufferViews[{number}].byteOffset")
+        view["byteOffset"] = offset + starts[buffer]
         view["buffer"] = 0
-    for number, image in enumerate(document.get("images") or []):
+    for number, image in enumerate(_list(document, "images")):
         if not isinstance(image, dict) or not isinstance(image.get("uri"), str):
             continue
         data, mime = _image_bytes(image, origin, number)
@@ -104,6 +114,17 @@ def _merged_buffers(document: dict, origin: GltfOrigin) -> bytearray:
     return blob
 
 
+def _list(document: dict, key: str) -> list:
+    from .gltf import _fail
+
+    value = document.get(key)
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        _fail(f"{key} must be a list")
+    return value
+
+
 def _image_bytes(image: dict, origin: GltfOrigin, number: int) -> tuple[bytes, str]:
     from .gltf import _fail
 
@@ -117,14 +138,16 @@ def _image_bytes(image: dict, origin: GltfOrigin, number: int) -> tuple[bytes, s
             data = base64.b64decode(payload, validate=True)
         except ValueError:
             _fail(f"{what} has a malformed data URI")
-        mime = header[5:].split(";")[0] or image.get("mimeType") or "image/png"
-        return data, mime
+        mime = header[5:].split(";")[0] or image.get("mimeType")
+        return data, mime if isinstance(mime, str) and mime else "image/png"
     file = origin.reader.external_file(uri, what)
     try:
         data = read_file(file, "an image")
     except InputError as error:
         _fail(f"{what} ({file.name}): {error.problem}")
-    mime = image.get("mimeType") or IMAGE_TYPES.get(file.suffix.lower())
+    mime = image.get("mimeType")
+    if not isinstance(mime, str) or not mime:
+        mime = IMAGE_TYPES.get(file.suffix.lower())
     if mime is None:
         _fail(f"{what} ({file.name}): unknown image type; give it a mimeType")
     return data, mime
@@ -138,8 +161,9 @@ def _set_pose(document: dict, model, origin: GltfOrigin, pose: np.ndarray) -> No
             weights_of[index] = [float(pose[model.target_index(name)]) for name in names]
             meshes[index]["weights"] = weights_of[index]
     for node in document.get("nodes") or []:
-        if isinstance(node, dict) and "weights" in node and node.get("mesh") in weights_of:
-            node["weights"] = weights_of[node["mesh"]]
+        mesh = node.get("mesh") if isinstance(node, dict) else None
+        if isinstance(mesh, int) and "weights" in node and mesh in weights_of:
+            node["weights"] = weights_of[mesh]
 
 
 def slider_extras(model) -> dict:
