@@ -68,29 +68,37 @@ def ctx(gl_context):
 
 @pytest.fixture(scope="session")
 def xvfb_display():
-    """A virtual X display for real windows (Debian's xvfb, which the test command installs)."""
+    """A virtual X display for real windows (Debian's xvfb, which the test command installs).
+    Xvfb picks a free display number itself and writes it to a pipe once it accepts clients
+    (``-displayfd``), so the tests never race its start or another server's number."""
+    import select
     import shutil
     import subprocess
-    import time
 
     if shutil.which("Xvfb") is None:
         if os.environ.get("CI"):
             pytest.fail("Xvfb is not installed (python3 make.py test installs it)")
         pytest.skip("Xvfb is not installed (apt-get install xvfb)")
-    display = f":{90 + os.getpid() % 100}"
+    read, write = os.pipe()
+    log = tempfile.TemporaryFile()
     server = subprocess.Popen(
-        ["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
+        ["Xvfb", "-displayfd", str(write), "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=log,
+        pass_fds=(write,),
     )
-    socket = f"/tmp/.X11-unix/X{display[1:]}"
-    for _ in range(100):
-        if os.path.exists(socket):
-            break
-        time.sleep(0.05)
-    yield display
+    os.close(write)
+    ready, _, _ = select.select([read], [], [], 30.0)
+    number = os.read(read, 32).decode().strip() if ready else ""
+    if not number:
+        server.kill()
+        log.seek(0)
+        pytest.fail(f"Xvfb did not start: {log.read().decode(errors='replace')[-2000:]}")
+    yield f":{number}"
     server.terminate()
     server.wait(timeout=10)
+    os.close(read)  # only now: Xvfb writes to it more than once, and a closed pipe is fatal
+    log.close()
 
 
 VALIDATOR_MODULES = Path(__file__).resolve().parents[1] / ".tools" / "node_modules"

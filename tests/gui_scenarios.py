@@ -72,6 +72,13 @@ def the_papers_workflow(driver, face):
     driver.key("x")
     driver.key("z")
     assert app.posing.state.new_axes == "y"
+    positions = app.scene.renderer.positions.astype(np.float64)
+    x, y = app.camera.project(positions[[case.selection.vertices[3]]], *app.size)[0]
+    driver.click(x, y, shift=True)
+    height_only = app.last_picked
+    selection = app.posing.state.selection
+    assert height_only not in chosen and selection.axes_of(height_only) == "y"
+    assert all(selection.axes_of(vertex) == "xyz" for vertex in chosen)
     driver.key("x")
     driver.key("z")
     assert app.posing.state.new_axes == "xyz"
@@ -134,38 +141,104 @@ def box_select_takes_only_visible_vertices(driver, face):
     assert np.mean(face.neutral[selected, 0] < 0) > 0.9
 
 
-def every_shortcut_does_something(driver, face):
+def _expected_effect(shortcut, face):
+    """What each shortcut must do: a check of (app state before, after) for its action."""
+    from blendatten_app.camera import VIEWS
+
+    from blendatten_core.names import NameIndex
+
+    twins = NameIndex(face.names).mirror_map()
+
+    def view(before, after, name):
+        return (after.camera.yaw, after.camera.pitch) == VIEWS[name] and (
+            after.camera.target == before.camera.target
+        )
+
+    def framed(before, after):
+        return after.camera.target != before.camera.target and after.camera.yaw == 17.0
+
+    checks = {
+        "undo": lambda b, a: a.sliders[0] == b.undone_slider,
+        "redo": lambda b, a: a.sliders[0] == b.redone_slider,
+        "toggle_attenuation": lambda b, a: a.engaged != b.engaged,
+        "frame_selection": framed,
+        "frame_all": lambda b, a: framed(b, a) and a.camera.distance > b.face_distance,
+        "frame_face": lambda b, a: framed(b, a) and a.camera.distance < b.all_distance,
+        "view": lambda b, a: view(b, a, *shortcut.arguments),
+        "toggle": lambda b, a: (
+            getattr(a.view, shortcut.arguments[0]) != getattr(b.view, shortcut.arguments[0])
+        ),
+        "toggle_axis": lambda b, a: set(a.new_axes) == set(b.new_axes) ^ set(shortcut.arguments),
+        "grow_selection": lambda b, a: set(b.vertices) < set(a.vertices),
+        "shrink_selection": lambda b, a: set(a.vertices) < set(b.vertices),
+        "mirror_selection": lambda b, a: (
+            set(b.vertices) < set(a.vertices) and (face.neutral[a.vertices, 0] < 0).any()
+        ),
+        "mirror_pose": lambda b, a: all(
+            a.sliders[i] == b.sliders[t] for i, t in enumerate(twins) if t is not None
+        ),
+        "invert_selection": lambda b, a: (
+            not set(a.vertices) & set(b.vertices)
+            and len(a.vertices) == face.n_vertices - len(b.vertices)
+        ),
+        "clear_selection": lambda b, a: len(a.vertices) == 0,
+        "save_session": lambda b, a: a.prompt == "Save session",  # never saved: asks where
+        "open_model": lambda b, a: a.prompt == "Open model",
+        "quit": lambda b, a: a.should_exit,  # nothing unsaved: closes at once
+    }
+    return checks[shortcut.action]
+
+
+def every_shortcut_does_what_it_says(driver, face):
+    """Each shortcut of the table, pressed as a user does, has its own effect (not merely some
+    change: swapped views or toggles that flip the wrong setting would fail)."""
+    from types import SimpleNamespace
+
     from blendatten_app.gui.shortcuts import SHORTCUTS
 
     app = driver.app
 
-    def fingerprint():
+    def snapshot(**extra):
         state = app.posing.state
-        return (state.sliders.tobytes(), state.reference is None, state.selection, state.new_axes, app.view,
-                app.camera, app.files.prompt, app.files.question, app.should_exit, app.view.split, app.view.ghost, app.view.show_interference)  # fmt: skip
+        return SimpleNamespace(
+            sliders=state.sliders.copy(), engaged=state.engaged, new_axes=state.new_axes,
+            vertices=state.selection.vertices.tolist(), view=app.view, camera=app.camera,
+            prompt=app.files.prompt.title if app.files.prompt else None,
+            should_exit=app.should_exit, **extra,
+        )  # fmt: skip
 
     seed = examples.most_moved_vertices(face, "eyeBlinkLeft", 1)
     for shortcut in SHORTCUTS:
         # Give every action something to act on: a selection that grows, shrinks and mirrors,
-        # all axes on, and a camera that no named view or framing leaves as it is.
-        app.edit(edits.set_selection, Selection.from_vertices(seed).grow(face, 2))
-        # An asymmetric pose, for mirroring it.
+        # all axes on, an asymmetric pose to mirror, a camera that no named view or framing
+        # leaves as it is, something to undo and redo, and nothing unsaved.
         app.posing.state = replace(
-            app.posing.state, new_axes="xyz", sliders=face.weight_vector({"eyeBlinkLeft": 0.5})
+            app.posing.state,
+            new_axes="xyz",
+            sliders=face.weight_vector({"eyeBlinkLeft": 0.5}),
+            selection=Selection.from_vertices(seed).grow(face, 2),
+            reference=None,
         )
-        app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
-        if shortcut.action == "redo":  # something to redo
-            app.edit(edits.set_slider, face, 0, 1.0 - app.posing.state.sliders[0])
+        app.history = edits.History()
+        app.edit(edits.set_slider, face, 0, 0.25)
+        if shortcut.action == "redo":
             app.action_undo()
-        app.files.prompt, app.files.question, app.should_exit = (
-            None,
-            None,
-            False,
-        )  # close any dialog
+        app.files.saved_state = app.posing.state
+        app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
+        app.files.prompt, app.files.question, app.should_exit = None, None, False
+        distances = {}
+        for which in ("face", "all"):
+            probe = replace(app.camera)
+            app.frame(which)
+            distances[which] = app.camera.distance
+            app.camera = probe
         driver.frames(2)
-        before = fingerprint()
+        before = snapshot(
+            undone_slider=0.0, redone_slider=0.25,
+            face_distance=distances["face"], all_distance=distances["all"],
+        )  # fmt: skip
         driver.key(shortcut.key, ctrl=shortcut.ctrl, shift=shortcut.shift, alt=shortcut.alt)
-        assert fingerprint() != before, shortcut.label
+        assert _expected_effect(shortcut, face)(before, snapshot()), shortcut.label
 
 
 def slider_ctrl_click_types_a_value(driver, face):
@@ -269,7 +342,7 @@ SCENARIOS = {
     "workflow": the_papers_workflow,
     "keystrokes": the_papers_keystrokes,
     "box": box_select_takes_only_visible_vertices,
-    "shortcuts": every_shortcut_does_something,
+    "shortcuts": every_shortcut_does_what_it_says,
     "typing": slider_ctrl_click_types_a_value,
     "brush": brush_paints_a_soft_selection,
     "axes": per_vertex_axes_and_undo,
@@ -327,13 +400,10 @@ def crash(driver, face, expected):
     import json
     import os
     import signal
-    import time
 
     app = driver.app
     a_state_worth_saving(app, face)
-    start = time.monotonic()
-    while time.monotonic() - start < 1.5:  # past the (shortened) autosave delay
-        driver.frames(1)
+    driver.frames(2)  # the autosave is due at once (the tests set no delay)
     assert app.files.autosave.path.exists()
     Path(expected).write_text(json.dumps(app.files.session()))
     os.kill(os.getpid(), signal.SIGKILL)  # no clean exit

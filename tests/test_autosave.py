@@ -5,11 +5,11 @@ A crashed instance is simulated in-process by dropping its lock without removing
 the kernel does for a killed process; tests/test_gui_files.py kills real windows too.
 """
 
+import itertools
 import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -203,26 +203,50 @@ def test_temporaries_of_killed_writes_are_cleaned_up_at_the_next_start(state_dir
     live.close(keep=False)
 
 
+class Clock:
+    """Time that the test steps (no waiting on the wall clock)."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_autosave_waits_for_its_delay_after_the_last_change(tmp_path):
+    clock = Clock()
+    autosave = Autosave(None, folder=tmp_path, delay=2.0, clock=clock)
+    first, second = object(), object()
+    autosave.changed(first)
+    clock.now += 1.9
+    assert not autosave.due()
+    autosave.changed(second)  # still the same pending change: the delay runs from the first
+    clock.now += 0.2
+    assert autosave.due()
+    assert autosave.save({"blendatten_session": 1}, second) is None and autosave.path.exists()
+    assert not autosave.due()
+
+
 def test_a_failing_autosave_says_so_once_and_backs_off(tmp_path):
     blocked = tmp_path / "not-a-folder"
     blocked.write_text("a file where the folder should be")
-    autosave = Autosave(None, folder=blocked / "autosave", delay=0)
+    clock = Clock()
+    autosave = Autosave(None, folder=blocked / "autosave", delay=0, clock=clock)
     key = object()
     autosave.changed(key)
     assert autosave.due()
-    message = autosave.save({"blendatten_session": 1}, key)
-    assert message and str(blocked / "autosave") in message
-    assert not autosave.due()  # waits before trying again
-    autosave._retry_at = 0.0
-    assert autosave.save({"blendatten_session": 1}, key) is None  # said once
-    assert autosave.failing
-    tries = 0
-    start = time.monotonic()
-    while time.monotonic() - start < 0.2:
+    messages, tries, pauses = [], 0, []
+    for _ in range(6000):  # a minute and a half of frames at 60 fps
+        clock.now += 1 / 60
         if autosave.due():
             tries += 1
-            autosave.save({"blendatten_session": 1}, key)
-    assert tries == 0  # not every frame
+            pauses.append(clock.now)
+            messages.append(autosave.save({"blendatten_session": 1}, key))
+    said = [message for message in messages if message]
+    assert len(said) == 1 and str(blocked / "autosave") in said[0]  # said once, naming it
+    assert autosave.failing and 5 <= tries <= 10  # not every frame: 1 s, 2 s, 4 s ... 60 s
+    gaps = [b - a for a, b in itertools.pairwise(pauses)]
+    assert all(later >= earlier - 1e-9 for earlier, later in itertools.pairwise(gaps))
 
 
 def test_the_tool_keeps_working_when_the_state_folder_is_a_file(tmp_path, monkeypatch, hosts):

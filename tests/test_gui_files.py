@@ -245,7 +245,7 @@ def window(scenario, display, state_dir, *extra):
         **os.environ,
         "DISPLAY": display,
         "BLENDATTEN_STATE_DIR": str(state_dir),
-        "BLENDATTEN_AUTOSAVE_DELAY": "0.2",
+        "BLENDATTEN_AUTOSAVE_DELAY": "0",
     }
     return subprocess.run([sys.executable, str(HERE / "gui_scenarios.py"), scenario, *map(str, extra)],
                           capture_output=True, text=True, env=env, timeout=300)  # fmt: skip

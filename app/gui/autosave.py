@@ -25,6 +25,7 @@ import contextlib
 import os
 import secrets
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -171,7 +172,17 @@ class Autosave:
     """This instance's autosave: written a little after the last change (never every frame),
     into a file no other instance touches."""
 
-    def __init__(self, current, *, folder: Path | None = None, delay: float | None = None):
+    def __init__(
+        self,
+        current,
+        *,
+        folder: Path | None = None,
+        delay: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        """``current``: the document as it is (nothing to save yet); ``delay``: seconds after
+        the last change; ``clock``: seconds, for tests that step time rather than wait."""
+        self.clock = clock
         self.folder = autosave_folder() if folder is None else folder
         self.path = self.folder / f"{os.getpid()}-{secrets.token_hex(4)}.json"
         self._lock = InstanceLock(self.path.with_suffix(LOCK_SUFFIX))
@@ -189,14 +200,14 @@ class Autosave:
         if key is self._saved_key:
             self._changed_at = None
         elif self._changed_at is None:
-            self._changed_at = time.monotonic()
+            self._changed_at = self.clock()
 
     def behind(self, key) -> bool:
         """The document ``key`` has changes the autosave does not have yet."""
         return key is not self._saved_key
 
     def due(self) -> bool:
-        now = time.monotonic()
+        now = self.clock()
         return (
             self._changed_at is not None
             and now - self._changed_at >= self.delay
@@ -216,7 +227,7 @@ class Autosave:
                 raise OSError(f"cannot lock {self._lock.path}")
             write_session(self.path, obj)
         except (OSError, InputError) as error:
-            self._retry_at = time.monotonic() + self._retry_delay
+            self._retry_at = self.clock() + self._retry_delay
             self._retry_delay = min(2 * self._retry_delay, MAX_RETRY_DELAY)
             first = not self.failing
             self.failing = True
