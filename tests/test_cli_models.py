@@ -56,7 +56,7 @@ def test_convert_between_formats_keeps_the_model(obj_rig, tmp_path):
         assert np.array_equal(back.faces, original.faces)
 
 
-@pytest.mark.parametrize("suffix", [".obj", ".ply", ".glb"])
+@pytest.mark.parametrize("suffix", [".obj", ".ply", ".glb", ".stl", ".off"])
 def test_export_the_posed_face(tmp_path, suffix):
     (tmp_path / "w.json").write_text(json.dumps({"weights": {"jawOpen": 1.0}}))
     out = tmp_path / f"posed{suffix}"
@@ -77,6 +77,13 @@ def test_export_the_posed_face(tmp_path, suffix):
         assert np.array_equal(vertices.astype(np.float32), expected) and np.array_equal(
             faces, face.faces
         )
+    elif suffix in (".stl", ".off"):  # written by trimesh: read back by it, in order
+        import trimesh
+
+        mesh = trimesh.load(out, process=False)
+        corners = expected[face.faces].reshape(-1, 3) if suffix == ".stl" else expected
+        assert np.allclose(np.asarray(mesh.vertices, np.float32).reshape(-1, 3)[: len(corners)],
+                           corners, atol=1e-5)  # fmt: skip
     else:
         body = out.read_bytes().split(b"end_header\n", 1)[1]
         assert np.array_equal(
