@@ -28,6 +28,16 @@ Columns (medians, one run):
 
 After the table: on the embedded face, how many sliders the correction changes by more than 0.01
 under each policy, and how much of the selected motion it removes.
+
+Then direct manipulation (blendatten_core.manipulation), at each n and m with k = 18 held
+coordinates engaged: one vertex dragged in the view plane around a circle (120 mouse moves, the
+radius a typical target's motion) with two vertices pinned, from a neutral face whose sliders all
+sit at 0 in [0, 1] (so that slider ranges bind many sliders):
+  rows ms      the first move of a drag: the drag's rows gathered and factorised (ms)
+  move us      a mouse move without slider ranges (us)
+  bounded us   a mouse move within the ranges (us)
+  steps        Newton steps per bounded move (median)
+  compare us   a bounded move plus the same drag without the hold (the live before/after) (us)
 """
 
 from __future__ import annotations
@@ -50,6 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from timing import timed
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples, literal_solve
+from blendatten_core.manipulation import DragTarget, ManipulationSettings, ManipulationSolver
 from blendatten_core.resources import default_model
 from blendatten_core.solver import FEW_SLIDERS
 
@@ -180,6 +191,43 @@ def print_counts(rows: list[dict], file=sys.stdout) -> None:
         print(f"{case:8}" + "".join(f"{cell:>18}" for cell in cells), file=file)
 
 
+def manipulation(model: BlendshapeModel, held: Selection, repeat: int) -> dict[str, float]:
+    """Mouse moves of one drag with two pins and a held selection (module text)."""
+    active = np.flatnonzero(model.active_coordinates.reshape(-1, 3).all(axis=1))
+    held_vertices = set(held.vertices.tolist())
+    candidates = [int(v) for v in active if int(v) not in held_vertices]
+    dragged, pins = candidates[len(candidates) // 2], (candidates[0], candidates[-1])
+    reach = float(np.linalg.norm(model.selected_rows(3 * dragged + np.arange(3)), axis=0).max())
+    circle = [
+        (reach * np.cos(2 * np.pi * i / 120) - reach, reach * np.sin(2 * np.pi * i / 120), 0.0)
+        for i in range(120)
+    ]
+    right, up = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+    moves = [DragTarget.in_plane(dragged, c, right, up) for c in circle]
+    w0 = np.zeros(model.n_targets)
+
+    def solver_for(bounds: bool) -> ManipulationSolver:
+        return ManipulationSolver(model, ManipulationSettings(pins=pins, held=held, bounds=bounds))
+
+    def first_move():
+        solver_for(True).solve(w0, moves[:1])
+
+    times = {"rows_ms": timed(first_move, max(3, repeat // 30)) * 1e3}
+    for name, bounds, compare in (("move_us", False, False), ("bounded_us", True, False),
+                                  ("compare_us", True, True)):  # fmt: skip
+        times[name] = _mouse_moves(solver_for(bounds), w0, moves, compare, repeat) * 1e6
+    solver = solver_for(True)
+    times["steps"] = float(np.median([solver.solve(w0, [move]).iterations for move in moves]))
+    return times
+
+
+def _mouse_moves(solver: ManipulationSolver, w0, moves, compare: bool, repeat: int) -> float:
+    """Median seconds of a mouse move along ``moves``, the drag's rows already gathered."""
+    solver.solve(w0, moves[:1])
+    cycle = itertools.cycle(moves)
+    return timed(lambda: solver.solve(w0, [next(cycle)], compare=compare), repeat)
+
+
 def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
     build = time.perf_counter()
     model = synthetic_rig(n, m)
@@ -233,6 +281,7 @@ def measure(n: int, m: int, ks, repeat: int, rng) -> list[dict]:
                 "alpha_us": alpha_time * 1e6,
                 "frame_us": frame_time * 1e6,
                 **bounded,
+                **({"manipulation": manipulation(model, held, repeat)} if k == 18 else {}),
                 "literal_ms": literal_time * 1e3,
                 "ratio": literal_time / frame_time,
             }
@@ -256,6 +305,26 @@ def print_row(row: dict, file=sys.stdout) -> None:
         f"{row['few_us']:>7.1f} {row['literal_ms']:>11.1f} {row['ratio']:>9.3g}",
         file=file,
     )
+
+
+MANIPULATION_HEADER = (
+    f"{'n':>7} {'m':>5} {'k':>5} {'rows ms':>8} {'move us':>8} {'bounded us':>11} "
+    f"{'steps':>6} {'compare us':>11}"
+)
+
+
+def print_manipulation(rows: list[dict], file=sys.stdout) -> None:
+    print("# direct manipulation: one vertex dragged, two pinned, k held", file=file)
+    print(MANIPULATION_HEADER, file=file)
+    for row in rows:
+        if "manipulation" in row:
+            cells = row["manipulation"]
+            print(
+                f"{row['n']:>7} {row['m']:>5} {row['k']:>5} {cells['rows_ms']:>8.2f} "
+                f"{cells['move_us']:>8.1f} {cells['bounded_us']:>11.1f} {cells['steps']:>6.0f} "
+                f"{cells['compare_us']:>11.1f}",
+                file=file,
+            )
 
 
 def machine() -> str:
@@ -288,6 +357,7 @@ def main() -> int:
             rows += measure(n, m, sizes["k"], args.repeat, rng)
     counts = policy_counts()
     print_counts(counts, file=sys.stderr)
+    print_manipulation(rows, file=sys.stderr)
     if args.json:
         print(json.dumps({"machine": machine(), "rows": rows, "policies": counts}, indent=2))
     else:
@@ -296,6 +366,7 @@ def main() -> int:
         for row in rows:
             print_row(row)
         print_counts(counts)
+        print_manipulation(rows)
     return 0
 
 

@@ -40,6 +40,31 @@ def _strength(text: str) -> float:
     return value
 
 
+def _drag(text: str) -> tuple[int, tuple[float, float, float]]:
+    """``VERTEX:dx,dy,dz`` for argparse."""
+    vertex, colon, rest = text.partition(":")
+    try:
+        index = int(vertex)
+        displacement = tuple(float(part) for part in rest.split(","))
+    except ValueError:
+        index, displacement = -1, ()
+    if not colon or index < 0 or len(displacement) != 3 or not np.all(np.isfinite(displacement)):
+        raise argparse.ArgumentTypeError(
+            f"expected VERTEX:dx,dy,dz (a vertex index and a finite displacement), got {text!r}"
+        )
+    return index, displacement
+
+
+def _vertex(text: str) -> int:
+    try:
+        index = int(text)
+    except ValueError:
+        index = -1
+    if index < 0:
+        raise argparse.ArgumentTypeError(f"expected a vertex index (>= 0), got {text!r}")
+    return index
+
+
 def _alpha(text: str) -> float:
     try:
         value = float(text)
@@ -56,6 +81,7 @@ COMMANDS = {
     "convert": "write a model as GLB (morph targets) or NPZ",
     "export": "write the mesh posed at given weights",
     "attenuate": "correct a pose or an animation curve so that selected coordinates stay put",
+    "manipulate": "drag vertices and let the sliders follow, holding pins and a selection",
     "example": "show interference and its correction on a rig, in numbers",
 }
 
@@ -148,9 +174,7 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
     attenuate.add_argument(
         "--ref", metavar="REF.json", help="weights when attenuation was engaged (default: zeros)"
     )
-    attenuate.add_argument(
-        "--alpha", type=_alpha, metavar="A", help="trade-off a (default: unselected/selected ratio)"
-    )
+    _add_alpha(attenuate)
     attenuate.add_argument(
         "--free",
         default="all",
@@ -178,6 +202,47 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
     attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv")
     attenuate.set_defaults(handler=_attenuate)
 
+    manipulate = commands.add_parser(
+        "manipulate",
+        parents=[shared],
+        help=COMMANDS["manipulate"],
+        description=(
+            "Move each --drag vertex by its displacement (in the model's units) from the pose "
+            "--weights: the slider values whose pose comes nearest, keeping --pin vertices where "
+            "they are and the --select coordinates as still as a allows, within the slider "
+            "ranges.  Writes the weights and how near each vertex came."
+        ),
+    )
+    manipulate.add_argument(
+        "--weights", metavar="W.json", help="the pose the drag starts from (default: the rig's)"
+    )
+    manipulate.add_argument(
+        "--drag",
+        required=True,
+        action="append",
+        type=_drag,
+        metavar="VERTEX:dx,dy,dz",
+        help="a vertex and where it should move (repeat for more vertices)",
+    )
+    manipulate.add_argument(
+        "--pin",
+        action="extend",
+        nargs="+",
+        type=_vertex,
+        default=[],
+        metavar="VERTEX",
+        help="vertices that must stay where they are (all three axes)",
+    )
+    manipulate.add_argument(
+        "--select", metavar="SEL.json", help="coordinates to hold, with the trade-off a"
+    )
+    _add_alpha(manipulate)
+    manipulate.add_argument(
+        "--unbounded", action="store_true", help="weights may leave the slider ranges"
+    )
+    manipulate.add_argument("--out", required=True, metavar="OUT.json")
+    manipulate.set_defaults(handler=_manipulate)
+
     example = commands.add_parser(
         "example",
         parents=[shared],
@@ -193,6 +258,12 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
     if extension is not None and extension.add is not None:
         extension.add(commands)
     return top
+
+
+def _add_alpha(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--alpha", type=_alpha, metavar="A", help="trade-off a (default: unselected/selected ratio)"
+    )
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -474,6 +545,63 @@ def _attenuate(args: argparse.Namespace) -> int:
         )
     if not outcome.solved:
         print(outcome.message)
+    return 0
+
+
+def _manipulate(args: argparse.Namespace) -> int:
+    from .io import read_selection, read_weights, write_json
+    from .manipulation import DragTarget, ManipulationSettings, ManipulationSolver
+    from .selection import Selection
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".json":
+        raise InputError(out, "the output must be a .json file")
+    if args.alpha is not None and not args.select:
+        raise InputError(None, "--alpha is the weight of the --select coordinates; give both")
+    if args.alpha == np.inf:
+        raise InputError(None, "--alpha must be finite for a drag (a large value holds firmly)")
+    _check_output_folder(out)
+    model = load_model_arguments(args)
+    source = args.model or "embedded face"
+    n = model.n_vertices
+    for vertex in [vertex for vertex, _ in args.drag] + args.pin:
+        if vertex >= n:
+            raise InputError(source, f"vertex {vertex} is out of range (0..{n - 1})")
+    dragged = [vertex for vertex, _ in args.drag]
+    if len(set(dragged)) != len(dragged) or set(dragged) & set(args.pin):
+        raise InputError(None, "each vertex may be dragged or pinned once")
+    w_start = read_weights(args.weights, model) if args.weights else model.default_weights
+    held = read_selection(args.select, model) if args.select else Selection()
+    settings = ManipulationSettings(
+        pins=tuple(args.pin), held=held, alpha=args.alpha, bounds=not args.unbounded
+    )
+    solver = ManipulationSolver(model, settings)
+    drags = [DragTarget.along(vertex, displacement) for vertex, displacement in args.drag]
+    result = solver.solve(w_start, drags, compare=True)
+    record = {
+        "weights": model.weight_mapping(result.weights),
+        "drags": [
+            {"vertex": vertex, "displacement": list(displacement)}
+            for vertex, displacement in args.drag
+        ],
+        "pins": list(args.pin),
+        "alpha": solver.alpha if held else None,
+        "bounded": not args.unbounded,
+        "metrics": result.as_dict(model.to_mm),
+    }
+    write_json(out, record)
+    worst = max(result.reach_errors)
+    held_text = ""
+    if held:
+        held_text = (
+            f", held motion {format_mm(result.held_motion_unheld, model.units)} -> "
+            f"{format_mm(result.held_motion, model.units)} (a = {solver.alpha:.6g})"
+        )
+    pins_text = f", pins moved {format_mm(result.pin_motion, model.units)}" if args.pin else ""
+    print(
+        f"reached within {format_mm(worst, model.units)}{pins_text}{held_text}, "
+        f"{result.sliders_changed} sliders changed; wrote {out}"
+    )
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from hypothesis import strategies as st
 
 from blendatten_core import BlendshapeModel, Selection
 
@@ -173,3 +174,106 @@ def objective(model, selection, alpha, w, w_slider, w_ref) -> float:
     lw = selection_weights(model, selection)
     dw1, dw2 = w_slider - w_ref, w - w_ref
     return float(alpha * (lw * (D @ dw2) ** 2).sum() + ((1 - lw) * (D @ (dw2 - dw1)) ** 2).sum())
+
+
+@st.composite
+def rigs(draw):
+    """A random rig with, at random, duplicate, dependent, empty and selection-only targets."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n = draw(st.integers(3, 25))
+    m = draw(st.integers(1, 9))
+    deltas = rng.normal(size=(m, n, 3)) * rng.uniform(0.01, 10.0)
+    local = draw(st.booleans())
+    if local:  # each target a local patch, as in real rigs
+        for k in range(m):
+            start = rng.integers(0, n)
+            deltas[k, (np.arange(n) - start) % n > max(1, n // 3)] = 0.0
+    for k in range(1, m):
+        kind = draw(st.sampled_from(["plain", "plain", "duplicate", "dependent", "empty"]))
+        if kind == "duplicate":
+            deltas[k] = deltas[rng.integers(0, k)]
+        elif kind == "dependent":
+            deltas[k] = rng.normal() * deltas[rng.integers(0, k)] + rng.normal() * deltas[0]
+        elif kind == "empty":
+            deltas[k] = 0.0
+    model = BlendshapeModel(rng.normal(size=(n, 3)), deltas, [f"t{k}" for k in range(m)])
+    count = draw(st.integers(1, 3 * n))
+    coordinates = rng.choice(3 * n, size=count, replace=False)
+    soft = draw(st.booleans())
+    weights = rng.uniform(0.05, 1.0, size=count) if soft else None
+    selection = Selection(coordinates, weights)
+    if draw(st.booleans()) and n > 2:  # a target that moves only selected coordinates
+        only = np.zeros(3 * n)
+        only[coordinates] = rng.normal(size=count)
+        deltas = np.concatenate([deltas, only.reshape(1, n, 3)])
+        model = BlendshapeModel(model.neutral, deltas, [f"t{k}" for k in range(m + 1)])
+        m += 1
+    w_slider = rng.normal(size=m)
+    w_ref = rng.normal(size=m) if draw(st.booleans()) else np.zeros(m)
+    return model, selection, w_slider, w_ref
+
+
+def with_ranges(model: BlendshapeModel, seed: int) -> BlendshapeModel:
+    """The rig with random slider ranges: some negative, some narrow."""
+    rng = np.random.default_rng(seed)
+    ranges = np.sort(rng.uniform(-1.5, 1.5, size=(model.n_targets, 2)), axis=1)
+    ranges[:, 1] += 0.05
+    return BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
+
+
+def manipulation_system(model, drags, pins=(), held=None, alpha=0.0, regularisation=1e-3):
+    """The stacked rows ``[A; sqrt(mu) I]`` and right-hand side of a drag, from the dense deltas:
+    each drag's directions times its vertex's rows, pins at 100x (weight 1e4), the held rows
+    at sqrt(a l), and mu relative to the strongest slider of the drag."""
+    D = model.deltas.toarray()
+    m = model.n_targets
+    drag_rows = [np.asarray(d.directions) @ D[3 * d.vertex : 3 * d.vertex + 3] for d in drags]
+    drag_rhs = [np.asarray(d.directions) @ np.asarray(d.displacement) for d in drags]
+    rows = list(drag_rows) + [100.0 * D[3 * q : 3 * q + 3] for q in pins]
+    rhs = list(drag_rhs) + [np.zeros(3) for _ in pins]
+    if held is not None and held and alpha > 0:
+        rows.append(np.sqrt(alpha * held.weights)[:, None] * D[held.coordinates])
+        rhs.append(np.zeros(len(held.coordinates)))
+    A = np.vstack(rows) if rows else np.zeros((0, m))
+    drag_part = np.vstack(drag_rows) if drag_rows else np.zeros((0, m))
+    strongest = (drag_part**2).sum(axis=0).max(initial=0.0)
+    if strongest == 0.0:
+        strongest = (A**2).sum(axis=0).max(initial=0.0) or 1.0
+    mu = regularisation * strongest
+    stacked = np.vstack([A, np.sqrt(mu) * np.eye(m)])
+    b = np.concatenate([*rhs, np.zeros(m)]) if rhs else np.zeros(m)
+    return stacked, b
+
+
+def dense_manipulation(model, w_start, drags, *, lower=None, upper=None, **terms):
+    """The slider change of a drag by a dense least-squares solve (lsq_linear with bounds;
+    fixed sliders, ``lower == upper``, taken out first as it wants a non-empty box)."""
+    A, b = manipulation_system(model, drags, **terms)
+    if lower is None:
+        return np.linalg.lstsq(A, b, rcond=None)[0]
+    x = np.array(lower, dtype=np.float64)
+    free = lower < upper
+    if free.any():
+        rest = b - A[:, ~free] @ x[~free]
+        with np.errstate(under="ignore"):  # scipy's own line search may underflow, harmlessly
+            x[free] = scipy.optimize.lsq_linear(
+                A[:, free], rest, bounds=(lower[free], upper[free]), method="bvls", tol=1e-14
+            ).x
+    return x
+
+
+def box_kkt_violation(A, b, x, lower, upper) -> float:
+    """How far ``x`` is from optimal for ``min |A x - b|^2`` in the box, relative to the
+    gradient's scale: the projected gradient's largest entry."""
+    gradient = A.T @ (A @ x - b)
+    projected = np.where(
+        x <= lower,
+        np.minimum(gradient, 0.0),
+        np.where(x >= upper, np.maximum(gradient, 0.0), gradient),
+    )
+    projected[lower == upper] = 0.0  # fixed
+    scale = np.abs(A.T @ b).max(initial=0.0) + np.abs(A).max(initial=0.0) ** 2 * (
+        1 + np.abs(x).max(initial=0.0)
+    )
+    return float(np.abs(projected).max(initial=0.0) / max(scale, 1e-300))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from blendatten_app.cli import main
 from cli_runner import run
-from reference import dense_solve, random_model
+from reference import dense_manipulation, dense_solve, random_model
 
 from blendatten_core import AttenuationSolver, Selection
 from blendatten_core.io import read_npz, write_npz
@@ -329,3 +329,81 @@ def test_example_picks_its_case_from_the_data_when_names_are_not_arkit(files):
     result = run("example", tmp / "rig.npz")
     assert result.returncode == 0, result.stderr
     assert "the target names are not ARKit's: case chosen from the data" in result.stdout
+
+
+def test_manipulate_end_to_end(files):
+    """A drag from a pose with a pin and a held selection: the weights are the dense
+    reference's, the metrics say how near the vertex came and what the hold kept."""
+    tmp, model, selection = files
+    out = tmp / "drag.json"
+    result = run(
+        "manipulate", tmp / "rig.npz", "--weights", tmp / "w.json", "--drag", "5:0.2,-0.1,0.3",
+        "--drag", "9:0,0.1,0", "--pin", "12", "20", "--select", tmp / "sel.json", "--alpha", "3",
+        "--unbounded", "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "reached within" in result.stdout and "held motion" in result.stdout
+    written = json.loads(out.read_text())
+    from blendatten_core.manipulation import DragTarget
+
+    drags = [DragTarget.along(5, (0.2, -0.1, 0.3)), DragTarget.along(9, (0.0, 0.1, 0.0))]
+    w_start = model.weight_vector({"jawOpen": 0.8, "browUp": 0.4})
+    change = dense_manipulation(model, w_start, drags, pins=(12, 20), held=selection, alpha=3.0)
+    assert np.allclose(model.weight_vector(written["weights"]), w_start + change, atol=1e-9)
+    assert written["pins"] == [12, 20] and written["alpha"] == 3.0 and not written["bounded"]
+    metrics = written["metrics"]
+    moved = model.selected_rows(3 * 5 + np.arange(3)) @ change
+    gap = np.linalg.norm(moved - [0.2, -0.1, 0.3])
+    assert metrics["reach_errors_mm"][0] == pytest.approx(model.to_mm(gap), rel=1e-6)
+    assert metrics["held_motion_mm"] < metrics["held_motion_unheld_mm"]
+    pins = [np.linalg.norm(model.selected_rows(3 * v + np.arange(3)) @ change) for v in (12, 20)]
+    assert metrics["pin_motion_mm"] == pytest.approx(model.to_mm(max(pins)), rel=1e-6)
+    assert metrics["sliders_changed"] == int((np.abs(change) > 0.01).sum())
+
+
+def test_manipulate_stays_in_the_slider_ranges_by_default(files):
+    tmp = files[0]
+    out = tmp / "drag.json"
+    assert (
+        main(["manipulate", str(tmp / "rig.npz"), "--drag", "3:50,50,50", "--out", str(out)]) == 0
+    )
+    written = json.loads(out.read_text())
+    assert written["bounded"] and written["alpha"] is None
+    assert all(0.0 <= value <= 1.0 for value in written["weights"].values())
+    assert written["metrics"]["held_motion_unheld_mm"] is None
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (("--drag", "30:0,0,0"), "rig.npz: vertex 30 is out of range (0..29)"),
+        (("--drag", "1:0,0,0", "--pin", "31"), "rig.npz: vertex 31 is out of range"),
+        (("--drag", "1:0,0,0", "--pin", "1"), "each vertex may be dragged or pinned once"),
+        (("--drag", "1:0,0"), "expected VERTEX:dx,dy,dz"),
+        (("--drag", "x:0,0,0"), "expected VERTEX:dx,dy,dz"),
+        (("--drag", "1:0,inf,0"), "expected VERTEX:dx,dy,dz"),
+        (("--drag", "1:0,0,0", "--pin", "-2"), "expected a vertex index"),
+        (("--drag", "1:0,0,0", "--alpha", "5"), "--alpha is the weight of the --select"),
+        (("--drag", "1:0,0,0", "--weights", "MISSING"), "missing.json: no such file"),
+        (("--drag", "1:0,0,0", "--select", "BADSEL"), "s.json: malformed JSON"),
+        (("--drag", "1:0,0,0", "--out", "OUT.csv"), "the output must be a .json file"),
+        (("--drag", "1:0,0,0", "--out", "nowhere/o.json"), "the output folder does not exist"),
+    ],
+)
+def test_manipulate_bad_input_is_one_line_and_exit_2(files, extra, message):
+    tmp, *_ = files
+    (tmp / "s.json").write_text("{oops")
+    replace = {"MISSING": str(tmp / "missing.json"), "BADSEL": str(tmp / "s.json")}
+    replace |= {"OUT.csv": str(tmp / "o.csv"), "nowhere/o.json": str(tmp / "nowhere" / "o.json")}
+    extra = [replace.get(word, word) for word in extra]
+    if "--out" not in extra:
+        extra += ["--out", str(tmp / "drag.json")]
+    before = set(tmp.iterdir())
+    result = run("manipulate", tmp / "rig.npz", *extra)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert message in lines[-1], result.stderr
+    if not lines[-1].startswith("blendatten manipulate: error: argument"):  # argparse's usage
+        assert len(lines) == 1, result.stderr
+    assert set(tmp.iterdir()) == before  # nothing written

@@ -11,7 +11,9 @@ from reference import (
     motion_error,
     objective,
     random_model,
+    rigs,
     stacked_kkt_violation,
+    with_ranges,
 )
 
 import blendatten_core.solver as solver_module
@@ -20,44 +22,6 @@ from blendatten_core.resources import default_model
 from blendatten_core.solver import FEW_SLIDERS, SolverSettings, SolveStatus
 
 EXACT = 1e-8
-
-
-@st.composite
-def rigs(draw):
-    """A random rig with, at random, duplicate, dependent, empty and selection-only targets."""
-    seed = draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    n = draw(st.integers(3, 25))
-    m = draw(st.integers(1, 9))
-    deltas = rng.normal(size=(m, n, 3)) * rng.uniform(0.01, 10.0)
-    local = draw(st.booleans())
-    if local:  # each target a local patch, as in real rigs
-        for k in range(m):
-            start = rng.integers(0, n)
-            deltas[k, (np.arange(n) - start) % n > max(1, n // 3)] = 0.0
-    for k in range(1, m):
-        kind = draw(st.sampled_from(["plain", "plain", "duplicate", "dependent", "empty"]))
-        if kind == "duplicate":
-            deltas[k] = deltas[rng.integers(0, k)]
-        elif kind == "dependent":
-            deltas[k] = rng.normal() * deltas[rng.integers(0, k)] + rng.normal() * deltas[0]
-        elif kind == "empty":
-            deltas[k] = 0.0
-    model = BlendshapeModel(rng.normal(size=(n, 3)), deltas, [f"t{k}" for k in range(m)])
-    count = draw(st.integers(1, 3 * n))
-    coordinates = rng.choice(3 * n, size=count, replace=False)
-    soft = draw(st.booleans())
-    weights = rng.uniform(0.05, 1.0, size=count) if soft else None
-    selection = Selection(coordinates, weights)
-    if draw(st.booleans()) and n > 2:  # a target that moves only selected coordinates
-        only = np.zeros(3 * n)
-        only[coordinates] = rng.normal(size=count)
-        deltas = np.concatenate([deltas, only.reshape(1, n, 3)])
-        model = BlendshapeModel(model.neutral, deltas, [f"t{k}" for k in range(m + 1)])
-        m += 1
-    w_slider = rng.normal(size=m)
-    w_ref = rng.normal(size=m) if draw(st.booleans()) else np.zeros(m)
-    return model, selection, w_slider, w_ref
 
 
 log_alpha = st.floats(-6.0, 6.0)
@@ -234,14 +198,6 @@ def test_used_sliders_mode(rng):
     expected = dense_solve(model, selection, solver.alpha, w_slider, w_ref, free=used)
     assert motion_error(model, w, expected, w_slider, w_ref) < EXACT
     assert solver.free == "used"
-
-
-def with_ranges(model: BlendshapeModel, seed: int) -> BlendshapeModel:
-    """The rig with random slider ranges: some negative, some narrow."""
-    rng = np.random.default_rng(seed)
-    ranges = np.sort(rng.uniform(-1.5, 1.5, size=(model.n_targets, 2)), axis=1)
-    ranges[:, 1] += 0.05
-    return BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
 
 
 @given(rigs(), log_alpha, st.booleans())
