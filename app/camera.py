@@ -17,13 +17,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-#: World-from-display rotations for each up axis: the display frame is y up, facing +z.
-UP_AXES = {
-    "y": np.eye(3),
-    "z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),  # y -> z, z -> -y
-    "-y": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),  # y -> -y, z -> -z
-    "-z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),  # y -> -z, z -> y
-}
+from blendatten_core.units import MODEL_FROM_DISPLAY
+
+#: World-from-display rotations for each up axis (the core's: what "front" and "up" mean for a
+#: model is the core's business too).
+UP_AXES = MODEL_FROM_DISPLAY
 
 #: Named views: (yaw, pitch) in degrees.
 VIEWS = {

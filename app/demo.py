@@ -11,6 +11,9 @@ convention, else picked from the rig's data (the figure names stay ``eyelid`` an
 4. ``freeze``: the brute force the paper rejects (pinning the selected coordinates, i.e. zeroing
    their rows of ``D``) beside attenuation: pinned points tear away from their neighbours, while
    attenuation keeps the surface in the rig's shape space.
+5. ``drag``: direct manipulation (:mod:`blendatten_core.manipulation`): the mouth corner dragged
+   5 mm up with nothing held, with the lower eyelid held (as while attenuation is engaged), and
+   with the other corner pinned (:func:`blendatten_core.examples.drag_case`).
 
 :func:`build_figures` computes every panel (numbers only, no GL); :func:`write_demo` renders
 them, writes one PNG per panel, a captioned composite per figure and ``metrics.json``.
@@ -28,6 +31,7 @@ import numpy as np
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
 from blendatten_core.examples import free_motion, held_motion
 from blendatten_core.io.files import write_atomic
+from blendatten_core.manipulation import DragTarget, ManipulationSettings, ManipulationSolver
 from blendatten_core.model import AXES
 from blendatten_core.units import format_mm
 
@@ -55,6 +59,8 @@ class Panel:
     alpha: float | None
     heat: bool = False
     wireframe: bool = False
+    markers: Selection | None = None  # the points marked (None: the figure's selection)
+    numbers: dict | None = None  # what metrics.json records beside the common fields
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,7 @@ class Figure:
     focus_radius: float  # model units around the selection that the close-up shows
     heat_scale: float  # model units of motion shown as the hottest colour
     note: str = ""  # how the case was chosen, when not by name
+    measured: bool = True  # whether captions add the held selection's motion
 
 
 def pose_metrics(figure: Figure, positions: np.ndarray) -> dict[str, float]:
@@ -109,7 +116,7 @@ def _pose(model: BlendshapeModel, name: str, caption: str, weights, alpha=None, 
 
 
 #: The close-ups' radius around the held points, in millimetres.
-FOCUS_MM = {"eyelid": 25.0, "mouth": 50.0, "alpha": 50.0, "freeze": 20.0}
+FOCUS_MM = {"eyelid": 25.0, "mouth": 50.0, "alpha": 50.0, "freeze": 20.0, "drag": 45.0}
 
 
 def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure]:
@@ -254,7 +261,68 @@ def build_figures(model: BlendshapeModel, *, bounds: bool = True) -> list[Figure
         focus_radius=focus["freeze"],
         heat_scale=scale,
     )
-    return [eyelid_figure, mouth_figure, alpha_figure, freeze_figure]
+    return [eyelid_figure, mouth_figure, alpha_figure, freeze_figure, drag_figure(model, focus)]
+
+
+def drag_figure(model: BlendshapeModel, focus: dict[str, float]) -> Figure:
+    """Direct manipulation: the drag case without a hold, holding the eyelid, pinning the other
+    corner; each caption says how near the dragged point came, how far the eyelid and the other
+    corner moved, and how many sliders followed."""
+    case = examples.drag_case(model)
+    start = model.blend(case.w_start)
+    drag = DragTarget.along(case.vertex, case.displacement)
+    dragged = Selection.from_vertices([case.vertex])
+    watched = {case.held_name: case.held}
+    if case.pinned is not None:
+        watched["the other corner" if not case.note else "the pinned point"] = (
+            Selection.from_vertices([case.pinned])
+        )
+    framed = dragged.union(case.held)  # what the close-up shows
+    if case.pinned is not None:
+        framed = framed.union(Selection.from_vertices([case.pinned]))
+    variants = [("drag_free", "nothing held", ManipulationSettings(), dragged)]
+    settings = ManipulationSettings(held=case.held)
+    variants.append(("drag_held", f"{case.held_name} held", settings, dragged.union(case.held)))
+    if case.pinned is not None:
+        pinned = Selection.from_vertices([case.pinned])
+        variants.append(
+            ("drag_pinned", "the other corner pinned", ManipulationSettings(pins=(case.pinned,)),
+             dragged.union(pinned))
+        )  # fmt: skip
+    panels = [_pose(model, "drag_before", "before\n(the dragged point marked)", case.w_start,
+                    markers=dragged)]  # fmt: skip
+    for name, label, settings, markers in variants:
+        solver = ManipulationSolver(model, settings)
+        result = solver.solve(case.w_start, [drag])
+        positions = model.blend(result.weights)
+        moved = {what: held_motion(points, start, positions) for what, points in watched.items()}
+        lines = [label + (f" (a = {solver.alpha:.0f})" if settings.held else "")]
+        lines.append(f"reached within {format_mm(result.reach_errors[0], model.units)}")
+        lines += [
+            f"{what} moves {format_mm(length, model.units)}" for what, length in moved.items()
+        ]
+        lines.append(f"{result.sliders_changed} sliders follow")
+        numbers = {
+            "reach_error_mm": float(model.to_mm(result.reach_errors[0])),
+            "sliders_changed": result.sliders_changed,
+            **{f"{what} moves (mm)": float(model.to_mm(length)) for what, length in moved.items()},
+        }
+        panels.append(
+            Panel(name, "\n".join(lines), positions, result.weights, bool(settings.held),
+                  solver.alpha if settings.held else None, markers=markers, numbers=numbers)
+        )  # fmt: skip
+    return Figure(
+        "drag",
+        f"Direct manipulation: {case.title}, the sliders following",
+        framed,
+        start,
+        start,
+        tuple(panels),
+        focus_radius=focus["drag"],
+        heat_scale=model.from_mm(10.0),
+        note=case.note,
+        measured=False,
+    )
 
 
 def close_up(model: BlendshapeModel, figure: Figure, aspect: float, up: str = "y") -> Camera:
@@ -276,9 +344,9 @@ def render_panels(
     images = {}
     try:
         for figure in figures:
-            renderer.set_selection(figure.selection)
             camera = close_up(model, figure, size[0] / size[1], up)
             for panel in figure.panels:
+                renderer.set_selection(figure.selection if panel.markers is None else panel.markers)
                 heat = (
                     heat_values(panel.positions, figure.reference, figure.heat_scale)
                     if panel.heat
@@ -303,6 +371,8 @@ def render_panels(
 def panel_caption(model: BlendshapeModel, figure: Figure, panel: Panel) -> str:
     """The panel's caption with what it measures: how far the held coordinates moved (and, for
     a partial hold, how far the points moved along the axes not held), in millimetres."""
+    if not figure.measured:
+        return panel.caption
     held = held_motion(figure.selection, figure.reference, panel.positions)
     free = free_motion(figure.selection, figure.reference, panel.positions)
     before = held_motion(figure.selection, figure.reference, figure.request)
@@ -358,6 +428,7 @@ def write_demo(
                         free_motion(figure.selection, figure.reference, panel.positions)
                     ),
                     "selection_edge_strain": strain,
+                    **(panel.numbers or {}),
                 }
             )
         footer = None

@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """Posing-tool benchmark: frame times of the real UI (imgui + viewport) while dragging sliders,
-with attenuation off and on, and the cost of picking, on an offscreen EGL context.
+and while dragging a point of the face with the drag tool (mouse events through imgui, the
+sliders following), with attenuation off and on, and the cost of picking, on an offscreen EGL
+context.
 
     python benchmarks/gui.py [--frames 60] [--size 1280x800]
 
@@ -12,8 +14,12 @@ drawing and the 3D view at the window size, but not a swap to a screen.
 from __future__ import annotations
 
 import argparse
+import itertools
+import math
 import os
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,13 +55,15 @@ def measure(name, model, size, frames):
 
     idle = median_ms(frame, frames)
     slider = 0
-    values = iter(np.tile(np.linspace(0, 1, 30), 100))
+    values = itertools.cycle(np.linspace(0, 1, 30))
 
     def drag():
         app.edit(edits.set_slider, model, slider, next(values), merge="drag")
         frame()
 
-    off = median_ms(drag, frames)
+    # Slider drags and grabs alternate in rounds, so that the machine's drift between them (a
+    # software renderer on two cores is noisy) falls on both alike; medians over all rounds.
+    off, grab_off, grab_solve_off = compare_rounds(host, drag, frame, frames)
     centre = model.neutral[np.argsort(np.abs(model.neutral[:, 0]))[:6]]
     held = Selection.from_vertices(
         np.argsort(np.linalg.norm(model.neutral - centre.mean(axis=0), axis=1))[:6]
@@ -63,7 +71,7 @@ def measure(name, model, size, frames):
     app.edit(edits.set_selection, held)
     app.action_toggle_attenuation()
     slider = model.n_targets // 2
-    on = median_ms(drag, frames)
+    on, grab_on, grab_solve_on = compare_rounds(host, drag, frame, frames)
     solve = 1000 * app.posing.solve_seconds
     positions = app.scene.renderer.positions
     camera = app.camera
@@ -72,7 +80,64 @@ def measure(name, model, size, frames):
     picking = median_ms(lambda: [pick(o, d, positions, model.faces) for o, d in rays[:1]], frames)
     depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size), 10)
     host.close()
-    return name, model.n_vertices, model.n_targets, idle, off, on, solve, picking, depth
+    return (
+        name, model.n_vertices, model.n_targets, idle, off, on, solve,
+        grab_off, grab_on, max(grab_solve_off, grab_solve_on), picking, depth,
+    )  # fmt: skip
+
+
+ROUNDS = 4
+
+
+def compare_rounds(host, slider_frame, frame, frames: int) -> tuple[float, float, float]:
+    """(slider-drag frame, grab frame, grab solve) medians in ms over alternating rounds."""
+    sliders, grabs, solves = [], [], []
+    for _ in range(ROUNDS):
+        sliders += frame_times(slider_frame, frames // ROUNDS)
+        times, solve = grab_frames(host, frame, frames // ROUNDS)
+        grabs += times
+        solves.append(solve)
+    return statistics.median(sliders), statistics.median(grabs), statistics.median(solves)
+
+
+def frame_times(function, repeat: int) -> list[float]:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        times.append(1000 * (time.perf_counter() - start))
+    return times
+
+
+def grab_frames(host, frame, frames: int) -> tuple[list[float], float]:
+    """Frames of the drag tool: press on the face near the middle of the view and move the
+    cursor around a small circle; (frame times, the last drag solve) in ms."""
+    app = host.app
+    app.set_view(tool="drag")
+    positions = app.scene.renderer.positions.astype(np.float64)
+    moved = np.flatnonzero(np.abs(app.posing.model.deltas).sum(axis=1).A1.reshape(-1, 3).sum(1))
+    pixels = app.camera.project(positions[moved], *app.size)
+    centre = np.asarray(app.size) / 2
+    x, y = np.round(pixels[np.argmin(np.linalg.norm(pixels - centre, axis=1))])
+    cursor = itertools.cycle(
+        [(x + 12 * math.cos(a), y - 12 * math.sin(a)) for a in np.linspace(0, 2 * np.pi, 24)]
+    )
+    host.frame(lambda io: io.add_mouse_pos_event(x, y))
+    host.frame(lambda io: io.add_mouse_pos_event(x, y))
+    host.frame(lambda io: io.add_mouse_button_event(0, True))
+    assert app.drag_tool.grab is not None, "the press missed the face"
+
+    def move():
+        to = next(cursor)
+        host.frame(lambda io: io.add_mouse_pos_event(*to))
+        host.ctx.finish()
+
+    times = frame_times(move, frames)
+    solve = 1000 * app.drag_tool.solve_seconds
+    host.frame(lambda io: io.add_mouse_button_event(0, False))
+    app.set_view(tool="select")
+    frame()
+    return times, solve
 
 
 def main() -> int:
@@ -97,6 +162,9 @@ def main() -> int:
         "drag",
         "drag engaged",
         "solve",
+        "grab",
+        "grab engaged",
+        "grab solve",
         "pick",
         "box depth",
     )

@@ -2,7 +2,7 @@
 """Solver benchmark: per-frame solve, selection change and ``a`` change against the literal formula,
 and the constrained solves (slider ranges, few sliders) on a realistic drag.
 
-    python benchmarks/solver.py [--quick] [--json] [--repeat N]
+    python benchmarks/solver.py [--quick] [--json] [--repeat N] [--manipulation]
 
 Synthetic rigs with realistic sparsity: vertices on a square patch of skin, each target a smooth
 bump over a local disc covering 2-10% of the vertices.  Selections are compact clusters of
@@ -36,7 +36,8 @@ sit at 0 in [0, 1] (so that slider ranges bind many sliders):
   rows ms      the first move of a drag: the drag's rows gathered and factorised (ms)
   move us      a mouse move without slider ranges (us)
   bounded us   a mouse move within the ranges (us)
-  steps        Newton steps per bounded move (median)
+  solves       face solves per bounded move: median, and the most of any move
+(``--manipulation`` measures only this table.)
   compare us   a bounded move plus the same drag without the hold (the live before/after) (us)
 """
 
@@ -217,7 +218,8 @@ def manipulation(model: BlendshapeModel, held: Selection, repeat: int) -> dict[s
                                   ("compare_us", True, True)):  # fmt: skip
         times[name] = _mouse_moves(solver_for(bounds), w0, moves, compare, repeat) * 1e6
     solver = solver_for(True)
-    times["steps"] = float(np.median([solver.solve(w0, [move]).iterations for move in moves]))
+    solves = [solver.solve(w0, [move]).iterations for move in moves]
+    times["solves"], times["most_solves"] = float(np.median(solves)), float(max(solves))
     return times
 
 
@@ -309,7 +311,7 @@ def print_row(row: dict, file=sys.stdout) -> None:
 
 MANIPULATION_HEADER = (
     f"{'n':>7} {'m':>5} {'k':>5} {'rows ms':>8} {'move us':>8} {'bounded us':>11} "
-    f"{'steps':>6} {'compare us':>11}"
+    f"{'solves':>10} {'compare us':>11}"
 )
 
 
@@ -321,7 +323,8 @@ def print_manipulation(rows: list[dict], file=sys.stdout) -> None:
             cells = row["manipulation"]
             print(
                 f"{row['n']:>7} {row['m']:>5} {row['k']:>5} {cells['rows_ms']:>8.2f} "
-                f"{cells['move_us']:>8.1f} {cells['bounded_us']:>11.1f} {cells['steps']:>6.0f} "
+                f"{cells['move_us']:>8.1f} {cells['bounded_us']:>11.1f} "
+                f"{cells['solves']:>5.0f} /{cells['most_solves']:>3.0f} "
                 f"{cells['compare_us']:>11.1f}",
                 file=file,
             )
@@ -346,7 +349,21 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="smaller sizes (a minute)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--repeat", type=int, default=300, help="repetitions of fast steps")
+    parser.add_argument(
+        "--manipulation", action="store_true", help="only the direct manipulation table"
+    )
     args = parser.parse_args()
+    if args.manipulation:
+        rows = []
+        for n in (QUICK if args.quick else FULL)["n"]:
+            for m in (QUICK if args.quick else FULL)["m"]:
+                model = synthetic_rig(n, m)
+                held = cluster_selection(model, 18, seed=1)
+                cells = manipulation(model, held, args.repeat)
+                rows.append({"n": n, "m": m, "k": 18, "manipulation": cells})
+        print(f"# {machine()}")
+        print_manipulation(rows)
+        return 0
     sizes = QUICK if args.quick else FULL
     rng = np.random.default_rng(7)
     print(f"# {machine()}", file=sys.stderr)

@@ -8,6 +8,9 @@ Two cases, as in the paper's figures:
 * :func:`axis_case` (Fig. 4): one axis of some points held while a move pushes them along two:
   the mouth corners' height, then a wide smile.
 
+And one for direct manipulation, :func:`drag_case`: the left mouth corner dragged 5 mm up, with
+the lower eyelid (which a smile pushes up) to hold and the other corner to pin.
+
 Where a rig's names do not map, each case is picked from the data instead (the target pair that
 interferes most on the region one target moves; the target that moves its points most along two
 axes), and :attr:`InterferenceCase.note` says so.
@@ -23,6 +26,7 @@ from .model import AXES, BlendshapeModel
 from .names import NameIndex
 from .selection import Selection
 from .solver import FEW_SLIDERS
+from .units import front_vector, up_vector
 
 #: How many vertices a case holds (the paper's Fig. 5 holds six near the eye).
 HELD_VERTICES = 6
@@ -31,6 +35,12 @@ PLACED_WEIGHT = 0.6
 MOVE_WEIGHT = 1.0
 AXIS_MOVE_WEIGHT = 0.6
 
+
+#: How far the drag case drags its vertex (millimetres).
+DRAG_MM = 5.0
+#: The drag case picks its vertex among this many that its target moves most: the nearest to
+#: the viewer of them (the most moved may sit inside the mouth).
+DRAG_CANDIDATES = 20
 
 #: A slider counts as changed by a correction when it moves by more than this.
 SLIDER_CHANGE = 0.01
@@ -335,3 +345,62 @@ def two_axis_case(model: BlendshapeModel) -> InterferenceCase:
             f"its points along {AXES[axis]} and another axis)"
         ),
     )
+
+
+@dataclass(frozen=True)
+class DragCase:
+    """A point dragged from a pose, with points to hold (engaged) and a vertex to pin."""
+
+    title: str
+    vertex: int
+    displacement: np.ndarray  # (3,) model units
+    w_start: np.ndarray  # (m,)
+    held: Selection  # what the hold keeps
+    held_name: str  # what it is, for captions
+    pinned: int | None  # a vertex to pin (None: none found)
+    note: str = ""
+
+
+def front_vertex(model: BlendshapeModel, target: int) -> int:
+    """Of the vertices ``target`` moves most, the one nearest the viewer of a front view."""
+    candidates = most_moved_vertices(model, target, DRAG_CANDIDATES)
+    moved = candidates[
+        np.linalg.norm(model.deltas[:, target].toarray().reshape(-1, 3)[candidates], axis=1) > 0
+    ]
+    front = model.neutral[moved] @ front_vector(model.up)
+    return int(moved[np.argmax(front)])
+
+
+def drag_case(model: BlendshapeModel) -> DragCase:
+    """The left mouth corner (the left smile's) dragged 5 mm up, the lower eyelid (the left
+    squint's) to hold and the right corner to pin, where the names allow; else the vertex the
+    largest target moves most, dragged 5 mm the way that target moves it, with the points of
+    :func:`held_case` to hold and its mirror image to pin."""
+    names = NameIndex(model.names)
+    w_start = np.clip(np.zeros(model.n_targets), model.ranges[:, 0], model.ranges[:, 1])
+    smile, other = names.find("mouthSmileLeft"), names.find("mouthSmileRight")
+    lid = names.find("eyeSquintLeft")
+    if smile is not None and lid is not None:
+        vertex = front_vertex(model, smile)
+        displacement = model.from_mm(DRAG_MM) * up_vector(model.up)
+        held = Selection.from_vertices(most_moved_vertices(model, lid, HELD_VERTICES))
+        pinned = None if other is None else front_vertex(model, other)
+        return DragCase(
+            f"the mouth corner ({model.names[smile]}'s) dragged {DRAG_MM:g} mm up",
+            vertex, displacement, w_start, held, "the lower eyelid", pinned,
+        )  # fmt: skip
+    norms = _target_norms(model)
+    if not norms.any():
+        raise ValueError("no target of this rig moves anything")
+    target = int(np.argmax(norms))
+    vertex = front_vertex(model, target)
+    motion = model.deltas[3 * vertex : 3 * vertex + 3, target].toarray().ravel()
+    displacement = model.from_mm(DRAG_MM) * motion / np.linalg.norm(motion)
+    held = held_case(model).selection
+    mirrored = int(model.mirror_map()[vertex])
+    pinned = mirrored if mirrored >= 0 and mirrored != vertex else None
+    return DragCase(
+        f"the vertex {model.names[target]} moves most dragged {DRAG_MM:g} mm its way",
+        vertex, displacement, w_start, held, "the held points", pinned,
+        note="the target names are not ARKit's: drag case chosen from the data",
+    )  # fmt: skip

@@ -38,13 +38,14 @@ The rows form a matrix ``A`` of ``R`` rows (two or three per dragged vertex, thr
 per held coordinate), ``R`` a few dozen where ``D`` has ``3n`` rows.  Without bounds,
 ``x = A^T (A A^T + mu I)^-1 b``: the ``R x R`` factorisation is made once per drag (the rows do
 not change while the cursor moves, only ``b``), so a move costs two triangular solves and
-``A^T y``, O(R m).  Within the ranges the dual of the problem is an unconstrained, strongly
-concave, piecewise quadratic function of ``y`` (R values), with ``x(y) = clip(A^T y / mu)``;
-a semismooth Newton method with a line search maximises it, each step costing one ``R x R``
-factorisation of ``mu I + A_F A_F^T`` over the sliders ``F`` inside their ranges, O(R^2 m).  It
-starts from the previous move's ``y``, so a mouse move takes one or two steps; it ends exactly
-(the optimality conditions hold to rounding) when a step keeps the set of sliders at their
-bounds, and every step's ``x`` is feasible.
+``A^T y``, O(R m).  Within the ranges the same identity solves the problem on a face (the
+sliders ``B`` at their bounds, the others ``F`` free):
+``x_F = A_F^T (mu I + A_F A_F^T)^-1 (b - A_B x_B)``, one ``R x R`` solve, O(R^2 m).  A
+primal-dual active-set method moves every slider that leaves its range or pulls away from its
+bound at once; started from the previous move's sets it takes one or two face solves per move.
+Where it does not settle within a few steps (rows of very different weights: a large ``a``, pins),
+the monotone primal active-set method finishes from the previous move's answer.  Either ends
+where the optimality conditions hold, to rounding.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 from .model import BlendshapeModel
 from .selection import Selection
@@ -64,8 +66,8 @@ from .tolerances import TOL
 PIN_WEIGHT = 1e4
 #: The regulariser's strength relative to the drag's strongest slider (see the module text).
 REGULARISATION = 1e-3
-#: Newton steps before a bounded solve gives up (it returns its last, feasible, iterate).
-MAX_STEPS = 100
+#: Primal-dual active-set steps before the monotone method takes over.
+PRIMAL_DUAL_STEPS = 6
 AXES3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
@@ -129,7 +131,7 @@ class ManipulationResult:
     #: the held motion the same drag causes without the hold (when asked for and something is
     #: held): the paper's "selected motion before", ``held_motion`` being "after"
     held_motion_unheld: float | None
-    #: Newton steps (0: the unbounded answer was inside the ranges)
+    #: face solves (0: the answer without bounds was inside the ranges)
     iterations: int
     converged: bool = True
 
@@ -154,7 +156,7 @@ class ManipulationResult:
             "held_motion_unheld_mm": None if unheld is None else mm(unheld),
             "largest_slider_change": float(np.abs(self.change).max(initial=0.0)),
             "sliders_changed": self.sliders_changed,
-            "newton_steps": self.iterations,
+            "face_solves": self.iterations,
         }
 
 
@@ -189,10 +191,18 @@ class _Rows:
         self.mu = settings.regularisation * strongest
         self.factor = scipy.linalg.cho_factor(self._kernel(self.At), lower=True)
 
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """``(mu I + A A^T)^-1 b``, with a step of iterative refinement: the kernel's condition
+        number reaches 1e10 with pins and a large ``a``, and one more solve against the
+        residual recovers the digits the factorisation lost."""
+        z = scipy.linalg.cho_solve(self.factor, b)
+        residual = b - self.mu * z - self.A @ (self.At @ z)
+        return z + scipy.linalg.cho_solve(self.factor, residual)
+
     def _kernel(self, columns: np.ndarray) -> np.ndarray:
         """``mu I + A_F A_F^T`` for the sliders whose columns (rows of ``At``) are given."""
         kernel = columns.T @ columns
-        kernel[np.diag_indices_from(kernel)] += self.mu
+        kernel.flat[:: len(kernel) + 1] += self.mu
         return kernel
 
     def right_hand_side(self, drags: Sequence[DragTarget]) -> np.ndarray:
@@ -218,7 +228,7 @@ class ManipulationSolver:
         self.settings = ManipulationSettings()
         self._rows_key: tuple | None = None
         self._rows: _Rows | None = None
-        self._dual: np.ndarray | None = None  # the last move's y (warm start)
+        self._warm: tuple | None = None  # the last move's answer and active set
         self._unheld: ManipulationSolver | None = None
         self.configure(settings or ManipulationSettings())
 
@@ -234,7 +244,7 @@ class ManipulationSolver:
                 raise ValueError(f"locked slider {index} is out of range")
         if settings != self.settings:
             self.settings = settings
-            self._rows_key = self._rows = self._dual = self._unheld = None
+            self._rows_key = self._rows = self._warm = self._unheld = None
 
     @property
     def alpha(self) -> float:
@@ -257,7 +267,7 @@ class ManipulationSolver:
         rows = self._rows_for(drags)
         b = rows.right_hand_side(drags)
         lower, upper = self._box(w_start)
-        x, self._dual, iterations, converged = _solve(rows, b, lower, upper, self._dual)
+        x, self._warm, iterations, converged = _solve(rows, b, lower, upper, self._warm)
         unheld = None
         if compare and self.settings.held:
             unheld = self._held_motion(rows, self._unheld_solver().solve(w_start, drags).change)
@@ -280,7 +290,7 @@ class ManipulationSolver:
                 if not np.allclose(directions @ directions.T, np.eye(len(directions)), atol=1e-9):
                     raise ValueError("a drag's directions must be orthonormal")
             self._rows = _Rows(self.model, drags, self.settings, self.alpha)
-            self._rows_key, self._dual = key, None
+            self._rows_key, self._warm = key, None
         for drag in drags:
             if not np.all(np.isfinite(drag.displacement)) or len(drag.displacement) != 3:
                 raise ValueError(f"the drag of vertex {drag.vertex} is not a finite 3-vector")
@@ -343,51 +353,111 @@ class ManipulationSolver:
         )
 
 
-def _solve(rows: _Rows, b: np.ndarray, lower, upper, warm: np.ndarray | None):
-    """``min |A x - b|^2 + mu |x|^2`` over ``lower <= x <= upper`` (``lower <= 0 <= upper``)
-    through its dual (module text).  Returns ``(x, y, steps, converged)``."""
+#: A slider's place in the active-set methods: held at its lower bound, free, at its upper.
+LOWER, FREE, UPPER = -1, 0, 1
+
+
+def _solve(rows: _Rows, b: np.ndarray, lower, upper, warm):
+    """``min |A x - b|^2 + mu |x|^2`` over ``lower <= x <= upper`` (``lower <= 0 <= upper``),
+    warm-started from the previous move's answer and active set ``warm`` (None: none yet).
+    Returns ``(x, (x, state) for the next move, face solves, converged)``."""
+    x = rows.At @ rows.solve(b)  # the answer without bounds
+    if np.all(x >= lower) and np.all(x <= upper):
+        return x, warm, 0, True
+    fixed = lower == upper
+    if warm is None:  # where the answer without bounds leaves the box
+        start = np.zeros_like(x)
+        state = np.where(x < lower, LOWER, np.where(x > upper, UPPER, FREE)).astype(np.int8)
+    else:
+        start, state = warm[0], warm[1].copy()
+    state[fixed] = LOWER
+    tolerance = _tolerance(rows, b)
+    seen: set[bytes] = set()
+    solves = 0
+    # Primal-dual active sets: every violated bound and wrong-signed multiplier changes at
+    # once; from the last move's sets one or two face solves usually end it.
+    for _ in range(PRIMAL_DUAL_STEPS):
+        x, gradient = _face(rows, b, state, lower, upper)
+        solves += 1
+        free = state == FREE
+        below, above = free & (x < lower), free & (x > upper)
+        release = _wrong_sign(state, gradient, fixed, tolerance)
+        if not (below.any() or above.any() or release.any()):
+            x = np.clip(x, lower, upper)
+            return x, (x, state), solves, True
+        seen.add(state.tobytes())
+        state = state.copy()
+        state[below], state[above], state[release] = LOWER, UPPER, FREE
+        if state.tobytes() in seen:
+            break
+    # Ill-conditioned rows (a large a) can keep it from settling: the monotone method, from
+    # the last move's answer (feasible, and near), ends it.
+    return _primal_active_set(rows, b, lower, upper, start, solves)
+
+
+def _face(rows: _Rows, b, state, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """The minimiser with the bounded sliders at their bounds, and the objective's gradient
+    there: ``x_F = A_F^T z`` with ``(mu I + A_F A_F^T) z = b - A_B x_B``, gradient
+    ``mu (x - A^T z)`` (zero on the free sliders)."""
     At, mu = rows.At, rows.mu
-    y = scipy.linalg.cho_solve(rows.factor, mu * b)  # the unbounded answer's dual
-    v = At @ y / mu
-    if np.all(v >= lower) and np.all(v <= upper):
-        return v, y, 0, True
-    if warm is not None:  # the previous move's, when it is better than the unbounded one
-        y = max((y, warm), key=lambda candidate: _dual_value(rows, b, candidate, lower, upper))
-    value = _dual_value(rows, b, y, lower, upper)
-    for step in range(1, MAX_STEPS + 1):
-        v = At @ y / mu
-        x = np.clip(v, lower, upper)
-        at_lower, at_upper = v <= lower, v >= upper
-        free = ~(at_lower | at_upper)
-        # The maximiser of the dual's quadratic piece for this set of bounded sliders:
-        # (mu I + A_F A_F^T) y = mu (b - A_B x_B).
-        bounded = np.flatnonzero(~free)
-        rhs = mu * (b - At[bounded].T @ x[bounded])
-        target = scipy.linalg.solve(rows._kernel(At[free]), rhs, assume_a="pos")
-        v_target = At @ target / mu
-        if np.array_equal(v_target <= lower, at_lower) and np.array_equal(
-            v_target >= upper, at_upper
-        ):
-            return np.clip(v_target, lower, upper), target, step, True
-        # A different piece: a damped step (the dual rises strictly; Armijo's rule).
-        direction = target - y
-        slope = float((b - y - rows.A @ x) @ direction)
-        if slope <= 1e-15 * max(1.0, abs(value)):
-            return x, y, step, True  # no ascent left (at the optimum, to rounding)
-        t = 1.0
-        while True:
-            candidate = y + t * direction
-            candidate_value = _dual_value(rows, b, candidate, lower, upper)
-            if candidate_value >= value + 1e-4 * t * slope or t < 1e-12:
-                break
-            t *= 0.5
-        y, value = candidate, candidate_value
-    return np.clip(At @ y / mu, lower, upper), y, MAX_STEPS, False
+    free = state == FREE
+    x = np.where(state == LOWER, lower, np.where(state == UPPER, upper, 0.0))
+    bounded = np.flatnonzero(~free & (x != 0.0))
+    rhs = b - At[bounded].T @ x[bounded]
+    columns = At[free]
+    # The kernel is positive definite (mu > 0): LAPACK's Cholesky solve, without the checks of
+    # scipy.linalg.solve, which cost more than the solve at these sizes.
+    _, z, info = lapack.dposv(rows._kernel(columns), rhs, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"the drag's face system does not factorise (info {info})")
+    x[free] = columns @ z
+    gradient = mu * (x - At @ z)
+    gradient[free] = 0.0
+    return x, gradient
 
 
-def _dual_value(rows: _Rows, b, y, lower, upper) -> float:
-    """The dual function: ``b.y - |y|^2/2 + min over the box of (mu |x|^2/2 - y.A x)``."""
-    mu = rows.mu
-    v = rows.At @ y / mu
-    x = np.clip(v, lower, upper)
-    return float(b @ y - 0.5 * (y @ y) + mu * (0.5 * (x @ x) - v @ x))
+def _wrong_sign(state, gradient, fixed, tolerance) -> np.ndarray:
+    """Bounded sliders that would lower the objective by moving into their range."""
+    wrong = ((state == LOWER) & (gradient < -tolerance)) | (
+        (state == UPPER) & (gradient > tolerance)
+    )
+    return wrong & ~fixed
+
+
+def _tolerance(rows: _Rows, b) -> float:
+    """Multipliers below this are zero: rounding, relative to the gradient's own scale."""
+    scale = float(np.abs(rows.At @ b).max(initial=0.0)) + rows.mu
+    return 1e-12 * scale
+
+
+def _primal_active_set(rows: _Rows, b, lower, upper, x, solves: int):
+    """The monotone primal active-set method from the feasible ``x``: each face solve holds the
+    first bound in the way, or frees the sliders whose multipliers have the wrong sign; the
+    objective falls at each step.  Returns as :func:`_solve`."""
+    fixed = lower == upper
+    state = np.where(x <= lower, LOWER, np.where(x >= upper, UPPER, FREE)).astype(np.int8)
+    state[fixed] = LOWER
+    tolerance = _tolerance(rows, b)
+    for _ in range(10 * len(x) + 50):
+        target, gradient = _face(rows, b, state, lower, upper)
+        solves += 1
+        free = state == FREE
+        step = np.where(free, target - x, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
+            room = np.where(
+                step > 0, (upper - x) / step, np.where(step < 0, (lower - x) / step, np.inf)
+            )
+        blocking = int(np.argmin(room))
+        if room[blocking] < 1.0:  # a bound blocks the way to the face's minimiser: hold it
+            x = np.clip(x + max(float(room[blocking]), 0.0) * step, lower, upper)
+            state[blocking] = UPPER if step[blocking] > 0 else LOWER
+            x[blocking] = upper[blocking] if step[blocking] > 0 else lower[blocking]
+            continue
+        x = np.clip(target, lower, upper)
+        wrong = _wrong_sign(state, gradient, fixed, tolerance)
+        if not wrong.any():
+            return x, (x, state), solves, True
+        # Release them all: the next face's minimiser is lower still, and the ratio test
+        # keeps every step inside the box, so the objective still falls at each step.
+        state[wrong] = FREE
+    return x, (x, state), solves, False

@@ -696,6 +696,8 @@ class AttenuationSolver:
                 lower = np.full(model.n_targets, -np.inf)
                 upper = np.full(model.n_targets, np.inf)
             lower[locked] = upper[locked] = 0.0
+            if not move.any() and np.all(lower <= 0.0) and np.all(upper >= 0.0):
+                continue  # no move, no correction: zero is feasible and the minimum (g = 0)
             g = alpha * (Q @ move)
             lam = sparse * float(np.abs(g[mask]).max(initial=0.0))
             box = Box(lower, upper, lam)

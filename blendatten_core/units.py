@@ -31,6 +31,27 @@ TYPICAL_FACE_SPAN = 0.18
 
 #: Up axes a model may have; the display turns each to the screen's up.
 UP_AXES = ("y", "z", "-y", "-z")
+#: Model-from-display rotations for each up axis.  The display frame is y up with the face looking
+#: down +z (glTF's convention and the embedded face's); a Z-up file (Blender, 3ds Max) faces -y,
+#: so its display frame maps y to z and z to -y.
+MODEL_FROM_DISPLAY = {
+    "y": np.eye(3),
+    "z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),  # y -> z, z -> -y
+    "-y": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),  # y -> -y, z -> -z
+    "-z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),  # y -> -z, z -> y
+}
+
+
+def up_vector(up: str) -> np.ndarray:
+    """The unit vector of the up axis ``up``, in model coordinates."""
+    return MODEL_FROM_DISPLAY[check_up(up)][:, 1].copy()
+
+
+def front_vector(up: str) -> np.ndarray:
+    """The unit vector the face looks along, for a model whose up axis is ``up``."""
+    return MODEL_FROM_DISPLAY[check_up(up)][:, 2].copy()
+
+
 #: Targets that move the face down (in ARKit's names, matched in any convention): their mean
 #: motion points against the up axis.
 DOWNWARD_TARGETS = ("jawOpen", "eyeBlinkLeft", "eyeBlinkRight", "browDownLeft", "browDownRight")

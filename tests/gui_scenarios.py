@@ -168,6 +168,7 @@ def _expected_effect(shortcut, face):
         "toggle": lambda b, a: (
             getattr(a.view, shortcut.arguments[0]) != getattr(b.view, shortcut.arguments[0])
         ),
+        "tool": lambda b, a: b.view.tool == "select" and a.view.tool == shortcut.arguments[0],
         "toggle_axis": lambda b, a: set(a.new_axes) == set(b.new_axes) ^ set(shortcut.arguments),
         "grow_selection": lambda b, a: set(b.vertices) < set(a.vertices),
         "shrink_selection": lambda b, a: set(a.vertices) < set(b.vertices),
@@ -225,6 +226,7 @@ def every_shortcut_does_what_it_says(driver, face):
             app.action_undo()
         app.files.saved_state = app.posing.state
         app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
+        app.set_view(tool="select")
         app.files.prompt, app.files.question, app.should_exit = None, None, False
         distances = {}
         for which in ("face", "all"):
@@ -338,6 +340,137 @@ def the_papers_keystrokes(driver, face):
     )  # the brow moved
 
 
+def visible_vertex(app, face, target: str) -> int:
+    """The vertex that ``target`` moves most among those a click on it picks (the most moved
+    ones may sit inside the mouth)."""
+    positions = app.scene.renderer.positions.astype(np.float64)
+    for vertex in examples.most_moved_vertices(face, target, 40):
+        x, y = app.camera.project(positions[[vertex]], *app.size)[0]
+        if independent_pick(*app.camera.ray(x, y, *app.size), positions, face.faces) == vertex:
+            return int(vertex)
+    raise AssertionError(f"no visible vertex of {target}")
+
+
+def grab_and_move(driver, vertex: int, up_mm: float, *, keys=(), cancel=False):
+    """Press on ``vertex``, move the cursor up by the pixels of ``up_mm`` at its depth in five
+    steps (pressing ``keys`` after the first), release (first Esc with ``cancel``, Ctrl+Z with
+    ``cancel="undo"``)."""
+    from imgui_bundle import imgui
+
+    app = driver.app
+    position = app.scene.renderer.positions[[vertex]].astype(np.float64)
+    x, y = app.camera.project(position, *app.size)[0]
+    up = np.asarray(app.camera.view_matrix()[1, :3])
+    _, y_up = app.camera.project(position + up * up_mm / 1000, *app.size)[0]
+    x, y, pixels = round(x), round(y), round(y - y_up)
+    driver.move(x, y)
+    driver.move(x, y)
+    driver.press()
+    assert app.drag_tool.grab is not None and app.drag_tool.grab.vertex == vertex
+    for step in range(1, 6):
+        driver.move(x, y - pixels * step / 5)
+        if step == 1:
+            for key in keys:
+                driver.frames(1, lambda io, k=key: io.add_key_event(getattr(imgui.Key, k), True))
+                driver.frames(1, lambda io, k=key: io.add_key_event(getattr(imgui.Key, k), False))
+    grab = app.drag_tool.grab
+    if cancel == "undo":
+        driver.key("z", ctrl=True)
+    elif cancel:
+        driver.key("escape")
+    driver.release()
+    assert app.drag_tool.grab is None
+    return grab
+
+
+def dragging_points_moves_the_sliders(driver, face):
+    """The drag tool (D): the left mouth corner dragged up 5 mm raises the smile and reaches
+    within 0.5 mm; one drag is one undo step; with the lower eyelid held and engaged the eyelid
+    stays (under 10% of its motion without the hold) and the corner still reaches; a Ctrl+click pin stays within 0.1 mm;
+    X constrains the drag to an axis; Esc cancels; a pin is removed from its list."""
+    from blendatten_core.manipulation import ManipulationSolver
+
+    app = driver.app
+    driver.key("d")
+    assert app.view.tool == "drag"
+    driver.frames(2)
+    corner = visible_vertex(app, face, "mouthSmileLeft")
+    smile = face.target_index("mouthSmileLeft")
+
+    def position(vertex):
+        return face.blend(app.posing.applied())[vertex]
+
+    # 1. Drag the corner up: the smile rises, the corner follows.
+    before, start = app.posing.state.sliders.copy(), position(corner)
+    grab = grab_and_move(driver, corner, 5.0)
+    asked = grab.handle - grab.start_point
+    assert abs(asked[1] - 0.005) < 0.0005 and abs(asked[0]) < 1e-12  # the cursor's 5 mm up
+    reached = position(corner) - start
+    assert abs(reached[1] - 0.005) < 0.0005 and abs(reached[0]) < 0.0005
+    assert app.posing.state.sliders[smile] > before[smile] + 0.1
+    app.action_undo()
+    assert np.array_equal(app.posing.state.sliders, before)  # the whole drag, exactly
+    app.action_redo()
+    assert app.posing.state.sliders[smile] > before[smile] + 0.1
+    app.action_undo()
+
+    # 2. Hold the lower eyelid (which the smile pushes up), engage, drag again: it stays.
+    eyelid = Selection.from_vertices(examples.most_moved_vertices(face, "eyeSquintLeft", 6))
+    app.edit(edits.set_selection, eyelid)
+    driver.key("e")
+    assert app.posing.state.engaged
+    lid_before = face.blend(app.posing.applied())[eyelid.vertices]
+    grab = grab_and_move(driver, corner, 5.0)
+    lid_after = face.blend(app.posing.applied())[eyelid.vertices]
+    held = np.linalg.norm(lid_after - lid_before, axis=1).max()
+    plain = ManipulationSolver(face).solve(grab.start_weights, [grab.target()])
+    lid_plain = face.blend(plain.weights)[eyelid.vertices]
+    unheld = np.linalg.norm(lid_plain - lid_before, axis=1).max()
+    assert unheld > 0.0005 and held < 0.1 * unheld
+    assert grab.result.held_motion_unheld == pytest.approx(unheld, rel=1e-6)
+    reached = position(corner) - start
+    assert abs(reached[1] - 0.005) < 0.0005 and abs(reached[0]) < 0.0005
+    state = app.posing.state
+    assert np.array_equal(app.posing.applied(), state.sliders)  # the drag's pose, as it is
+    assert "drag held motion" in app.item_rects  # the before/after shown
+    driver.key("e")  # release
+    app.action_undo()
+    app.action_undo()
+    app.edit(edits.set_selection, Selection())
+    driver.frames(2)  # the scene shows the pose before the drags again
+
+    # 3. Pin the other corner with Ctrl+click, drag: the pin stays.
+    other = visible_vertex(app, face, "mouthSmileRight")
+    x, y = app.camera.project(app.scene.renderer.positions[[other]].astype(np.float64), *app.size)[
+        0
+    ]
+    driver.click(x, y, ctrl=True)
+    assert app.posing.state.pins == (other,)
+    driver.frames(2)
+    pinned_at = position(other)
+    grab_and_move(driver, corner, 5.0)
+    assert np.linalg.norm(position(other) - pinned_at) < 0.0001
+    assert app.posing.state.sliders[smile] > before[smile] + 0.05
+
+    # 4. X while dragging: along x only, however the cursor moves.
+    grab = grab_and_move(driver, corner, 4.0, keys=("x",))
+    assert grab.axis == 0
+    asked = grab.handle - grab.start_point
+    assert asked[1] == 0.0 and asked[2] == 0.0
+
+    # 5. Esc cancels: the pose and the undo history as before the press.
+    sliders, undo_depth = app.posing.state, len(app.history._undo)
+    grab_and_move(driver, corner, 5.0, cancel=True)
+    assert app.posing.state is sliders and len(app.history._undo) == undo_depth
+    grab_and_move(driver, corner, 5.0, cancel="undo")  # Ctrl+Z while dragging: the same
+    assert app.posing.state is sliders and len(app.history._undo) == undo_depth
+
+    # 6. The pin is listed and removed from the list.
+    driver.frames(2)
+    driver.click(*driver.centre_of(f"unpin {other}"))
+    assert app.posing.state.pins == ()
+
+
 SCENARIOS = {
     "workflow": the_papers_workflow,
     "keystrokes": the_papers_keystrokes,
@@ -346,6 +479,7 @@ SCENARIOS = {
     "typing": slider_ctrl_click_types_a_value,
     "brush": brush_paints_a_soft_selection,
     "axes": per_vertex_axes_and_undo,
+    "drag": dragging_points_moves_the_sliders,
 }
 
 

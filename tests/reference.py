@@ -251,7 +251,7 @@ def dense_manipulation(model, w_start, drags, *, lower=None, upper=None, **terms
     fixed sliders, ``lower == upper``, taken out first as it wants a non-empty box)."""
     A, b = manipulation_system(model, drags, **terms)
     if lower is None:
-        return np.linalg.lstsq(A, b, rcond=None)[0]
+        return exact_least_squares(A, b)
     x = np.array(lower, dtype=np.float64)
     free = lower < upper
     if free.any():
@@ -261,6 +261,31 @@ def dense_manipulation(model, w_start, drags, *, lower=None, upper=None, **terms
                 A[:, free], rest, bounds=(lower[free], upper[free]), method="bvls", tol=1e-14
             ).x
     return x
+
+
+def exact_least_squares(A, b) -> np.ndarray:
+    """``argmin |A x - b|`` (A of full column rank) in exact rational arithmetic: the normal
+    equations of the float64 entries, eliminated with fractions, rounded once at the end.
+    Floating-point least squares loses up to cond(A)^2 * eps where the residual is large (a drag
+    the rig cannot follow), more than the solver's own error; this loses nothing."""
+    from fractions import Fraction
+
+    m = A.shape[1]
+    exact = [[Fraction(float(value)) for value in row] for row in A]
+    rhs = [Fraction(float(value)) for value in b]
+    normal = [
+        [sum((row[i] * row[j] for row in exact), Fraction(0)) for j in range(m)]
+        + [sum((row[i] * r for row, r in zip(exact, rhs, strict=True)), Fraction(0))]
+        for i in range(m)
+    ]
+    for k in range(m):  # Gauss-Jordan; the normal matrix is positive definite: no pivoting
+        pivot = normal[k][k]
+        normal[k] = [value / pivot for value in normal[k]]
+        for i in range(m):
+            if i != k and normal[i][k]:
+                factor = normal[i][k]
+                normal[i] = [a - factor * c for a, c in zip(normal[i], normal[k], strict=True)]
+    return np.array([float(row[m]) for row in normal])
 
 
 def box_kkt_violation(A, b, x, lower, upper) -> float:

@@ -40,6 +40,7 @@ def posed(app):
     app.edit(edits.set_options, free_mode="used", bounds=True, sparse=0.05)
     app.edit(edits.toggle_lock, face.target_index("jawOpen"))
     app.edit(edits.toggle_new_axis, "z")
+    app.edit(edits.set_pins, (42, 7))
     app.action_toggle("wireframe")
     app.action_view("three-quarter")
 
@@ -49,13 +50,14 @@ def same_document(a, b):
         x, y = getattr(a, field), getattr(b, field)
         assert (x is None and y is None) or np.array_equal(x, y), field
     assert a.selection == b.selection
-    assert (a.alpha, a.free_mode, a.locked, a.bounds, a.sparse, a.new_axes) == (
+    assert (a.alpha, a.free_mode, a.locked, a.bounds, a.sparse, a.new_axes, a.pins) == (
         b.alpha,
         b.free_mode,
         b.locked,
         b.bounds,
         b.sparse,
         b.new_axes,
+        b.pins,
     )
 
 
@@ -318,6 +320,9 @@ def test_the_session_option_reopens_a_session(xvfb_display, tmp_path, host):
         (lambda obj: obj["camera"].update(distance="far"), "malformed session"),
         (lambda obj: obj["camera"].update(target=[0, 1]), "3 finite numbers"),
         (lambda obj: obj["camera"].update(distance=float("nan")), "finite"),
+        (lambda obj: obj["state"].update(pins=[1, 99999]), "pins must be vertex indices"),
+        (lambda obj: obj["state"].update(pins="all"), "pins must be vertex indices"),
+        (lambda obj: obj["state"].update(pins=[True]), "pins must be vertex indices"),
     ],
 )
 def test_malformed_sessions_are_refused_whole(host, tmp_path, change, message):

@@ -165,6 +165,39 @@ def test_history_merges_a_gesture_into_one_step(face):
     assert not History().can_undo and History().undo(states[0]) is states[0]
 
 
+def test_a_drag_sets_the_pose_and_engaged_the_reference_too(face):
+    """A drag's weights become the sliders; while engaged the reference too, so the face shows
+    them as found (the drag held the selection itself) and later moves start from there."""
+    case = examples.eyelid_case(face)
+    posing = Posing(face)
+    weights = case.w_slider.copy()
+    posing.state = edits.set_pose(posing.state, weights)
+    assert np.array_equal(posing.applied(), weights) and not posing.state.engaged
+    posing.state = edits.set_selection(posing.state, case.selection)
+    posing.state = edits.engage(posing.state, posing.applied())
+    posing.state = edits.set_pose(posing.state, case.w_ref)
+    assert np.array_equal(posing.state.reference, case.w_ref)
+    assert np.allclose(posing.applied(), case.w_ref, atol=1e-12)
+
+
+def test_pins_are_a_sorted_set():
+    state = edits.initial_state(default_model())
+    state = edits.toggle_pin(edits.toggle_pin(state, 9), 3)
+    assert state.pins == (3, 9)
+    assert edits.toggle_pin(state, 9).pins == (3,)
+    assert edits.set_pins(state, [5, 5, 1]).pins == (1, 5)
+
+
+def test_a_cancelled_gesture_leaves_no_step(face):
+    history = History()
+    start = edits.initial_state(face)
+    history.record(start, merge="grab")
+    moved = edits.set_slider(start, face, 0, 0.7)
+    assert history.cancel_gesture(moved) is start
+    assert not history.can_undo and not history.can_redo
+    assert history.cancel_gesture(start) is start  # no gesture: nothing to cancel
+
+
 def test_slider_groups():
     groups = dict(
         slider_groups(

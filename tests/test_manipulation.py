@@ -107,7 +107,13 @@ def test_bounded_drag_matches_scipy_lsq_linear(problem, lock):
             return float(np.sum((A @ x - b) ** 2))
 
     assert cost(x) <= cost(expected) * (1 + 1e-9) + 1e-15
-    assert x_error(x, expected) < 1e-6  # lsq_linear's own accuracy
+    # With mu > 0 the cost is strongly convex: for any feasible y, cost(y) - cost(x*) >=
+    # mu |y - x*|^2 at the optimum x*.  BVLS stops short now and then on rows of very
+    # different weights; its distance from our answer is bounded by its extra cost.
+    mu = A[-1, -1] ** 2  # the stacked system ends with sqrt(mu) I
+    extra = max(cost(expected) - cost(x), 0.0) + 1e-12 * cost(x)
+    distance = float(np.linalg.norm(x - expected))
+    assert distance <= np.sqrt(extra / mu) + 1e-6 * (1.0 + np.abs(x).max())
 
 
 def test_a_drag_is_free_of_the_rigs_units(rng):

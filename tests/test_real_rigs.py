@@ -12,6 +12,7 @@ from cli_runner import run
 
 from blendatten_core import AttenuationSolver, Selection, examples
 from blendatten_core.io import load_model, read_npz, write_npz
+from blendatten_core.manipulation import DragTarget, ManipulationSolver
 from blendatten_core.names import ARKIT_NAMES, NameIndex, parse_name, region_of
 from blendatten_core.units import UNITS, format_mm, guess_units
 
@@ -249,6 +250,10 @@ def test_demo_and_example_cases_work_in_any_convention(convention):
         "eyeBlink", "L"
     )
     assert set(np.unique(axis.selection.coordinates % 3)) == {1}  # the corners' height
+    drag = examples.drag_case(model)
+    smile = model.target_index(rigs.CONVENTIONS[convention]("mouthSmile", "L"))
+    assert drag.note == "" and drag.vertex in examples.most_moved_vertices(model, smile, 20)
+    assert drag.pinned is not None and drag.held
 
 
 def test_cases_come_from_the_data_when_names_do_not_map():
@@ -271,6 +276,13 @@ def test_cases_come_from_the_data_when_names_do_not_map():
     assert (
         "case chosen from the data" in axis.note and len(set(axis.selection.coordinates % 3)) == 1
     )
+    drag = examples.drag_case(model)
+    assert "chosen from the data" in drag.note
+    # Dragged the way the largest target moves it: a motion the rig can make.
+    result = ManipulationSolver(model).solve(
+        drag.w_start, [DragTarget.along(drag.vertex, drag.displacement)]
+    )
+    assert result.reach_errors[0] < 0.1 * np.linalg.norm(drag.displacement)
 
 
 def test_demo_on_a_rig_whose_names_do_not_map_says_so(tmp_path):

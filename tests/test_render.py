@@ -177,7 +177,8 @@ PANEL_TOLERANCES = {
     "panel",
     ["eyelid_reference", "eyelid_without", "eyelid_with", "eyelid_without_heat", "eyelid_with_heat",
      "mouth_reference", "mouth_without", "mouth_with", "alpha_small", "alpha_default", "alpha_large",
-     "freeze_reference", "freeze_frozen", "freeze_attenuated"],
+     "freeze_reference", "freeze_frozen", "freeze_attenuated",
+     "drag_before", "drag_free", "drag_held", "drag_pinned"],
 )  # fmt: skip
 def test_demo_panels_match_their_goldens(ctx, demo_images, panel, regenerate_goldens):
     compare_with_golden(
@@ -202,6 +203,7 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
         "figure_mouth.png",
         "figure_alpha.png",
         "figure_freeze.png",
+        "figure_drag.png",
     ]
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     panels = {panel["name"]: panel for panel in metrics["panels"]}
@@ -262,6 +264,13 @@ def test_demo_writes_panels_composites_and_metrics(ctx, face, tmp_path):
     assert held["held_motion_mm"] < 0.1 * panels["mouth_without"]["held_motion_mm"]
     assert held["free_motion_mm"] > 0.7 * panels["mouth_without"]["free_motion_mm"]
     assert frozen["selection_edge_strain"] > 1.5 * attenuated["selection_edge_strain"]
+    # Direct manipulation: the corner comes within 0.5 mm of 5 mm up; holding the lower eyelid
+    # keeps it (under 10% of its motion without the hold); the pinned corner stays.
+    free, held_lid, pinned = (panels[f"drag_{k}"] for k in ("free", "held", "pinned"))
+    assert free["reach_error_mm"] < 0.5 and pinned["reach_error_mm"] < 0.5
+    lid = "the lower eyelid moves (mm)"
+    assert held_lid[lid] < 0.1 * free[lid] and held_lid["attenuated"]
+    assert pinned["the other corner moves (mm)"] < 0.1 < free["the other corner moves (mm)"]
     from blendatten_app.images import load_png as read
 
     assert read(tmp_path / "eyelid_with.png").shape == (96, 96, 3)

@@ -62,7 +62,7 @@ def test_demo_command(tmp_path):
     result = run("demo", "--out", tmp_path / "demo", "--size", "64x64")
     assert result.returncode == 0, result.stderr
     assert str(tmp_path / "demo" / "figure_eyelid.png") in result.stdout
-    assert len(json.loads((tmp_path / "demo" / "metrics.json").read_text())["panels"]) == 14
+    assert len(json.loads((tmp_path / "demo" / "metrics.json").read_text())["panels"]) == 18
 
 
 def test_no_egl_is_one_clear_line(monkeypatch, tmp_path, capsys):

@@ -583,3 +583,17 @@ def test_weights_beyond_any_rig_are_refused(rng):
         AttenuationSolver(model, Selection.from_vertices([0])).solve(np.array([1e308, 0.0, 0.0]))
     with pytest.raises(ValueError, match="within"):
         model.blend([0.0, 2e6, 0.0])
+
+
+@pytest.mark.parametrize("bounds, sparse", [(False, 0.0), (True, 0.0), (True, 0.1)])
+def test_no_move_is_no_correction(rng, bounds, sparse):
+    """Sliders at the reference (just engaged, or a drag's pose) give the reference back, and
+    the next move is solved as if nothing had been skipped."""
+    model = with_ranges(random_model(rng, n=30, m=8), 4)
+    w_ref = np.clip(rng.normal(size=8), model.ranges[:, 0], model.ranges[:, 1])
+    solver = AttenuationSolver(model, Selection.from_vertices([2, 5]), bounds=bounds, sparse=sparse)
+    assert np.array_equal(solver.solve(w_ref, w_ref).weights, w_ref)
+    moved = w_ref.copy()
+    moved[3] = model.ranges[3].mean()
+    fresh = AttenuationSolver(model, Selection.from_vertices([2, 5]), bounds=bounds, sparse=sparse)
+    assert np.allclose(solver.solve(moved, w_ref).weights, fresh.solve(moved, w_ref).weights)

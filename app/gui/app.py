@@ -20,8 +20,10 @@ from blendatten_core.names import NameIndex
 from blendatten_core.units import UNIT_NAMES, from_mm, to_mm
 
 from ..camera import Camera, framed_points
+from ..picking import pick
 from . import layout, panels
 from . import state as edits
+from .dragging import AXES, DragTool
 from .files import Files
 from .scene import Scene
 from .session import Source
@@ -50,6 +52,7 @@ class PosingApp:
         self.ctx = ctx
         self.posing = Posing(model)
         self.history = History()
+        self.drag_tool = DragTool(model)
         self.scene = Scene(ctx, model, samples=samples)
         self.viewport = Viewport()
         self.size = size
@@ -105,7 +108,7 @@ class PosingApp:
         # Hold Space to see the pose the sliders ask for, without the correction.
         self.show_uncorrected = not io.want_capture_keyboard and imgui.is_key_down(imgui.Key.space)
         self._viewport_input(imgui, io)
-        panels.box_overlay(self, imgui)
+        panels.viewport_overlay(self, imgui)
 
     def _viewport_input(self, imgui, io) -> None:
         # The split view shows two poses side by side: it navigates, it does not select.
@@ -113,9 +116,12 @@ class PosingApp:
         viewport, scene, state = self.viewport, self.scene, self.posing.state
         if not selecting:
             viewport.box = None
-        if not io.want_capture_mouse or viewport.box is not None:
+        grabbing = self.drag_tool.grab is not None
+        if not io.want_capture_mouse or viewport.box is not None or grabbing:
             self.camera = viewport.navigate(io, self.camera, self.size)
-        if selecting and (not io.want_capture_mouse or viewport.box is not None):
+        if selecting and self.view.tool == "drag":
+            self._drag_input(imgui, io)
+        elif selecting and (not io.want_capture_mouse or viewport.box is not None):
             view = self.view
             picked = viewport.select(
                 io, imgui, self.camera, self.size, scene.positions, scene.renderer.pick_faces,
@@ -131,8 +137,60 @@ class PosingApp:
         if not io.mouse_down[0]:
             self.history.end_gesture()  # a drag or a brush stroke is over
 
+    def _drag_input(self, imgui, io) -> None:
+        """The drag tool: a press grabs the vertex under the cursor (Ctrl+click pins it),
+        dragging moves it and the sliders follow, X/Y/Z constrain, Esc cancels."""
+        tool = self.drag_tool
+        mouse = (io.mouse_pos.x, io.mouse_pos.y)
+        if tool.grab is None:
+            if io.want_capture_mouse or io.key_alt or not imgui.is_mouse_clicked(0):
+                return
+            scene = self.scene
+            ray = self.camera.ray(mouse[0], mouse[1], *self.size)
+            hit = pick(*ray, scene.positions, scene.renderer.pick_faces)
+            if hit is None:
+                return
+            self.last_picked = hit.vertex
+            if io.key_ctrl:
+                pinned = hit.vertex not in self.posing.state.pins
+                self.edit(edits.toggle_pin, hit.vertex)
+                self.message = f"vertex {hit.vertex} {'pinned' if pinned else 'unpinned'}"
+                return
+            tool.begin(hit.vertex, self.camera, mouse, self.size, self.applied)
+            return
+        if not io.mouse_down[0]:
+            self._end_grab()
+            return
+        if imgui.is_key_pressed(imgui.Key.escape, False):
+            self.cancel_grab()
+            return
+        for axis in AXES:
+            if imgui.is_key_pressed(getattr(imgui.Key, axis), False):
+                tool.toggle_axis(axis)
+        weights = tool.follow(self.camera, mouse, self.posing.state)
+        if weights is not None:
+            self.edit(edits.set_pose, weights, merge="grab")
+
+    def _end_grab(self) -> None:
+        grab = self.drag_tool.grab
+        changed = grab is not None and grab.result is not None
+        self.drag_tool.finish(self.posing.state.sliders if changed else None)
+        self.history.end_gesture()
+
+    def cancel_grab(self) -> None:
+        """Drop the grab in progress and the pose it made (no undo step remains)."""
+        if self.drag_tool.grab is None:
+            return
+        if self.drag_tool.grab.result is not None:
+            self.posing.state = self.history.cancel_gesture(self.posing.state)
+        self.drag_tool.finish(None)
+        self.message = "drag cancelled"
+
     def _shortcuts(self, imgui, io) -> None:
+        grabbing = self.drag_tool.grab is not None
         for shortcut in SHORTCUTS:
+            if grabbing and shortcut.action == "toggle_axis":
+                continue  # X, Y and Z constrain the drag instead
             if (io.key_ctrl, io.key_shift, io.key_alt) != (
                 shortcut.ctrl,
                 shortcut.shift,
@@ -205,6 +263,7 @@ class PosingApp:
         """Show another model: a new document (and history) around it."""
         self.posing = Posing(model, state)
         self.history = History()
+        self.drag_tool = DragTool(model)
         self.scene.set_model(model)
         self.last_picked = None
         self._show(model)
@@ -282,6 +341,9 @@ class PosingApp:
     # -- actions (shortcuts.SHORTCUTS binds keys to the action_* methods) ----------------------
 
     def action_undo(self) -> None:
+        if self.drag_tool.grab is not None:  # undo during a drag undoes the drag
+            self.cancel_grab()
+            return
         self.posing.state = self.history.undo(self.posing.state)
 
     def action_redo(self) -> None:
@@ -310,6 +372,14 @@ class PosingApp:
     def action_view(self, view: str) -> None:
         """A named view (camera.VIEWS), keeping the target and the distance."""
         self.camera = self.camera.with_view(view)
+
+    def action_tool(self, tool: str) -> None:
+        """Make ``tool`` (view.TOOLS) what a press in the 3D view does; again: back to select."""
+        self.cancel_grab()
+        self.set_view(tool="select" if self.view.tool == tool else tool)
+
+    def action_clear_pins(self) -> None:
+        self.edit(edits.set_pins, ())
 
     def action_toggle(self, setting: str) -> None:
         """Turn a view setting (a bool of ViewSettings) on or off."""

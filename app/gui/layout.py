@@ -15,7 +15,7 @@ PANEL_WIDTH = 360.0  # pixels, at the first layout
 #: pixels (None: what the others leave), top to bottom, and the column's width.
 COLUMNS = {
     "left": (PANEL_WIDTH + 20, (("Sliders", None),)),
-    "right": (PANEL_WIDTH, (("Attenuation", 296.0), ("Selection", 206.0), ("View", None))),
+    "right": (PANEL_WIDTH, (("Attenuation", 276.0), ("Selection", 250.0), ("View", None))),
 }
 
 Rect = tuple[tuple[float, float], tuple[float, float]]

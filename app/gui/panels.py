@@ -16,13 +16,22 @@ from blendatten_core.examples import sliders_changed
 from blendatten_core.model import AXES
 from blendatten_core.names import REGIONS, region_of
 from blendatten_core.solver import FEW_SLIDERS
-from blendatten_core.units import UNIT_NAMES, UNITS
+from blendatten_core.units import UNIT_NAMES, UNITS, format_mm
 
 from ..camera import UP_AXES
 from . import state as edits
 from .shortcuts import MOUSE_HELP, SHORTCUTS
 
 ALPHA_RANGE = (1e-2, 1e6)
+PINS_LISTED = 12  # pins listed one per line, each with its remove button
+TOOL_TIPS = {
+    "select": "click: pick a vertex (Shift adds, Ctrl removes); drag: box select",
+    "brush": "paint a soft selection (Ctrl erases)",
+    "drag": "press on the face and drag: the sliders follow\n"
+    "X, Y, Z while dragging: along that axis; Esc: cancel\n"
+    "Ctrl+click: pin or unpin a vertex (pins stay put)\n"
+    "while attenuation is engaged the selection is held too",
+}
 SLIDER_WIDTH = 120.0
 CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
@@ -162,7 +171,18 @@ def attenuation_panel(app, imgui) -> None:
     imgui.text_disabled(f"locked sliders: {len(state.locked)} (L beside a slider)")
     imgui.separator()
     metrics = posing.metrics
-    if engaged and metrics is not None:
+    grab = app.drag_tool.last_grab(state)
+    dragged = None if grab is None else grab.result
+    if engaged and dragged is not None and dragged.held_motion_unheld is not None:
+        # A drag while engaged: the selection's motion with and without the hold (the pose is
+        # the reference then, so the slider metrics below would say nothing).
+        imgui.text("the drag moved the selection by")
+        imgui.text(
+            f"  {format_length(app, dragged.held_motion)} held, "
+            f"{format_length(app, dragged.held_motion_unheld)} without the hold"
+        )
+        app.remember_item("drag held motion", imgui)
+    elif engaged and metrics is not None:
         soft = " (weighted)" if state.selection.is_soft else ""
         imgui.text(f"selected motion removed{soft}: {100 * metrics.selected_motion_removed:.1f}%")
         if imgui.is_item_hovered() and soft:
@@ -191,8 +211,16 @@ def selection_panel(app, imgui) -> None:
         if imgui.checkbox(f"{axis.upper()}##new", axis in state.new_axes)[0]:
             app.edit(edits.toggle_new_axis, axis)
     view = app.view
-    if imgui.checkbox("brush (B)", view.brush)[0]:
-        app.action_toggle("brush")
+    imgui.text("tool:")
+    for tool, label in (("select", "select"), ("brush", "brush (B)"), ("drag", "drag (D)")):
+        imgui.same_line()
+        if imgui.radio_button(label, view.tool == tool) and view.tool != tool:
+            app.action_tool(tool)
+        app.remember_item(f"tool {tool}", imgui)
+        if imgui.is_item_hovered():
+            imgui.set_tooltip(TOOL_TIPS[tool])
+    if view.tool == "drag":
+        drag_tool_section(app, imgui)
     if view.brush:
         face_mm = float(app.to_mm(app.posing.model.moved_span))
         changed, radius_mm = imgui.slider_float(
@@ -231,6 +259,35 @@ def selection_panel(app, imgui) -> None:
                 app.edit(edits.set_vertex_axes, vertex, new, weight)
             app.remember_item(f"vertex axis {axis}", imgui)
     imgui.end()
+
+
+def drag_tool_section(app, imgui) -> None:
+    """The drag tool's last drag in numbers, and the pins (listed, each removable)."""
+    grab = app.drag_tool.last_grab(app.posing.state)
+    if grab is not None:
+        result = grab.result
+        imgui.text(
+            f"gap to the cursor {format_length(app, result.reach_errors[0])}, "
+            f"{result.sliders_changed} sliders moved"
+        )
+    pins = app.posing.state.pins
+    imgui.text(f"pins: {len(pins)}" + ("" if pins else " (Ctrl+click a vertex to pin it)"))
+    if pins:
+        imgui.same_line()
+        if imgui.small_button("clear pins"):
+            app.action_clear_pins()
+    for vertex in pins[:PINS_LISTED]:
+        imgui.bullet_text(f"vertex {vertex}")
+        imgui.same_line()
+        if imgui.small_button(f"unpin##{vertex}"):
+            app.edit(edits.toggle_pin, vertex)
+        app.remember_item(f"unpin {vertex}", imgui)
+    if len(pins) > PINS_LISTED:
+        imgui.text_disabled(f"and {len(pins) - PINS_LISTED} more")
+
+
+def format_length(app, length: float) -> str:
+    return format_mm(length, app.view.units)
 
 
 def view_panel(app, imgui) -> None:
@@ -328,6 +385,8 @@ def status_bar(app, imgui) -> None:
                 f"solve {1000 * posing.solve_seconds:.2f} ms   "
                 f"blend {1000 * app.scene.blend_seconds:.2f} ms"
             )
+            if app.view.tool == "drag":
+                timing += f"   drag solve {1000 * app.drag_tool.solve_seconds:.2f} ms"
             counts = f"{model.n_vertices} vertices   {model.n_targets} targets"
             held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
             engaged = "   ATTENUATION ON" if posing.state.engaged else ""
@@ -364,6 +423,56 @@ def help_window(app, imgui) -> None:
             imgui.text_wrapped(description)
         imgui.end_table()
     imgui.end()
+
+
+def viewport_overlay(app, imgui) -> None:
+    """What the 3D view shows over the pose: the box being dragged, the pins, the grab."""
+    box_overlay(app, imgui)
+    pins_overlay(app, imgui)
+    grab_overlay(app, imgui)
+
+
+PIN_COLOUR = (1.0, 0.55, 0.1, 1.0)
+HANDLE_COLOUR = (1.0, 1.0, 1.0, 1.0)
+REACHED_COLOUR = (0.3, 0.9, 0.4, 1.0)
+AXIS_COLOURS = ((0.95, 0.3, 0.3, 0.9), (0.4, 0.9, 0.3, 0.9), (0.35, 0.55, 1.0, 0.9))
+
+
+def pins_overlay(app, imgui) -> None:
+    """Pins as orange squares with a dark rim: unlike the selection's dots."""
+    pins = app.posing.state.pins
+    if not pins or not app.view.markers:
+        return
+    draw = imgui.get_foreground_draw_list()
+    colour, rim = imgui.get_color_u32(PIN_COLOUR), imgui.get_color_u32((0.1, 0.05, 0.0, 1.0))
+    points = app.scene.positions[list(pins)].astype(np.float64)
+    for x, y in app.camera.project(points, *app.size):
+        draw.add_rect_filled((x - 4, y - 4), (x + 4, y + 4), colour)
+        draw.add_rect((x - 5, y - 5), (x + 5, y + 5), rim)
+
+
+def grab_overlay(app, imgui) -> None:
+    """The grab in progress: the handle (where the cursor asks the vertex to go), the point the
+    vertex reached, the line between them and the gap in mm; the constraint axis."""
+    grab = app.drag_tool.grab
+    if grab is None:
+        return
+    draw = imgui.get_foreground_draw_list()
+    project = app.camera.project
+    if grab.axis is not None:
+        span = app.posing.model.moved_span
+        axis = np.eye(3)[grab.axis] * span
+        ends = project(np.array([grab.start_point - axis, grab.start_point + axis]), *app.size)
+        draw.add_line(tuple(ends[0]), tuple(ends[1]), imgui.get_color_u32(AXIS_COLOURS[grab.axis]))
+    handle, reached = project(np.array([grab.handle, grab.reached]), *app.size)
+    handle, reached = tuple(handle), tuple(reached)
+    draw.add_line(handle, reached, imgui.get_color_u32((1.0, 1.0, 1.0, 0.6)))
+    draw.add_circle_filled(reached, 4.0, imgui.get_color_u32(REACHED_COLOUR))
+    draw.add_circle(handle, 6.0, imgui.get_color_u32(HANDLE_COLOUR), 0, 2.0)
+    label = f"gap {format_length(app, grab.gap)}"
+    if grab.axis is not None:
+        label += f"   along {'XYZ'[grab.axis]}"
+    draw.add_text((handle[0] + 10, handle[1] - 20), imgui.get_color_u32(HANDLE_COLOUR), label)
 
 
 def box_overlay(app, imgui) -> None:

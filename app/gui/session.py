@@ -6,7 +6,7 @@ A session file is JSON::
      "targets": null, "delta": false, "units": "cm", "vertices": 4842,
      "state": {"sliders": {name: w}, "reference": {name: w} | null, "selection": {...},
                "alpha": null | a | "inf", "free_mode": "all", "locked": [name, ...],
-               "bounds": true, "sparse": 0.0, "new_axes": "xyz"},
+               "bounds": true, "sparse": 0.0, "new_axes": "xyz", "pins": [vertex, ...]},
      "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg, "up": "y"},
      "view": {"wireframe": false, "heat_map": false,
               "parts": [{"name": "head", "visible": true, "pickable": true}, ...]}}
@@ -91,6 +91,7 @@ def session_json(
             "bounds": state.bounds,
             "sparse": state.sparse,
             "new_axes": state.new_axes,
+            "pins": list(state.pins),
         },
         "camera": {
             "target": list(camera.target),
@@ -163,6 +164,12 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
         sparse = float(saved.get("sparse", 0.0))
         if not 0.0 <= sparse <= 1.0:  # also NaN
             raise ValueError(f"sparse must be between 0 and 1, got {saved.get('sparse')!r}")
+        pins = saved.get("pins", [])
+        if not isinstance(pins, list) or not all(
+            isinstance(v, int) and not isinstance(v, bool) and 0 <= v < model.n_vertices
+            for v in pins
+        ):
+            raise ValueError(f"pins must be vertex indices below {model.n_vertices}")
         state = PoseState(
             sliders=sliders,
             reference=reference,
@@ -173,6 +180,7 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
             bounds=bool(saved.get("bounds", True)),
             sparse=sparse,
             new_axes=axes,
+            pins=tuple(sorted(set(pins))),
         )
         camera = _camera_fields(obj.get("camera", {}))
         view = _view_fields(obj.get("view", {}), model)

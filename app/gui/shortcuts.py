@@ -64,8 +64,12 @@ SHORTCUTS = (
         Shortcut(a, "toggle_axis", f"hold {a} of newly selected vertices", arguments=(a,))
         for a in "xyz"
     ),
+    Shortcut("b", "tool", "brush tool: paint a soft selection (Ctrl erases)", arguments=("brush",)),
     Shortcut(
-        "b", "toggle", "brush tool: paint a soft selection (Ctrl erases)", arguments=("brush",)
+        "d",
+        "tool",
+        "drag tool: drag a point of the face, the sliders follow (Ctrl+click pins)",
+        arguments=("drag",),
     ),
     Shortcut("g", "grow_selection", "grow the selection by one ring"),
     Shortcut("g", "shrink_selection", "shrink the selection by one ring", shift=True),
@@ -90,6 +94,9 @@ MOUSE_HELP = (
         "select the nearest vertex of the triangle under the cursor (Shift adds, Ctrl removes)",
     ),
     ("drag", "box select the visible vertices (Shift adds, Ctrl removes)"),
+    ("drag tool: press and drag", "move the vertex under the cursor; the sliders follow"),
+    ("drag tool: X, Y, Z while dragging", "along that axis only (again: free); Esc cancels"),
+    ("drag tool: Ctrl+click", "pin a vertex, or unpin it (pins stay put while you drag)"),
     ("middle drag, Alt+left drag", "orbit"),
     ("Shift+middle drag, Alt+middle drag", "pan"),
     ("wheel, Alt+right drag", "zoom"),

@@ -33,6 +33,7 @@ class PoseState:
     # formula as written)
     sparse: float = 0.0  # prefer corrections that change few sliders (the solver's L1 strength)
     new_axes: str = "xyz"  # axes that newly selected vertices get
+    pins: tuple[int, ...] = ()  # vertices a drag keeps where they are (sorted)
 
     @property
     def engaged(self) -> bool:
@@ -74,6 +75,24 @@ def release(state: PoseState, applied: np.ndarray, model: BlendshapeModel) -> Po
     if state.bounds:
         sliders = np.clip(sliders, model.ranges[:, 0], model.ranges[:, 1])
     return replace(state, sliders=sliders, reference=None)
+
+
+def set_pose(state: PoseState, weights: np.ndarray) -> PoseState:
+    """The weights a drag found become the pose.  While attenuation is engaged they become the
+    reference too, so that the face shows them as they are: the drag held the selection itself,
+    and later slider moves are corrected from there."""
+    sliders = np.array(weights, dtype=np.float64)
+    if state.engaged:
+        return replace(state, sliders=sliders, reference=sliders.copy())
+    return replace(state, sliders=sliders)
+
+
+def toggle_pin(state: PoseState, vertex: int) -> PoseState:
+    return set_pins(state, set(state.pins) ^ {int(vertex)})
+
+
+def set_pins(state: PoseState, pins) -> PoseState:
+    return replace(state, pins=tuple(sorted(int(v) for v in set(pins))))
 
 
 def mirror_pose(state: PoseState, model: BlendshapeModel, twins) -> PoseState:
@@ -228,6 +247,13 @@ class History:
 
     def end_gesture(self) -> None:
         self._gesture = None
+
+    def cancel_gesture(self, current: PoseState) -> PoseState:
+        """Drop the gesture in progress: the state before it, with no step to undo or redo."""
+        if self._gesture is None or not self._undo:
+            return current
+        self._gesture = None
+        return self._undo.pop()
 
     def undo(self, current: PoseState) -> PoseState:
         if not self._undo:

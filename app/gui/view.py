@@ -19,6 +19,9 @@ BRUSH_FACE_FRACTION = 0.04
 #: Parts whose names say they are shells over the skin (eyelashes, brows as cards, eyebrows
 #: hair, tear lines): not pickable by default, so clicks reach the skin under them.
 OVERLAY_PART_WORDS = ("lash", "brow_hair", "eyebrowhair", "tear", "cornea", "occlusion")
+#: What a press in the 3D view does: select (click, box), paint a soft selection, or drag a
+#: point of the face (direct manipulation).
+TOOLS = ("select", "brush", "drag")
 
 
 def is_overlay_part(name: str) -> bool:
@@ -40,7 +43,7 @@ class ViewSettings:
     show_interference: bool = False
     show_help: bool = False
     filter_text: str = ""  # the sliders panel's filter
-    brush: bool = False
+    tool: str = "select"  # one of TOOLS
     brush_radius: float = 0.01  # model units (a fraction of the face, whatever the units)
     brush_strength: float = 1.0
 
@@ -54,6 +57,10 @@ class ViewSettings:
             part_pickable=tuple(not is_overlay_part(part.name) for part in model.parts),
             brush_radius=BRUSH_FACE_FRACTION * model.moved_span,
         )
+
+    @property
+    def brush(self) -> bool:
+        return self.tool == "brush"
 
     def shown(self, uncorrected: bool) -> Shown:
         """What the scene draws beside the pose."""
