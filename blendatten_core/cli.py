@@ -43,25 +43,24 @@ def _strength(text: str) -> float:
 def _drag(text: str) -> tuple[int, tuple[float, float, float]]:
     """``VERTEX:dx,dy,dz`` for argparse."""
     vertex, colon, rest = text.partition(":")
+    problem = f"expected VERTEX:dx,dy,dz (a vertex index and a finite displacement), got {text!r}"
     try:
-        index = int(vertex)
         displacement = tuple(float(part) for part in rest.split(","))
     except ValueError:
-        index, displacement = -1, ()
-    if not colon or index < 0 or len(displacement) != 3 or not np.all(np.isfinite(displacement)):
-        raise argparse.ArgumentTypeError(
-            f"expected VERTEX:dx,dy,dz (a vertex index and a finite displacement), got {text!r}"
-        )
-    return index, displacement
+        displacement = ()
+    if not colon or len(displacement) != 3 or not np.all(np.isfinite(displacement)):
+        raise argparse.ArgumentTypeError(problem)
+    return _vertex(vertex, problem), displacement
 
 
-def _vertex(text: str) -> int:
+def _vertex(text: str, problem: str | None = None) -> int:
+    """A vertex index (>= 0) for argparse."""
     try:
         index = int(text)
     except ValueError:
         index = -1
     if index < 0:
-        raise argparse.ArgumentTypeError(f"expected a vertex index (>= 0), got {text!r}")
+        raise argparse.ArgumentTypeError(problem or f"expected a vertex index (>= 0), got {text!r}")
     return index
 
 
@@ -548,6 +547,11 @@ def _attenuate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: A drag may ask for at most this many times the region the targets move: beyond it the
+#: request is a typo, and its squares would leave the range of the numbers.
+DRAG_SPAN_LIMIT = 1000.0
+
+
 def _manipulate(args: argparse.Namespace) -> int:
     from .io import read_selection, read_weights, write_json
     from .manipulation import DragTarget, ManipulationSettings, ManipulationSolver
@@ -558,8 +562,6 @@ def _manipulate(args: argparse.Namespace) -> int:
         raise InputError(out, "the output must be a .json file")
     if args.alpha is not None and not args.select:
         raise InputError(None, "--alpha is the weight of the --select coordinates; give both")
-    if args.alpha == np.inf:
-        raise InputError(None, "--alpha must be finite for a drag (a large value holds firmly)")
     _check_output_folder(out)
     model = load_model_arguments(args)
     source = args.model or "embedded face"
@@ -567,9 +569,18 @@ def _manipulate(args: argparse.Namespace) -> int:
     for vertex in [vertex for vertex, _ in args.drag] + args.pin:
         if vertex >= n:
             raise InputError(source, f"vertex {vertex} is out of range (0..{n - 1})")
-    dragged = [vertex for vertex, _ in args.drag]
-    if len(set(dragged)) != len(dragged) or set(dragged) & set(args.pin):
+    chosen = [vertex for vertex, _ in args.drag] + args.pin
+    if len(set(chosen)) != len(chosen):
         raise InputError(None, "each vertex may be dragged or pinned once")
+    limit = DRAG_SPAN_LIMIT * max(model.moved_span, model.delta_threshold, 1e-300)
+    for vertex, displacement in args.drag:
+        length = float(np.abs(displacement).max())  # no squares: they could overflow
+        if length > limit:
+            raise InputError(
+                None,
+                f"the drag of vertex {vertex} asks for {format_mm(length, model.units)}, over "
+                f"{DRAG_SPAN_LIMIT:g} times the region the targets move",
+            )
     w_start = read_weights(args.weights, model) if args.weights else model.default_weights
     held = read_selection(args.select, model) if args.select else Selection()
     settings = ManipulationSettings(
@@ -577,7 +588,10 @@ def _manipulate(args: argparse.Namespace) -> int:
     )
     solver = ManipulationSolver(model, settings)
     drags = [DragTarget.along(vertex, displacement) for vertex, displacement in args.drag]
-    result = solver.solve(w_start, drags, compare=True)
+    try:
+        result = solver.solve(w_start, drags, compare=True)
+    except (ValueError, np.linalg.LinAlgError) as error:
+        raise InputError(source, f"the drag cannot be solved ({error})") from None
     record = {
         "weights": model.weight_mapping(result.weights),
         "drags": [
@@ -585,12 +599,10 @@ def _manipulate(args: argparse.Namespace) -> int:
             for vertex, displacement in args.drag
         ],
         "pins": list(args.pin),
-        "alpha": solver.alpha if held else None,
+        "alpha": None if not held else (solver.alpha if np.isfinite(solver.alpha) else "inf"),
         "bounded": not args.unbounded,
         "metrics": result.as_dict(model.to_mm),
     }
-    write_json(out, record)
-    worst = max(result.reach_errors)
     held_text = ""
     if held:
         held_text = (
@@ -598,10 +610,13 @@ def _manipulate(args: argparse.Namespace) -> int:
             f"{format_mm(result.held_motion, model.units)} (a = {solver.alpha:.6g})"
         )
     pins_text = f", pins moved {format_mm(result.pin_motion, model.units)}" if args.pin else ""
-    print(
-        f"reached within {format_mm(worst, model.units)}{pins_text}{held_text}, "
-        f"{result.sliders_changed} sliders changed; wrote {out}"
+    stopped = "" if result.converged else " (the solve stopped early: the nearest pose it found)"
+    summary = (
+        f"reached within {format_mm(max(result.reach_errors), model.units)}{pins_text}"
+        f"{held_text}, {result.sliders_changed} sliders changed{stopped}; wrote {out}"
     )
+    write_json(out, record)
+    print(summary)
     return 0
 
 

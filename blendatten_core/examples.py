@@ -191,9 +191,15 @@ def free_motion(selection: Selection, reference: np.ndarray, positions: np.ndarr
 
 def most_moved_vertices(model: BlendshapeModel, target: str | int, count: int) -> np.ndarray:
     """The ``count`` vertices that ``target`` moves furthest, furthest first."""
+    return _most_moved(model, target, count)[0]
+
+
+def _most_moved(model: BlendshapeModel, target: str | int, count: int):
+    """:func:`most_moved_vertices` and how far the target moves each."""
     index = target if isinstance(target, (int, np.integer)) else model.target_index(target)
-    column = model.deltas[:, index].toarray().reshape(-1, 3)
-    return np.argsort(np.linalg.norm(column, axis=1), kind="stable")[::-1][:count]
+    motion = np.linalg.norm(model.deltas[:, index].toarray().reshape(-1, 3), axis=1)
+    vertices = np.argsort(motion, kind="stable")[::-1][:count]
+    return vertices, motion[vertices]
 
 
 def _case(model, title, selection, placed: dict[int, float], moves: dict[int, float], note=""):
@@ -363,12 +369,9 @@ class DragCase:
 
 def front_vertex(model: BlendshapeModel, target: int) -> int:
     """Of the vertices ``target`` moves most, the one nearest the viewer of a front view."""
-    candidates = most_moved_vertices(model, target, DRAG_CANDIDATES)
-    moved = candidates[
-        np.linalg.norm(model.deltas[:, target].toarray().reshape(-1, 3)[candidates], axis=1) > 0
-    ]
-    front = model.neutral[moved] @ front_vector(model.up)
-    return int(moved[np.argmax(front)])
+    candidates, motion = _most_moved(model, target, DRAG_CANDIDATES)
+    moved = candidates[motion > 0]
+    return int(moved[np.argmax(model.neutral[moved] @ front_vector(model.up))])
 
 
 def drag_case(model: BlendshapeModel) -> DragCase:

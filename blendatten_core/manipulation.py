@@ -15,7 +15,8 @@ slider change ``x`` from the sliders when the drag began (``w0``) minimises::
   it), all three for a drag along an axis or one typed on the command line;
 * ``S``, ``L`` and ``a`` are the held selection, its soft weights and ``a`` as in attenuation (the
   term is there only while attenuation is engaged, or a selection is given on the command line):
-  the held coordinates move as little as possible;
+  the held coordinates move as little as possible (``a`` beyond :data:`ALPHA_LIMIT`, infinity
+  included, holds as that one does);
 * ``D_q`` are the rows of pinned vertices, held with ``p = PIN_WEIGHT`` times a dragged
   coordinate's weight, so a pin moves about 1/p as much as it would unpinned;
 * ``mu |x|^2`` keeps the sliders near where they were (Lewis and Anjyo's term).  ``mu`` is
@@ -57,6 +58,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg import lapack
 
+from .examples import SLIDER_CHANGE
 from .model import BlendshapeModel
 from .selection import Selection
 from .solver import default_alpha
@@ -64,6 +66,13 @@ from .tolerances import TOL
 
 #: Pins hold with this many times the weight of a dragged coordinate.
 PIN_WEIGHT = 1e4
+#: A larger ``a`` (infinity included) holds the selection as this one does: the held rows would
+#: outweigh the regulariser by more than the factorisations can resolve, and the held motion is
+#: already about 1/ALPHA_LIMIT of the unheld one.
+ALPHA_LIMIT = 1e8
+#: A smaller ``a`` holds nothing a float64 solve can see (the held rows would weigh 1e-9 of the
+#: regulariser's): the term is left out, as for ``a = 0``.
+ALPHA_FLOOR = 1e-12
 #: The regulariser's strength relative to the drag's strongest slider (see the module text).
 REGULARISATION = 1e-3
 #: Primal-dual active-set steps before the monotone method takes over.
@@ -107,8 +116,8 @@ class ManipulationSettings:
     regularisation: float = REGULARISATION
 
     def __post_init__(self):
-        if self.alpha is not None and not (0.0 <= self.alpha < np.inf):
-            raise ValueError(f"a must be finite and >= 0 for a drag, got {self.alpha}")
+        if self.alpha is not None and not self.alpha >= 0.0:  # also NaN
+            raise ValueError(f"a must be >= 0, got {self.alpha}")
         if not (0.0 < self.regularisation < np.inf):
             raise ValueError(
                 f"the regularisation must be finite and > 0, got {self.regularisation}"
@@ -137,8 +146,8 @@ class ManipulationResult:
 
     @property
     def sliders_changed(self) -> int:
-        """Sliders moved by more than 0.01."""
-        return int((np.abs(self.change) > 0.01).sum())
+        """Sliders moved by more than :data:`~blendatten_core.examples.SLIDER_CHANGE`."""
+        return int((np.abs(self.change) > SLIDER_CHANGE).sum())
 
     def as_dict(self, to_mm) -> dict:
         """The metrics (not the weights) as JSON outputs write them, lengths through ``to_mm``
@@ -157,6 +166,7 @@ class ManipulationResult:
             "largest_slider_change": float(np.abs(self.change).max(initial=0.0)),
             "sliders_changed": self.sliders_changed,
             "face_solves": self.iterations,
+            "converged": self.converged,
         }
 
 
@@ -177,8 +187,8 @@ class _Rows:
         self.held_rows = model.selected_rows(held.coordinates)  # S, unweighted (metrics)
         self.held_slots = np.unique(held.coordinates // 3, return_inverse=True)[1]
         held_part = None
-        if held and alpha > 0.0:
-            held_part = np.sqrt(alpha * held.weights)[:, None] * self.held_rows
+        if held and alpha >= ALPHA_FLOOR:
+            held_part = np.sqrt(min(alpha, ALPHA_LIMIT) * held.weights)[:, None] * self.held_rows
         parts = [p for p in (drag_part, pin_part, held_part) if p is not None]
         self.A = np.ascontiguousarray(np.vstack(parts))
         self.At = np.ascontiguousarray(self.A.T)  # (m, R): rows gathered per free slider
@@ -198,6 +208,10 @@ class _Rows:
         z = scipy.linalg.cho_solve(self.factor, b)
         residual = b - self.mu * z - self.A @ (self.At @ z)
         return z + scipy.linalg.cho_solve(self.factor, residual)
+
+    def cost(self, x: np.ndarray, b: np.ndarray) -> float:
+        """The objective ``|A x - b|^2 + mu |x|^2``."""
+        return float(np.sum((self.A @ x - b) ** 2) + self.mu * (x @ x))
 
     def _kernel(self, columns: np.ndarray) -> np.ndarray:
         """``mu I + A_F A_F^T`` for the sliders whose columns (rows of ``At``) are given."""
@@ -390,8 +404,10 @@ def _solve(rows: _Rows, b: np.ndarray, lower, upper, warm):
         state[below], state[above], state[release] = LOWER, UPPER, FREE
         if state.tobytes() in seen:
             break
-    # Ill-conditioned rows (a large a) can keep it from settling: the monotone method, from
-    # the last move's answer (feasible, and near), ends it.
+    # Rows of very different weights (a large a, pins) can keep it from settling: the
+    # monotone method ends it, from the better of two feasible points (the last move's answer,
+    # this one's last iterate clipped to the box).
+    start = min((start, np.clip(x, lower, upper)), key=lambda point: rows.cost(point, b))
     return _primal_active_set(rows, b, lower, upper, start, solves)
 
 

@@ -125,5 +125,7 @@ def format_mm(length: float, units: str) -> str:
     value = to_mm(length, units)
     if value == 0.0:
         return "0 mm"
+    if not math.isfinite(value) or abs(value) >= 1e5:
+        return f"{value:.3g} mm"
     digits = max(0, 2 - math.floor(math.log10(abs(value))))
     return f"{value:.{min(digits, 4)}f} mm"

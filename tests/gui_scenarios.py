@@ -420,6 +420,11 @@ def dragging_points_moves_the_sliders(driver, face):
     driver.key("e")
     assert app.posing.state.engaged
     lid_before = face.blend(app.posing.applied())[eyelid.vertices]
+    engaged = app.posing.state
+    x, y = (round(v) for v in app.camera.project(
+        app.scene.renderer.positions[[corner]].astype(np.float64), *app.size)[0])  # fmt: skip
+    driver.click(x, y)  # a press that does not move changes nothing
+    assert app.posing.state is engaged
     grab = grab_and_move(driver, corner, 5.0)
     lid_after = face.blend(app.posing.applied())[eyelid.vertices]
     held = np.linalg.norm(lid_after - lid_before, axis=1).max()
@@ -451,6 +456,11 @@ def dragging_points_moves_the_sliders(driver, face):
     grab_and_move(driver, corner, 5.0)
     assert np.linalg.norm(position(other) - pinned_at) < 0.0001
     assert app.posing.state.sliders[smile] > before[smile] + 0.05
+
+    # A pinned vertex that is grabbed follows the cursor (its pin gives way while it is held).
+    moved_pin = grab_and_move(driver, other, 3.0)
+    assert moved_pin.result.reach_errors[0] < 0.0005 and app.posing.state.pins == (other,)
+    app.action_undo()
 
     # 4. X while dragging: along x only, however the cursor moves.
     grab = grab_and_move(driver, corner, 4.0, keys=("x",))

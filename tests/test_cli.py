@@ -379,6 +379,8 @@ def test_manipulate_stays_in_the_slider_ranges_by_default(files):
         (("--drag", "30:0,0,0"), "rig.npz: vertex 30 is out of range (0..29)"),
         (("--drag", "1:0,0,0", "--pin", "31"), "rig.npz: vertex 31 is out of range"),
         (("--drag", "1:0,0,0", "--pin", "1"), "each vertex may be dragged or pinned once"),
+        (("--drag", "1:0,0,0", "--pin", "4", "4"), "each vertex may be dragged or pinned once"),
+        (("--drag", "1:1e160,0,0"), "over 1000 times the region the targets move"),
         (("--drag", "1:0,0"), "expected VERTEX:dx,dy,dz"),
         (("--drag", "x:0,0,0"), "expected VERTEX:dx,dy,dz"),
         (("--drag", "1:0,inf,0"), "expected VERTEX:dx,dy,dz"),
@@ -407,3 +409,19 @@ def test_manipulate_bad_input_is_one_line_and_exit_2(files, extra, message):
     if not lines[-1].startswith("blendatten manipulate: error: argument"):  # argparse's usage
         assert len(lines) == 1, result.stderr
     assert set(tmp.iterdir()) == before  # nothing written
+
+
+def test_manipulate_with_an_infinite_or_huge_a_holds_firmly(files):
+    tmp = files[0]
+    args = ["manipulate", str(tmp / "rig.npz"), "--drag", "5:0.2,-0.1,0.3"]
+    args += ["--select", str(tmp / "sel.json"), "--unbounded"]
+    results = {}
+    for alpha in ("inf", "1e200", "1e8"):
+        out = tmp / f"drag-{alpha}.json"
+        assert main([*args, "--alpha", alpha, "--out", str(out)]) == 0
+        results[alpha] = json.loads(out.read_text())
+    assert results["inf"]["alpha"] == "inf"
+    for alpha in ("inf", "1e200"):
+        assert results[alpha]["weights"] == pytest.approx(results["1e8"]["weights"], abs=1e-9)
+    metrics = results["inf"]["metrics"]
+    assert metrics["held_motion_mm"] < 1e-3 * metrics["held_motion_unheld_mm"]

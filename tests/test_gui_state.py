@@ -188,14 +188,56 @@ def test_pins_are_a_sorted_set():
     assert edits.set_pins(state, [5, 5, 1]).pins == (1, 5)
 
 
-def test_a_cancelled_gesture_leaves_no_step(face):
+def test_a_cancelled_gesture_leaves_the_history_as_before_it(face):
     history = History()
     start = edits.initial_state(face)
-    history.record(start, merge="grab")
-    moved = edits.set_slider(start, face, 0, 0.7)
-    assert history.cancel_gesture(moved) is start
-    assert not history.can_undo and not history.can_redo
-    assert history.cancel_gesture(start) is start  # no gesture: nothing to cancel
+    moved = edits.set_slider(start, face, 1, 0.3)
+    history.record(start)
+    back = history.undo(moved)  # something to redo
+    history.record(back, merge="grab")
+    dragged = edits.set_slider(back, face, 0, 0.7)
+    assert history.cancel_gesture(dragged) is back
+    assert history.can_redo and history.redo(back) is moved  # the redo survives the cancel
+    assert history.cancel_gesture(moved) is moved  # no gesture: nothing to cancel
+
+
+def test_a_gesture_that_moves_sliders_only_later_still_clears_the_redo(face):
+    """A gesture whose first frame changes no slider (a press before the cursor moves) keeps
+    what can be redone; once a later frame moves sliders, a redo must not bring back the
+    sliders from before it (the gesture would be lost)."""
+    history = History()
+    start = edits.initial_state(face)
+    moved = edits.set_slider(start, face, 1, 0.3)
+    history.record(start)
+    back = history.undo(moved)
+    history.record(back, merge="grab", sliders_changed=False)
+    dragged = edits.set_slider(back, face, 0, 0.7)
+    history.record(back, merge="grab", sliders_changed=True)
+    history.end_gesture()
+    assert not history.can_redo
+    assert history.redo(dragged) is dragged
+    assert history.undo(dragged) is back
+
+
+def test_a_drag_with_any_a_from_a_session_solves(face):
+    """A session may hold any a >= 0, infinity included: a drag while engaged still solves,
+    holding the selection as firmly as the largest a the solver takes."""
+    from blendatten_app.gui.dragging import DragTool
+
+    case = examples.eyelid_case(face)
+    camera = Camera(aspect=1.6).framing_points(face.neutral)
+    corner = int(examples.most_moved_vertices(face, "mouthSmileLeft", 1)[0])
+    x, y = camera.project(face.neutral[[corner]], 1280, 800)[0]
+    for alpha in (float("inf"), 1e300, 1e-300):
+        state = edits.set_alpha(
+            edits.set_selection(edits.initial_state(face), case.selection), alpha
+        )
+        state = edits.engage(state, state.sliders)
+        tool = DragTool(face)
+        tool.begin(corner, camera, (x, y), (1280, 800), state.sliders)
+        assert tool.follow(camera, (x, y), state) is None  # not moved yet: nothing solved
+        weights = tool.follow(camera, (x, y - 10), state)
+        assert weights is not None and np.all(np.isfinite(weights))
 
 
 def test_slider_groups():

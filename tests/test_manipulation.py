@@ -278,8 +278,8 @@ def test_bad_drag_input(rng):
         solver.solve(np.zeros(4), [DragTarget.along(1, (0, 0, 0))])
     with pytest.raises(ValueError, match="pinned vertex -1"):
         solver.configure(ManipulationSettings(pins=(-1,)))
-    with pytest.raises(ValueError, match="a must be finite"):
-        ManipulationSettings(alpha=np.inf)
+    with pytest.raises(ValueError, match="a must be >= 0"):
+        ManipulationSettings(alpha=-1.0)
     with pytest.raises(ValueError, match="regularisation"):
         ManipulationSettings(regularisation=0.0)
 
@@ -319,3 +319,21 @@ def test_holding_the_eyelid_keeps_it_while_the_mouth_is_dragged(face):
     assert result.held_motion_unheld > 0.0
     assert result.held_motion < 0.1 * result.held_motion_unheld
     assert result.reach_errors[0] < 0.0005
+
+
+def test_an_infinite_a_holds_as_the_largest_finite_one(rng):
+    from blendatten_core.manipulation import ALPHA_LIMIT
+
+    model = random_model(rng, n=30, m=12)
+    held = Selection.from_vertices([4, 9])
+    drags = [DragTarget.along(2, (0.3, 0.1, -0.2))]
+    weights = [
+        ManipulationSolver(model, ManipulationSettings(held=held, alpha=a)).solve(
+            np.zeros(12), drags
+        )
+        for a in (np.inf, 1e300, ALPHA_LIMIT)
+    ]
+    for result in weights[:2]:
+        np.testing.assert_allclose(result.weights, weights[2].weights, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="a must be >= 0"):
+        ManipulationSettings(alpha=np.nan)

@@ -116,10 +116,13 @@ class PosingApp:
         viewport, scene, state = self.viewport, self.scene, self.posing.state
         if not selecting:
             viewport.box = None
+        dragging = selecting and self.view.tool == "drag"
+        if self.drag_tool.grab is not None and not (dragging and io.mouse_down[0]):
+            self._end_grab()  # released, or the view stopped taking drags (the split view)
         grabbing = self.drag_tool.grab is not None
         if not io.want_capture_mouse or viewport.box is not None or grabbing:
             self.camera = viewport.navigate(io, self.camera, self.size)
-        if selecting and self.view.tool == "drag":
+        if dragging:
             self._drag_input(imgui, io)
         elif selecting and (not io.want_capture_mouse or viewport.box is not None):
             view = self.view
@@ -158,16 +161,18 @@ class PosingApp:
                 return
             tool.begin(hit.vertex, self.camera, mouse, self.size, self.applied)
             return
-        if not io.mouse_down[0]:
-            self._end_grab()
-            return
         if imgui.is_key_pressed(imgui.Key.escape, False):
             self.cancel_grab()
             return
         for axis in AXES:
-            if imgui.is_key_pressed(getattr(imgui.Key, axis), False):
+            if not io.key_ctrl and imgui.is_key_pressed(getattr(imgui.Key, axis), False):
                 tool.toggle_axis(axis)
-        weights = tool.follow(self.camera, mouse, self.posing.state)
+        try:
+            weights = tool.follow(self.camera, mouse, self.posing.state)
+        except (ValueError, np.linalg.LinAlgError) as error:  # never lose the work to a solve
+            self.cancel_grab()
+            self.error = f"the drag could not be solved: {error}"
+            return
         if weights is not None:
             self.edit(edits.set_pose, weights, merge="grab")
 
@@ -189,8 +194,8 @@ class PosingApp:
     def _shortcuts(self, imgui, io) -> None:
         grabbing = self.drag_tool.grab is not None
         for shortcut in SHORTCUTS:
-            if grabbing and shortcut.action == "toggle_axis":
-                continue  # X, Y and Z constrain the drag instead
+            if grabbing and shortcut.action != "undo":
+                continue  # a drag takes the keys (X, Y, Z, Esc); Ctrl+Z cancels it
             if (io.key_ctrl, io.key_shift, io.key_alt) != (
                 shortcut.ctrl,
                 shortcut.shift,

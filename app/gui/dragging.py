@@ -16,7 +16,6 @@ the app turns each move's weights into an edit (``state.set_pose``), one undo st
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -35,9 +34,6 @@ from ..camera import Camera
 from .state import PoseState
 
 AXES = "xyz"
-#: What an infinite ``a`` (a session may hold one) becomes for a drag, which needs a finite
-#: weight: far above any slider's, so the selection holds as firmly as the rig allows.
-FIRM_ALPHA = 1e6
 
 
 @dataclass
@@ -128,14 +124,13 @@ class DragTool:
         self.last: tuple[np.ndarray, Grab] | None = None
 
     @staticmethod
-    def settings(state: PoseState) -> ManipulationSettings:
-        alpha = state.alpha
-        if alpha is not None and not math.isfinite(alpha):
-            alpha = FIRM_ALPHA
+    def settings(state: PoseState, vertex: int) -> ManipulationSettings:
+        """What a grab of ``vertex`` solves with: the pins (not the grabbed vertex itself,
+        which would fight the cursor), the selection while engaged, the document's options."""
         return ManipulationSettings(
-            pins=state.pins,
+            pins=tuple(pin for pin in state.pins if pin != vertex),
             held=state.selection if state.engaged else Selection(),
-            alpha=alpha,
+            alpha=state.alpha,
             bounds=state.bounds,
             locked=state.locked,
         )
@@ -170,9 +165,11 @@ class DragTool:
         handle = grab.handle_under(camera, mouse)
         if handle is None or (grab.moved and np.array_equal(handle, grab.handle)):
             return None
+        if grab.result is None and np.array_equal(handle, grab.start_point):
+            return None  # a press that has not moved yet asks for nothing
         grab.handle, grab.moved = handle, True
         start = time.perf_counter()
-        self.solver.configure(self.settings(state))
+        self.solver.configure(self.settings(state, grab.vertex))
         grab.result = self.solver.solve(
             grab.start_weights, [grab.target()], compare=bool(state.engaged and state.selection)
         )

@@ -229,6 +229,7 @@ class History:
         self._redo: list[PoseState] = []
         self._rebased = False  # edits since the last undo: redo applies slider values only
         self._gesture: str | None = None
+        self._before_gesture: tuple[list[PoseState], bool] = ([], False)  # its redo stack
         self._limit = limit
 
     def record(
@@ -236,8 +237,14 @@ class History:
     ) -> None:
         """Note the state an edit replaces."""
         if merge is not None and merge == self._gesture:
-            return  # the gesture's first frame already saved the state before it
+            # The gesture's first frame already saved the state before it; if only a later
+            # frame moves sliders, what could be redone is gone from then on.
+            if sliders_changed and (self._redo or self._rebased):
+                self._redo.clear()
+                self._rebased = False
+            return
         self._gesture = merge
+        self._before_gesture = (list(self._redo), self._rebased)
         self._undo.append(previous)
         del self._undo[: -self._limit]
         if sliders_changed:
@@ -249,10 +256,12 @@ class History:
         self._gesture = None
 
     def cancel_gesture(self, current: PoseState) -> PoseState:
-        """Drop the gesture in progress: the state before it, with no step to undo or redo."""
+        """Drop the gesture in progress: the state before it, and what could be undone and
+        redone before it."""
         if self._gesture is None or not self._undo:
             return current
         self._gesture = None
+        self._redo, self._rebased = self._before_gesture
         return self._undo.pop()
 
     def undo(self, current: PoseState) -> PoseState:
