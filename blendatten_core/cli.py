@@ -167,11 +167,26 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
     attenuate.add_argument(
         "--weights",
         required=True,
-        metavar="W.json|FRAMES.csv",
-        help='slider weights {"weights": {name: value}}, or a CSV curve "frame,<name>,..."',
+        metavar="W.json|FRAMES.csv|CAPTURE.csv|ANIM.glb",
+        help='slider weights {"weights": {name: value}}, a CSV curve "frame,<name>,...", a face '
+        "capture CSV (Timecode, BlendShapeCount, ...), or a glTF file's animation",
     )
     attenuate.add_argument(
-        "--ref", metavar="REF.json", help="weights when attenuation was engaged (default: zeros)"
+        "--ref",
+        metavar="REF.json|BASE.csv|BASE.glb",
+        help="weights when attenuation was engaged (default: zeros), or a base layer: a curve, "
+        "capture or glTF animation the held coordinates follow, frame by frame",
+    )
+    attenuate.add_argument(
+        "--rate", type=float, metavar="FPS", help="frames per second, where the file does not say"
+    )
+    attenuate.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF --weights (default: the first)",
+    )
+    attenuate.add_argument(
+        "--ref-animation", metavar="NAME|INDEX", help="which animation of a glTF --ref"
     )
     _add_alpha(attenuate)
     attenuate.add_argument(
@@ -198,7 +213,7 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
         help="prefer corrections that change few sliders (an L1 term; S from 0 to 1, relative to "
         f"the move, {FEW_SLIDERS:g} when not given)",
     )
-    attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv")
+    attenuate.add_argument("--out", required=True, metavar="OUT.json|OUT.csv|OUT.glb")
     attenuate.set_defaults(handler=_attenuate)
 
     manipulate = commands.add_parser(
@@ -469,24 +484,19 @@ def _check_corrected(applied: np.ndarray, source: str, labels: list[str] | None 
 
 def _attenuate(args: argparse.Namespace) -> int:
     from .examples import metrics_record, sliders_changed
-    from .io import (
-        read_frames_csv,
-        read_selection,
-        read_weights,
-        write_frames_csv,
-        write_json,
-    )
+    from .io import read_selection, read_weights, write_json
+    from .io.clips import read_frames, read_reference, write_frames
     from .solver import AttenuationSolver
 
+    animated = Path(args.weights).suffix.lower() != ".json"
+    out = Path(args.out)
+    expected = (".csv", ".glb") if animated else (".json",)
+    if out.suffix.lower() not in expected:
+        kinds = " or ".join(expected)
+        raise InputError(out, f"the output must be a {kinds} file for this --weights")
+    _check_output_folder(out)
     model = load_model_arguments(args)
     selection = read_selection(args.select, model)
-    curve = Path(args.weights).suffix.lower() == ".csv"
-    out = Path(args.out)
-    expected = ".csv" if curve else ".json"
-    if out.suffix.lower() != expected:
-        raise InputError(out, f"the output must be a {expected} file for a {expected} --weights")
-    _check_output_folder(out)
-    w_ref = read_weights(args.ref, model) if args.ref else np.zeros(model.n_targets)
 
     free: str | list[str] = args.free
     if free not in ("all", "used"):
@@ -508,17 +518,26 @@ def _attenuate(args: argparse.Namespace) -> int:
     except ValueError as error:
         raise InputError(None, str(error)) from None
 
-    if curve:
-        labels, columns, frames = read_frames_csv(args.weights, model)
-        outcome = solver.solve_many(frames, w_ref)
+    if animated:
+        frames = read_frames(args.weights, model, rate=args.rate, animation=args.animation)
+        w_ref = np.zeros(model.n_targets)
+        if args.ref:
+            w_ref = read_reference(args.ref, model, frames, animation=args.ref_animation)
+        outcome = solver.solve_many(frames.weights, w_ref)
         applied = outcome.weights
-        _check_corrected(applied, args.weights, labels)
-        # The input's columns first, then any other slider the correction moved.
-        changed = np.flatnonzero(np.abs(applied).max(axis=0) > 0)
-        extra = [model.names[i] for i in changed if model.names[i] not in set(columns)]
-        write_frames_csv(out, labels, columns + extra, model, applied)
-        print(f"corrected {len(labels)} frames (a = {solver.alpha:.6g}); wrote {out}")
+        _check_corrected(applied, args.weights, frames.labels)
+        write_frames(out, frames, model, applied)
+        layered = " over the base layer" if np.ndim(w_ref) == 2 else ""
+        print(
+            f"corrected {len(frames.labels)} frames{layered} (a = {solver.alpha:.6g}); wrote {out}"
+        )
+        for note in frames.clip.notes if frames.clip is not None else ():
+            print(note)
     else:
+        if args.ref and Path(args.ref).suffix.lower() != ".json":
+            raise InputError(args.ref, "a pose's reference is a pose (.json); a base layer is "
+                                       "for animations")  # fmt: skip
+        w_ref = read_weights(args.ref, model) if args.ref else np.zeros(model.n_targets)
         w_slider = read_weights(args.weights, model)
         outcome = solver.solve(w_slider, w_ref)
         applied = outcome.weights

@@ -537,11 +537,13 @@ class AttenuationSolver:
         )
         dw1 = w_slider - w_ref
         free = self._free_mask(w_slider[None], w_ref)
-        applied, status = self._solve_frames(w_slider[None], dw1[None], w_ref, free)
+        applied, status = self._solve_frames(w_slider[None], dw1[None], free)
         return SolveResult(applied[0], status, self._held, dw1, applied[0] - w_ref)
 
     def solve_many(self, w_slider, w_ref=None) -> CurveResult:
-        """``solve`` for each row of ``w_slider`` ((frames, m)), one selection and reference.
+        """``solve`` for each row of ``w_slider`` ((frames, m)), one selection; ``w_ref`` one
+        reference ((m,)) or one per frame ((frames, m): a base layer that the slider curve
+        edits, the held coordinates following the base).
 
         With ``free="used"`` the sliders in use anywhere in the curve (or the reference) are free,
         so an animation curve is corrected by one continuous rule.
@@ -553,13 +555,19 @@ class AttenuationSolver:
                 f"frames must have shape (frames, {model.n_targets}), got {frames.shape}"
             )
         check_weight_values(frames, "frame weights")
-        w_ref = (
-            np.zeros(model.n_targets)
-            if w_ref is None
-            else model.check_weights(w_ref, what="reference weights")
-        )
+        if w_ref is None:
+            w_ref = np.zeros(model.n_targets)
+        elif np.ndim(w_ref) == 2:
+            w_ref = np.asarray(w_ref, dtype=np.float64)
+            if w_ref.shape != frames.shape:
+                raise ValueError(
+                    f"a reference per frame must have shape {frames.shape}, got {w_ref.shape}"
+                )
+            check_weight_values(w_ref, "reference weights")
+        else:
+            w_ref = model.check_weights(w_ref, what="reference weights")
         free = self._free_mask(frames, w_ref)
-        return CurveResult(*self._solve_frames(frames, frames - w_ref, w_ref, free))
+        return CurveResult(*self._solve_frames(frames, frames - w_ref, free))
 
     # -- internals ------------------------------------------------------------------------------
 
@@ -569,7 +577,7 @@ class AttenuationSolver:
             return self._free_spec
         if self._free_spec == FREE_ALL:
             return None
-        return (frames != 0).any(axis=0) | (w_ref != 0)
+        return (frames != 0).any(axis=0) | (np.atleast_2d(w_ref) != 0).any(axis=0)
 
     def _status(self, free: np.ndarray | None) -> SolveStatus:
         if not self._held.selection:
@@ -581,12 +589,12 @@ class AttenuationSolver:
         return SolveStatus.SOLVED
 
     def _solve_frames(
-        self, frames: np.ndarray, dw1: np.ndarray, w_ref: np.ndarray, free: np.ndarray | None
+        self, frames: np.ndarray, dw1: np.ndarray, free: np.ndarray | None
     ) -> tuple[np.ndarray, SolveStatus]:
         """Rows of applied weights for rows of slider values ``frames`` (moves ``dw1``)."""
         status = self._status(free)
         solved = status is SolveStatus.SOLVED
-        corrections = self._corrections(dw1, w_ref, free) if solved else np.zeros_like(dw1)
+        corrections = self._corrections(dw1, frames, free) if solved else np.zeros_like(dw1)
         # Adding the correction to the sliders (not dw2 to w_ref) keeps locked and uncorrected
         # sliders bit-identical to what the animator set.
         applied = frames + corrections
@@ -597,12 +605,13 @@ class AttenuationSolver:
         return applied, status
 
     def _corrections(
-        self, dw1: np.ndarray, w_ref: np.ndarray, free: np.ndarray | None
+        self, dw1: np.ndarray, frames: np.ndarray, free: np.ndarray | None
     ) -> np.ndarray:
-        """Rows of ``dw2 - dw1`` for rows of ``dw1`` (zero for locked sliders)."""
+        """Rows of ``dw2 - dw1`` for rows of ``dw1`` (the slider values ``frames``; zero for
+        locked sliders)."""
         key = None if free is None else np.packbits(free).tobytes()
         if self._constrained:
-            return self._box_corrections(dw1, w_ref, free, key)
+            return self._box_corrections(dw1, frames, free, key)
         return self._modal_corrections(dw1, free, key)
 
     def _modes_of(self, free, key) -> _Modes:
@@ -670,9 +679,9 @@ class AttenuationSolver:
         self._box.move_to_end(alpha)
         return faces
 
-    def _box_corrections(self, dw1: np.ndarray, w_ref: np.ndarray, free, key) -> np.ndarray:
-        """Rows of ``dw2 - dw1`` from the constrained problem, each frame warm-started from the
-        previous one's active set."""
+    def _box_corrections(self, dw1: np.ndarray, frames: np.ndarray, free, key) -> np.ndarray:
+        """Rows of ``dw2 - dw1`` from the constrained problem (the slider values ``frames``),
+        each frame warm-started from the previous one's active set."""
         model = self._model
         faces = self._box_faces()
         alpha = self.alpha
@@ -690,8 +699,7 @@ class AttenuationSolver:
         state = self._qp_state
         for i, move in enumerate(dw1):
             if bounds:
-                sliders = w_ref + move
-                lower, upper = low - sliders, high - sliders
+                lower, upper = low - frames[i], high - frames[i]
             else:
                 lower = np.full(model.n_targets, -np.inf)
                 upper = np.full(model.n_targets, np.inf)

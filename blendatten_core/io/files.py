@@ -361,22 +361,36 @@ def read_frames_csv(
             f"{len(body)} frames of {model.n_targets} targets exceed the limit of "
             f"{LIMITS.max_curve_values} weights; split the curve",
         )
-    frames = np.zeros((len(body), model.n_targets))
-    labels = []
     for line, row in enumerate(body, start=2):
         if len(row) != len(header):
             raise InputError(path, f"line {line}: {len(row)} fields, the header has {len(header)}")
-        labels.append(row[0].strip())
-        try:
-            values = np.array([float(cell) for cell in row[1:]])
-        except ValueError:
-            raise InputError(path, f"line {line}: a weight is not a number") from None
-        try:
-            check_weight_values(values, f"line {line}: weights")
-        except ValueError as error:
-            raise InputError(path, str(error)) from None
-        frames[line - 2, indices] = values
+    labels = [row[0].strip() for row in body]
+    values = parse_numbers(path, [row[1:] for row in body], "weight")
+    try:
+        check_weight_values(values)
+    except ValueError:
+        for line, row in enumerate(values, start=2):  # the first bad line, named
+            try:
+                check_weight_values(row, f"line {line}: weights")
+            except ValueError as error:
+                raise InputError(path, str(error)) from None
+    frames = np.zeros((len(body), model.n_targets))
+    frames[:, indices] = values
     return labels, columns, frames
+
+
+def parse_numbers(path, rows: list[list[str]], what: str) -> np.ndarray:
+    """Rows of number fields as a float64 array (numpy parses them all at once); the first bad
+    field named by its line (rows start at line 2) in an InputError."""
+    try:
+        return np.array(rows, dtype=np.float64).reshape(len(rows), -1)
+    except ValueError:
+        for line, row in enumerate(rows, start=2):
+            try:
+                [float(cell) for cell in row]
+            except ValueError:
+                raise InputError(path, f"line {line}: a {what} is not a number") from None
+        raise InputError(path, f"a {what} is not a number") from None
 
 
 def write_frames_csv(
@@ -387,7 +401,26 @@ def write_frames_csv(
     def dump(file):
         writer = csv.writer(file, lineterminator="\n")
         writer.writerow(["frame", *columns])
-        for label, row in zip(labels, np.asarray(frames)[:, index], strict=True):
-            writer.writerow([label, *(repr(float(v)) for v in row)])
+        write_number_rows(
+            file, [csv_field(label) for label in labels], np.asarray(frames)[:, index]
+        )
 
     write_atomic(path, dump)
+
+
+def csv_field(text: str) -> str:
+    """One CSV field, quoted where it must be."""
+    if any(c in text for c in ',"\r\n') or text != text.strip():
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def write_number_rows(file, firsts: list[str], values: np.ndarray) -> None:
+    """CSV rows: each ``firsts[i]`` (already a CSV field) then row ``i`` of ``values``, every
+    number as its shortest round-trip form (``repr``), formatted a row at a time."""
+    if values.shape[1] == 0:
+        file.write("".join(f"{first}\n" for first in firsts))
+        return
+    form = "%s," + ",".join(["%r"] * values.shape[1]) + "\n"
+    rows = zip(firsts, values.tolist(), strict=True)
+    file.write("".join(form % (first, *row) for first, row in rows))

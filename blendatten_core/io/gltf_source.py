@@ -50,9 +50,22 @@ class GltfOrigin:
     mesh_targets: dict[int, tuple[str, ...]]
 
 
-def source_glb_bytes(model, origin: GltfOrigin, *, pose=None) -> bytes:
+@dataclass(frozen=True)
+class BakedAnimation:
+    """An animation to write into the document: ``weights`` ((frames, m), the model's sliders)
+    at ``times`` ((frames,) seconds), keyed at every frame, LINEAR."""
+
+    name: str
+    times: np.ndarray
+    weights: np.ndarray
+
+
+def source_glb_bytes(
+    model, origin: GltfOrigin, *, pose=None, animation: BakedAnimation | None = None
+) -> bytes:
     """The GLB of ``origin``'s document, with ``model``'s slider order and ranges (and ``pose``,
-    weights of the model's targets, as every mesh's weights)."""
+    weights of the model's targets, as every mesh's weights; ``animation`` added, or replacing
+    the document's animation of that name)."""
     from .gltf import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC, _MalformedError
 
     document = copy.deepcopy(origin.document)
@@ -62,6 +75,8 @@ def source_glb_bytes(model, origin: GltfOrigin, *, pose=None) -> bytes:
         raise InputError(origin.path, str(error)) from None
     if pose is not None:
         _set_pose(document, model, origin, model.check_weights(pose, what="the pose"))
+    if animation is not None:
+        _set_animation(document, blob, model, origin, animation)
     _set_slider_extras(document, model)
     text = json.dumps(document, separators=(",", ":")).encode("utf-8")
     text += b" " * ((-len(text)) % 4)
@@ -164,6 +179,48 @@ def _set_pose(document: dict, model, origin: GltfOrigin, pose: np.ndarray) -> No
         mesh = node.get("mesh") if isinstance(node, dict) else None
         if isinstance(mesh, int) and "weights" in node and mesh in weights_of:
             node["weights"] = weights_of[mesh]
+
+
+def _set_animation(document: dict, blob: bytearray, model, origin, animation) -> None:
+    """Append ``animation``'s keys to the merged buffer and the animation to the document: one
+    weights channel for every node whose mesh has targets, one output per such mesh."""
+    times = np.asarray(animation.times, dtype=np.float32)
+    weights = np.asarray(animation.weights, dtype=np.float64)
+    views = document.setdefault("bufferViews", [])
+    accessors = document.setdefault("accessors", [])
+
+    def accessor(values: np.ndarray, **bounds) -> int:
+        data = np.ascontiguousarray(values, dtype="<f4").tobytes()
+        blob.extend(b"\0" * ((-len(blob)) % 4))
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)})
+        blob.extend(data)
+        accessors.append({"bufferView": len(views) - 1, "componentType": 5126,
+                          "count": int(values.size), "type": "SCALAR", **bounds})  # fmt: skip
+        return len(accessors) - 1
+
+    keys = accessor(times, min=[float(times.min())], max=[float(times.max())])
+    samplers, channels, output_of = [], [], {}
+    for node_index, node in enumerate(document.get("nodes") or []):
+        mesh = node.get("mesh") if isinstance(node, dict) else None
+        names = origin.mesh_targets.get(mesh) if isinstance(mesh, int) else None
+        if not names:
+            continue
+        if mesh not in output_of:
+            columns = [model.target_index(name) for name in names]
+            output_of[mesh] = len(samplers)
+            values = weights[:, columns].reshape(-1)
+            samplers.append({"input": keys, "interpolation": "LINEAR", "output": accessor(values)})
+        channels.append(
+            {"sampler": output_of[mesh], "target": {"node": node_index, "path": "weights"}}
+        )
+    document["buffers"] = [{"byteLength": len(blob)}]
+    entry = {"name": animation.name, "channels": channels, "samplers": samplers}
+    animations = document.setdefault("animations", [])
+    for index, existing in enumerate(animations):
+        if isinstance(existing, dict) and existing.get("name") == animation.name:
+            animations[index] = entry
+            return
+    animations.append(entry)
 
 
 def slider_extras(model) -> dict:
