@@ -17,7 +17,7 @@ from blendatten_core import cli as core
 from blendatten_core.errors import InputError, SetupError
 
 COMMANDS = {
-    "render": "render one pose offscreen to a PNG (EGL, no display)",
+    "render": "render a pose, or every frame of a clip, offscreen to PNGs (EGL, no display)",
     "demo": "reproduce the paper's figures (interference before and after) as PNGs",
 }
 
@@ -25,8 +25,28 @@ COMMANDS = {
 def add_commands(commands) -> None:
     """The app's subcommands, on the core's command line."""
     shared = [core.model_options(), core.view_options()]
-    render = commands.add_parser("render", parents=shared, help=COMMANDS["render"])
-    render.add_argument("--weights", required=True, metavar="W.json", help="the pose")
+    render = commands.add_parser(
+        "render",
+        parents=shared,
+        help=COMMANDS["render"],
+        description="Render a pose to a PNG; with --frames, every frame of a clip (a curve or "
+        "capture CSV, a glTF animation) to numbered PNGs in a folder.",
+    )
+    render.add_argument(
+        "--weights",
+        required=True,
+        metavar="W.json|CLIP.csv|ANIM.glb",
+        help="the pose, or with --frames the clip",
+    )
+    render.add_argument(
+        "--frames", action="store_true", help="render every frame of the clip into the --out folder"
+    )
+    render.add_argument(
+        "--before",
+        metavar="CLIP.csv|ANIM.glb|W.json",
+        help="with --frames: each PNG shows this clip's frame (or pose) left, --weights right",
+    )
+    core.add_clip_options(render)
     render.add_argument("--select", metavar="SEL.json", help="draw these selected coordinates")
     render.add_argument(
         "--view", default="front", choices=("front", "left", "right", "three-quarter")
@@ -44,7 +64,7 @@ def add_commands(commands) -> None:
     )
     render.add_argument("--wireframe", action="store_true", help="draw the edges over the mesh")
     render.add_argument("--flat", action="store_true", help="flat shading")
-    render.add_argument("--out", required=True, metavar="PNG")
+    render.add_argument("--out", required=True, metavar="PNG|DIR")
     render.set_defaults(handler=_gl_command("render_command"))
 
     demo = commands.add_parser("demo", parents=shared, help=COMMANDS["demo"])

@@ -5,6 +5,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from blendatten_core.errors import InputError
 from blendatten_core.io.files import check_output_folder, check_output_path, staged_folder
 from blendatten_core.selection import Selection
@@ -18,6 +20,10 @@ from .renderer import OffscreenTarget, Renderer, RenderOptions, create_offscreen
 def render_command(args, model) -> int:
     from blendatten_core.io import read_selection, read_weights
 
+    if args.frames:
+        return render_frames(args, model)
+    if args.before:
+        raise InputError(None, "--before shows a clip beside another: it needs --frames")
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise InputError(out, "the output must be a .png file")
@@ -50,6 +56,67 @@ def render_command(args, model) -> int:
     )
     framing = {"face": "the face", "all": "the whole model", "selection": "the selection"}
     print(f"wrote {out} ({width}x{height}, {args.view} view of {framing[args.frame]}{note})")
+    return 0
+
+
+def render_frames(args, model) -> int:
+    """Every frame of the clip ``--weights`` as ``frame_00000.png``... in the folder ``--out``
+    (written whole or not at all), one camera for the clip; with ``--before``, that clip's frame
+    left and ``--weights``' right, captioned."""
+    from blendatten_core.io import read_selection
+    from blendatten_core.io.clips import read_frames, read_reference
+
+    from .images import compose
+
+    out = Path(args.out)
+    if out.suffix.lower() == ".png" or (out.exists() and not out.is_dir()):
+        raise InputError(out, "with --frames the output is a folder of PNGs")
+    if args.heatmap:
+        raise InputError(None, "--heatmap shows one pose's motion; it does not take --frames")
+    check_output_folder(out, out if out.is_dir() else out.parent)
+    frames = read_frames(args.weights, model, rate=args.rate, animation=args.animation)
+    if frames.kind == "pose":
+        raise InputError(args.weights, "--frames renders a clip: a .csv or a glTF animation")
+    before = None
+    if args.before:
+        before = np.broadcast_to(read_reference(args.before, model, frames), frames.weights.shape)
+    selection = read_selection(args.select, model) if args.select else Selection()
+    if args.frame == "selection" and not selection:
+        raise InputError(None, "--frame selection needs --select SEL.json")
+    start = time.perf_counter()
+    ctx = create_offscreen_context()
+    renderer = Renderer(ctx, model)
+    renderer.set_selection(selection)
+    width, height = args.size
+    renderer.update_pose(frames.weights[0])
+    points = framed_points(model, renderer.positions, args.frame, selection)
+    camera = Camera.framing(
+        points.min(axis=0), points.max(axis=0), view=args.view, aspect=width / height, up=model.up
+    )
+    options = RenderOptions(wireframe=args.wireframe, flat=args.flat)
+    target = OffscreenTarget(ctx, args.size)
+
+    def image(weights) -> np.ndarray:
+        renderer.update_pose(weights)
+        target.use()
+        renderer.draw(camera, options)
+        return target.read()
+
+    digits = max(5, len(str(len(frames.weights) - 1)))
+    try:
+        with staged_folder(out) as staging:
+            for k, weights in enumerate(frames.weights):
+                picture = image(weights)
+                if before is not None:
+                    label = f"frame {frames.labels[k]}"
+                    picture = compose(label, [image(before[k]), picture], ["before", "after"])
+                save_png(staging / f"frame_{k:0{digits}d}.png", picture)
+    finally:
+        target.release()
+        renderer.release()
+    seconds = time.perf_counter() - start
+    side = " (before | after)" if before is not None else ""
+    print(f"wrote {len(frames.weights)} frames{side} to {out} in {seconds:.1f} s")
     return 0
 
 

@@ -177,14 +177,7 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
         help="weights when attenuation was engaged (default: zeros), or a base layer: a curve, "
         "capture or glTF animation the held coordinates follow, frame by frame",
     )
-    attenuate.add_argument(
-        "--rate", type=float, metavar="FPS", help="frames per second, where the file does not say"
-    )
-    attenuate.add_argument(
-        "--animation",
-        metavar="NAME|INDEX",
-        help="which animation of a glTF --weights (default: the first)",
-    )
+    add_clip_options(attenuate)
     attenuate.add_argument(
         "--ref-animation", metavar="NAME|INDEX", help="which animation of a glTF --ref"
     )
@@ -272,6 +265,18 @@ def parser(extension: Extension | None = None) -> argparse.ArgumentParser:
     if extension is not None and extension.add is not None:
         extension.add(commands)
     return top
+
+
+def add_clip_options(command: argparse.ArgumentParser) -> None:
+    """How a clip given as --weights is read: its rate and, for glTF, which animation."""
+    command.add_argument(
+        "--rate", type=float, metavar="FPS", help="frames per second, where the file does not say"
+    )
+    command.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF --weights (default: the first)",
+    )
 
 
 def _add_alpha(command: argparse.ArgumentParser) -> None:

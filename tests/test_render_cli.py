@@ -1,5 +1,6 @@
 """The render and demo commands, and a clear line when no OpenGL can be had."""
 
+import itertools
 import json
 
 import pytest
@@ -80,3 +81,84 @@ def test_no_egl_is_one_clear_line(monkeypatch, tmp_path, capsys):
     assert status == EXIT_SETUP and len(err) == 1
     assert "apt-get install libegl1 libgl1 libgl1-mesa-dri" in err[0]
     assert not (tmp_path / "p.png").exists()
+
+
+def write_curve(path, rows):
+    path.write_text(
+        "frame,jawOpen,eyeBlinkLeft\n" + "".join(f"{k},{j},{b}\n" for k, (j, b) in enumerate(rows))
+    )
+
+
+def test_render_frames_writes_one_png_per_frame(tmp_path):
+    write_curve(tmp_path / "clip.csv", [(0, 0), (0.5, 0), (1, 1)])
+    out = tmp_path / "frames"
+    result = run(
+        "render", "--weights", tmp_path / "clip.csv", "--frames", "--size", "64x48", "--out", out
+    )
+    assert result.returncode == 0, result.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    images = [load_png(out / name) for name in names]
+    assert all(image.shape == (48, 64, 3) for image in images)
+    # The jaw opens over the clip: every frame differs from the one before.
+    assert all((a != b).any() for a, b in itertools.pairwise(images))
+    assert "wrote 3 frames" in result.stdout
+
+
+def test_render_frames_before_and_after_side_by_side(tmp_path):
+    write_curve(tmp_path / "after.csv", [(0.8, 0), (0.8, 1)])
+    write_curve(tmp_path / "before.csv", [(0.8, 0), (0, 0)])
+    out = tmp_path / "strip"
+    result = run(
+        "render",
+        "--weights",
+        tmp_path / "after.csv",
+        "--before",
+        tmp_path / "before.csv",
+        "--frames",
+        "--size",
+        "64x64",
+        "--out",
+        out,
+    )
+    assert result.returncode == 0, result.stderr
+    first, second = (load_png(out / f"frame_0000{k}.png") for k in (0, 1))
+    assert first.shape[1] >= 2 * 64 and first.shape == second.shape
+
+    # Panels sit at x = 12 and 12 + 64 + 12, below a 40-pixel title (images.compose).
+    def halves(image):
+        return image[40:104, 12:76], image[40:104, 88:152]
+
+    # Frame 0 is the same pose both sides; in frame 1 only the after side blinks.
+    left, right = halves(first)
+    assert (left == right).all()
+    left, right = halves(second)
+    assert (left != right).any()
+    assert "before | after" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--frames", "--out", "{tmp}/frames.png"], "the output is a folder"),
+        (["--frames", "--heatmap", "{tmp}/w.json", "--out", "{tmp}/f"], "does not take --frames"),
+        (["--before", "{tmp}/clip.csv", "--out", "{tmp}/p.png"], "it needs --frames"),
+        (["--frames", "--select", "{tmp}/missing.json", "--out", "{tmp}/f"], "missing.json"),
+    ],
+)
+def test_render_frames_errors_are_one_line_and_write_nothing(tmp_path, extra, message):
+    write_curve(tmp_path / "clip.csv", [(0, 0), (1, 0)])
+    (tmp_path / "w.json").write_text(json.dumps({"weights": {}}))
+    before = set(tmp_path.iterdir())
+    args = [arg.replace("{tmp}", str(tmp_path)) for arg in extra]
+    result = run("render", "--weights", tmp_path / "clip.csv", *args)
+    assert result.returncode == 2 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert set(tmp_path.iterdir()) == before
+
+
+def test_render_frames_refuses_a_pose(tmp_path):
+    (tmp_path / "w.json").write_text(json.dumps({"weights": {"jawOpen": 1}}))
+    result = run("render", "--weights", tmp_path / "w.json", "--frames", "--out", tmp_path / "f")
+    assert result.returncode == 2 and "renders a clip" in result.stderr
+    assert not (tmp_path / "f").exists()
