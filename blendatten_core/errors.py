@@ -17,6 +17,11 @@ class InputError(ValueError):
         super().__init__(problem if source is None else f"{source}: {problem}")
 
 
+class NoRateError(InputError):
+    """A clip's file does not say its frame rate: the caller gives one (``--rate``, or the
+    GUI's field for files without one)."""
+
+
 class SetupError(RuntimeError):
     """The machine lacks something a command needs (an EGL driver, the GUI extras); the message
     says what to install."""

@@ -569,6 +569,17 @@ class AttenuationSolver:
         free = self._free_mask(frames, w_ref)
         return CurveResult(*self._solve_frames(frames, frames - w_ref, free))
 
+    def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
+        """The metrics of a requested move ``dw1`` and an applied ``dw2`` ((m,) each) with the
+        selection configured now (what :attr:`SolveResult.metrics` computes for a solve)."""
+        return self._held.metrics(np.asarray(dw1, float), np.asarray(dw2, float))
+
+    def held_motion(self, moves: np.ndarray) -> np.ndarray:
+        """(frames,) how far the selected coordinates move, |S dw|, for rows of moves ``dw``
+        ((frames, m)): a clip's held motion frame by frame, O(frames k m)."""
+        moves = np.atleast_2d(np.asarray(moves, dtype=np.float64))
+        return np.sqrt(((moves @ self._held.rows.T) ** 2).sum(axis=1))
+
     # -- internals ------------------------------------------------------------------------------
 
     def _free_mask(self, frames: np.ndarray, w_ref: np.ndarray) -> np.ndarray | None:

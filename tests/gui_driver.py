@@ -69,7 +69,7 @@ class Driver:
         model = self.app.posing.model
         (x0, y0), (x1, y1) = self.app.item_rects[f"slider:{name}"]
         low, high = model.ranges[model.target_index(name)]
-        current = self.app.posing.state.sliders[model.target_index(name)]
+        current = self.app.posing.current.sliders[model.target_index(name)]
         pad = 6.0  # imgui's grab sits inside the frame padding
 
         def at(v):

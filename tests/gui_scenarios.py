@@ -20,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from blendatten_app.gui import state as edits
 
 from blendatten_core import Selection, examples
+from blendatten_core.timeline import Animation
 
 SIZE = (1280, 800)
 
@@ -186,6 +187,24 @@ def _expected_effect(shortcut, face):
         "save_session": lambda b, a: a.prompt == "Save session",  # never saved: asks where
         "open_model": lambda b, a: a.prompt == "Open model",
         "quit": lambda b, a: a.should_exit,  # nothing unsaved: closes at once
+        # The clip's (set up with keys of sliders 0 and 1 at frames 2, 5 and 8, but none of
+        # slider 0 at 5 before "key"; the playhead at 5, slider 0 chosen):
+        "play": lambda b, a: a.playing and not b.playing,
+        "step_frame": lambda b, a: a.frame == b.frame + shortcut.arguments[0],
+        "step_key": lambda b, a: a.frame == {1: 8, -1: 2}[shortcut.arguments[0]],
+        "first_frame": lambda b, a: a.frame == 0,
+        "last_frame": lambda b, a: a.frame == b.frame_count - 1,
+        "key": lambda b, a: (
+            a.keys_here
+            == (
+                b.keys_here | {0}
+                if shortcut.arguments == ("chosen",)
+                else set(range(face.n_targets))
+            )
+        ),
+        "delete_keys": lambda b, a: (
+            a.keys_here == ({1} if shortcut.arguments == ("chosen",) else set())
+        ),
     }
     return checks[shortcut.action]
 
@@ -201,6 +220,13 @@ def every_shortcut_does_what_it_says(driver, face):
 
     def snapshot(**extra):
         state = app.posing.state
+        animation = state.animation
+        if animation is not None:
+            frame = app.posing.frame
+            extra.update(
+                frame=frame, playing=app.transport.playing, frame_count=animation.frame_count,
+                keys_here={s for s in animation.edit.tracks if animation.edit.keyed(s, frame)},
+            )  # fmt: skip
         return SimpleNamespace(
             sliders=state.sliders.copy(), engaged=state.engaged, new_axes=state.new_axes,
             vertices=state.selection.vertices.tolist(), view=app.view, camera=app.camera,
@@ -228,6 +254,18 @@ def every_shortcut_does_what_it_says(driver, face):
         app.camera = replace(app.camera, yaw=17.0, pitch=3.0, distance=2.0)
         app.set_view(tool="select")
         app.files.prompt, app.files.question, app.should_exit = None, None, False
+        app.set_view(chosen_sliders=())
+        app.transport.pause()
+        if shortcut.clip:
+            clip = Animation.new(face, frames=12)
+            for frame in (2, 5, 8):
+                clip = clip.keyed([0, 1], frame, [0.1 * frame, 0.2], "linear")
+            if shortcut.action == "key":  # slider 0 gets its key at 5 from the shortcut
+                clip = clip.with_edit(clip.edit.without_keys([0], 5))
+            app.posing.state = replace(app.posing.state, animation=clip)
+            app.posing.frame = 5
+            app.set_view(chosen_sliders=(0,))
+            app.files.saved_state = app.posing.state
         distances = {}
         for which in ("face", "all"):
             probe = replace(app.camera)
@@ -481,6 +519,110 @@ def dragging_points_moves_the_sliders(driver, face):
     assert app.posing.state.pins == ()
 
 
+def animation_holds_the_eyelid_over_a_base_blink(driver, face):
+    """A clip's base layer blinks; with the eyelid held and engaged, a brow keyed on the edit
+    layer plays without disturbing the blink: at every frame the held points follow the base,
+    while the brow moves as keyed.  Then the curves, the export and the session."""
+    import tempfile
+
+    from blendatten_core import AttenuationSolver
+    from blendatten_core.io.clips import read_frames
+
+    app = driver.app
+    folder = Path(tempfile.mkdtemp())
+    blink = np.concatenate([np.linspace(0, 1, 13), np.linspace(1, 0, 13)[1:]])  # 25 frames
+    rows = "".join(f"{k},{w:.6f}\n" for k, w in enumerate(blink))
+    (folder / "blink.csv").write_text("frame,eyeBlinkLeft\n" + rows)
+    assert app.files.open_clip(folder / "blink.csv")
+    assert "gives no frame rate" in app.message  # read at the fps field's 30
+    driver.frames(2)
+    animation = app.posing.state.animation
+    assert animation.frame_count == 25 and animation.rate == 30.0
+    assert "frame" in app.item_rects and "play" in app.item_rects  # the Timeline is shown
+    blink_index, brow = face.target_index("eyeBlinkLeft"), face.target_index("browDownLeft")
+    np.testing.assert_allclose(animation.base[:, blink_index], np.round(blink, 6))
+
+    # Hold the blinking eyelid, engage, key the brow: 0 at frame 0 (K with it chosen), 0.8 at
+    # frame 12 (moving the slider there keys it).
+    eyelid = Selection.from_vertices(examples.most_moved_vertices(face, "eyeBlinkLeft", 20))
+    app.edit(edits.set_selection, eyelid)
+    driver.key("e")
+    assert app.posing.state.engaged
+    driver.click(*driver.centre_of("name:browDownLeft"))
+    assert app.view.chosen_sliders == (brow,)
+    driver.key("k")
+    for _ in range(12):
+        driver.key("right_arrow")
+    assert app.posing.frame == 12
+    driver.set_slider("browDownLeft", 0.8)
+    edit = app.posing.state.animation.edit
+    np.testing.assert_array_equal(edit.key_frames([brow]), [0, 12])
+    assert set(edit.tracks) == {brow}  # only the brow is keyed
+
+    # Play on a clock the test steps: a frame per 1/30 s, then two frames' time at once (one
+    # dropped, never slowed).
+    seconds = [0.0]
+    app.transport.clock = lambda: seconds[0]
+    driver.key("home")
+    driver.key("p")
+    shown = []
+    for step in [1 / 30] * 10 + [2 / 30] * 7:
+        seconds[0] += step
+        driver.frames(1)
+        shown.append(app.posing.frame)
+    assert shown[:10] == list(range(1, 11)) and shown[10:] == list(range(12, 25, 2))
+    driver.key("p")
+    assert not app.transport.playing
+
+    # The held motion per frame: what the brow would move the eyelid by, and what remains.
+    clip = app.posing.state.animation
+    applied = app.posing.clip_applied()
+    before, after = app.posing.clip.held_motion()
+    moving = before > 0.2 * before.max()
+    assert moving.sum() >= 12
+    # Within the slider ranges (the default) about 75% of it goes; each frame is corrected
+    # exactly as the same pose alone would be.
+    assert np.all(after[moving] < 0.35 * before[moving]), (before, after)
+    single = AttenuationSolver(face, eyelid, bounds=True)
+    for frame in range(25):
+        alone = single.solve(clip.requested[frame], clip.base[frame]).weights
+        np.testing.assert_allclose(applied[frame], alone, atol=1e-12)
+    # The brow still moves as keyed (the rest of the face follows the edit layer) and the blink
+    # is the base's.
+    assert np.all(applied[12:, brow] > 0.6)
+    for frame in (6, 12, 18):
+        app.set_frame(frame)
+        driver.frames(1)
+        np.testing.assert_array_equal(app.applied, applied[frame])
+        held = single.held_motion(applied[frame] - clip.base[frame])[0]
+        assert held == pytest.approx(after[frame], rel=1e-12)
+
+    # Scrubbing back over solved frames solves nothing.
+    solved = app.posing.clip.solved_frames
+    for frame in range(25):
+        app.set_frame(frame)
+        driver.frames(1)
+    assert app.posing.clip.solved_frames == solved
+
+    # Export the corrected clip: the curve reads back as applied.
+    assert app.files.export_animation(folder / "corrected.csv")
+    back = read_frames(folder / "corrected.csv", face)
+    np.testing.assert_allclose(back.weights, applied, atol=1e-12)
+
+    # The session keeps the clip, its keys, the layers and the playhead.
+    app.set_frame(7)
+    assert app.files.save_session(folder / "session.json")
+    app.edit(edits.delete_keys, [brow], 12)
+    assert app.files.open_session(folder / "session.json") or app.files.question
+    if app.files.question:
+        app.files.answer("discard")
+    restored = app.posing.state.animation
+    assert app.posing.frame == 7 and app.posing.state.engaged
+    np.testing.assert_array_equal(restored.base, clip.base)
+    np.testing.assert_array_equal(restored.requested, clip.requested)
+    np.testing.assert_array_equal(app.posing.clip_applied(), applied)
+
+
 SCENARIOS = {
     "workflow": the_papers_workflow,
     "keystrokes": the_papers_keystrokes,
@@ -490,6 +632,7 @@ SCENARIOS = {
     "brush": brush_paints_a_soft_selection,
     "axes": per_vertex_axes_and_undo,
     "drag": dragging_points_moves_the_sliders,
+    "animation": animation_holds_the_eyelid_over_a_base_blink,
 }
 
 

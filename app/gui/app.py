@@ -29,6 +29,7 @@ from .scene import Scene
 from .session import Source
 from .shortcuts import SHORTCUTS
 from .state import History, PoseState, Posing
+from .timeline import Transport, timeline_panel
 from .view import ViewSettings
 from .viewport import Viewport
 
@@ -69,6 +70,10 @@ class PosingApp:
         self.item_rects: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
         self._cache: dict[str, tuple[tuple, object]] = {}
         self.camera = Camera(aspect=self.aspect)
+        self.transport = Transport()
+        self.clip_rate = 30.0  # frames per second of clips whose files give none
+        self.dockspace_id = 0
+        self.docked_windows: set[str] = set()
         self._show(model)
         self.files = Files(self, source, autosave=autosave)
 
@@ -77,10 +82,15 @@ class PosingApp:
     def step(self, imgui) -> None:
         """One frame, between imgui's new_frame and render: solve (the panels show the result),
         panels and input, solve again for their edits, update the scene."""
+        self._play()
         self.solve()
         self.build_ui(imgui)
         self.solve()
-        self.scene.update(self.posing.state, self.applied, self.view.shown(self.show_uncorrected))
+        posing = self.posing
+        self.scene.update(
+            posing.current, self.applied, self.view.shown(self.show_uncorrected),
+            heat_reference=posing.heat_reference,
+        )  # fmt: skip
 
     def solve(self) -> None:
         """The applied weights of the document as it is (solved only when it changed)."""
@@ -98,6 +108,7 @@ class PosingApp:
         panels.attenuation_panel(self, imgui)
         panels.selection_panel(self, imgui)
         panels.view_panel(self, imgui)
+        timeline_panel(self, imgui)
         panels.help_window(self, imgui)
         panels.interference_window(self, imgui)
         panels.dialogs(self, imgui)
@@ -113,7 +124,7 @@ class PosingApp:
     def _viewport_input(self, imgui, io) -> None:
         # The split view shows two poses side by side: it navigates, it does not select.
         selecting = not (self.view.split and self.posing.state.engaged)
-        viewport, scene, state = self.viewport, self.scene, self.posing.state
+        viewport, scene, state = self.viewport, self.scene, self.posing.current
         if not selecting:
             viewport.box = None
         dragging = selecting and self.view.tool == "drag"
@@ -168,7 +179,7 @@ class PosingApp:
             if not io.key_ctrl and imgui.is_key_pressed(getattr(imgui.Key, axis), False):
                 tool.toggle_axis(axis)
         try:
-            weights = tool.follow(self.camera, mouse, self.posing.state)
+            weights = tool.follow(self.camera, mouse, self.posing.current)
         except (ValueError, np.linalg.LinAlgError) as error:  # never lose the work to a solve
             self.cancel_grab()
             self.error = f"the drag could not be solved: {error}"
@@ -179,7 +190,7 @@ class PosingApp:
     def _end_grab(self) -> None:
         grab = self.drag_tool.grab
         changed = grab is not None and grab.result is not None
-        self.drag_tool.finish(self.posing.state.sliders if changed else None)
+        self.drag_tool.finish(self.posing.current.sliders if changed else None)
         self.history.end_gesture()
 
     def cancel_grab(self) -> None:
@@ -251,16 +262,40 @@ class PosingApp:
 
     def edit(self, function, *args, merge: str | None = None, **kwargs) -> None:
         """Replace the document by ``function(state, ...)``, as one undo step.  ``merge`` names a
-        continuous gesture (a slider drag, a brush stroke) whose frames form one step."""
-        previous = self.posing.state
-        new = function(previous, *args, **kwargs)
-        if new is previous:
+        continuous gesture (a slider drag, a brush stroke) whose frames form one step.
+
+        Over a clip the function sees the state as the playhead shows it, and the sliders it
+        moves are keyed on the edit layer at that frame (with the transport's interpolation)."""
+        previous, shown = self.posing.state, self.posing.current
+        new = function(shown, *args, **kwargs)
+        if new is shown:
             return
-        changed = new.sliders is not previous.sliders and not np.array_equal(
-            new.sliders, previous.sliders
-        )
+        if previous.animation is not None and new.animation is not None:
+            new = self._over_clip(previous, shown, new)
+            changed = new.animation is not previous.animation
+        elif previous.animation is not None or new.animation is not None:
+            changed = True  # a clip opened or closed
+        else:
+            changed = new.sliders is not previous.sliders and not np.array_equal(
+                new.sliders, previous.sliders
+            )
         self.history.record(previous, merge, sliders_changed=changed)
         self.posing.state = new
+
+    def _over_clip(self, previous: PoseState, shown: PoseState, new: PoseState) -> PoseState:
+        """An edit of the frame the playhead shows, as a state of the clip: the sliders it
+        moved keyed at that frame; engaged or not as it says (the reference is the base)."""
+        animation = new.animation
+        if animation is shown.animation:
+            moved = np.flatnonzero(new.sliders != shown.sliders)
+            if moved.size:
+                frame = animation.clamp(self.posing.frame)
+                interpolation = self.transport.interpolation
+                animation = animation.keyed(moved, frame, new.sliders[moved], interpolation)
+        reference = None
+        if new.reference is not None:
+            reference = previous.reference if previous.reference is not None else new.reference
+        return replace(new, sliders=previous.sliders, reference=reference, animation=animation)
 
     def set_model(
         self, model: BlendshapeModel, source: Source, state: PoseState | None = None
@@ -302,6 +337,7 @@ class PosingApp:
             changes["part_visible"] = tuple(view["part_visible"])
             changes["part_pickable"] = tuple(view["part_pickable"])
         self.set_view(**changes)
+        self.posing.frame = view.get("playhead", 0)
 
     def set_units(self, units: str) -> None:
         """Say what the model's lengths are (a key of blendatten_core.units.UNITS)."""
@@ -345,6 +381,128 @@ class PosingApp:
 
     # -- actions (shortcuts.SHORTCUTS binds keys to the action_* methods) ----------------------
 
+    # -- the clip (see timeline.py) --------------------------------------------------------------
+
+    def _play(self) -> None:
+        """Move the playhead with the clock while playing."""
+        animation = self.posing.state.animation
+        if animation is None:
+            self.transport.pause()
+        elif self.transport.playing:
+            self.posing.frame = self.transport.frame_now(animation)
+
+    def set_frame(self, frame: int) -> None:
+        """Move the playhead (not undoable, like the camera)."""
+        animation = self.posing.state.animation
+        if animation is not None:
+            self.posing.frame = animation.clamp(frame)
+            self.transport.seek(self.posing.frame)
+
+    def open_clip(self, animation) -> None:
+        """Edit ``animation`` (a blendatten_core.timeline.Animation) from its first frame."""
+        self.transport.pause()
+        self.edit(edits.set_animation, animation)
+        self.posing.frame = 0
+        self.message = f"opened {animation.name}: {animation.frame_count} frames"
+
+    def _clip(self):
+        animation = self.posing.state.animation
+        if animation is None:
+            self.message = "open a clip first (Animation menu: New clip, Open clip...)"
+        return animation
+
+    def action_new_clip(self) -> None:
+        from blendatten_core.timeline import Animation
+
+        self.open_clip(Animation.new(self.posing.model, rate=self.clip_rate))
+
+    def action_close_clip(self) -> None:
+        if self._clip() is not None:
+            self.transport.pause()
+            self.edit(edits.close_animation, self.posing.current.sliders)
+            self.message = "closed the clip: the playhead's pose stays"
+
+    def action_play(self) -> None:
+        """Play or pause."""
+        animation = self._clip()
+        if animation is None:
+            return
+        if self.transport.playing:
+            self.transport.pause()
+        else:
+            self.transport.play(animation.clamp(self.posing.frame), animation)
+
+    def action_step_frame(self, step: int) -> None:
+        if self._clip() is not None:
+            self.transport.pause()
+            self.set_frame(self.posing.frame + step)
+
+    def action_first_frame(self) -> None:
+        if self._clip() is not None:
+            self.set_frame(0)
+
+    def action_last_frame(self) -> None:
+        animation = self._clip()
+        if animation is not None:
+            self.set_frame(animation.frame_count - 1)
+
+    def _keyed_sliders(self, which: str) -> list[int]:
+        """The sliders a key action acts on: the chosen ones, or all (also when none is
+        chosen)."""
+        chosen = self.view.chosen_sliders
+        if which == "all" or not chosen:
+            return list(range(self.posing.model.n_targets))
+        return list(chosen)
+
+    def action_step_key(self, step: int) -> None:
+        """To the next (step 1) or previous (-1) key of the chosen sliders (of any slider when
+        none is chosen)."""
+        animation = self._clip()
+        if animation is None:
+            return
+        self.transport.pause()
+        keys = animation.edit.key_frames(self.view.chosen_sliders or None)
+        frame = animation.clamp(self.posing.frame)
+        ahead = keys[keys > frame] if step > 0 else keys[keys < frame][::-1]
+        if ahead.size:
+            self.set_frame(int(ahead[0]))
+        else:
+            self.message = "no key further that way"
+
+    def action_key(self, which: str) -> None:
+        """Key the chosen (or all) sliders at the playhead, holding what they ask for now."""
+        animation = self._clip()
+        if animation is None:
+            return
+        sliders = self._keyed_sliders(which)
+        frame = animation.clamp(self.posing.frame)
+        self.edit(edits.key_sliders, sliders, frame, self.transport.interpolation)
+        self.message = f"keyed {len(sliders)} sliders at frame {frame}"
+
+    def action_delete_keys(self, which: str) -> None:
+        animation = self._clip()
+        if animation is None:
+            return
+        frame = animation.clamp(self.posing.frame)
+        before = animation.edit.key_count
+        self.edit(edits.delete_keys, self._keyed_sliders(which), frame)
+        removed = before - self.posing.state.animation.edit.key_count
+        self.message = f"deleted {removed} keys at frame {frame}"
+
+    def action_merge_layers(self) -> None:
+        """The edit layer becomes part of the base (what the held points follow from now)."""
+        animation = self._clip()
+        if animation is not None:
+            self.edit(edits.set_animation, animation.merged())
+            self.message = "merged the edit layer into the base"
+
+    def action_clear_edit_layer(self) -> None:
+        from blendatten_core.timeline import EditLayer
+
+        animation = self._clip()
+        if animation is not None:
+            self.edit(edits.set_animation, animation.with_edit(EditLayer()))
+
     def action_undo(self) -> None:
         if self.drag_tool.grab is not None:  # undo during a drag undoes the drag
             self.cancel_grab()
@@ -356,14 +514,22 @@ class PosingApp:
 
     def action_toggle_attenuation(self) -> None:
         applied = self.posing.applied()
-        if self.posing.state.engaged:
+        if self.posing.state.engaged and self.posing.state.animation is not None:
+            self.edit(edits.bake_correction, self.posing.clip_applied())
+            self.message = "released: the corrected sliders are keyed at every frame"
+        elif self.posing.state.engaged:
             self.edit(edits.release, applied, self.posing.model)
             self.message = "released: the corrected weights are now the sliders"
         elif not self.posing.state.selection:
             self.message = "select the points to hold before engaging"
         else:
             self.edit(edits.engage, applied)
-            self.message = "engaged: slider moves are corrected to hold the selection"
+            self.message = (
+                "engaged: the edit layer is corrected at every frame to hold the selection "
+                "to the base"
+                if self.posing.state.animation is not None
+                else "engaged: slider moves are corrected to hold the selection"
+            )
 
     def action_frame_selection(self) -> None:
         self.frame("selection")  # the face when nothing is selected

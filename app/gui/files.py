@@ -83,6 +83,7 @@ class Files:
             app.posing.state,
             app.camera,
             app.view.session_fields(app.posing.model),
+            app.posing.frame,
         )
 
     def guard(self, operation, *args) -> bool:
@@ -229,6 +230,44 @@ class Files:
             lambda: self.app.edit(edits.set_selection, read_selection(path, self.app.posing.model))
         )
 
+    # -- clips ------------------------------------------------------------------------------------
+
+    def model_animations(self) -> list[str]:
+        """The names of the weights animations in the model's own glTF file."""
+        model = self.app.posing.model
+        return self.app.cached("model animations", (model,), lambda: _animation_names(model))
+
+    def open_clip(self, path: str | Path, animation=None) -> bool:
+        """Edit a clip (a curve or face-capture CSV, a glTF animation: ``animation`` its name or
+        index) as the base layer, under a new edit layer."""
+        from blendatten_core.io.clips import read_clip
+
+        def load():
+            model = self.app.posing.model
+            clip, note = read_clip(path, model, animation=animation, rate=self.app.clip_rate)
+            self.app.open_clip(clip)
+            if note:
+                self.app.message = note
+
+        return self.guard(load)
+
+    def export_animation(self, path: str | Path) -> bool:
+        """The clip as applied (corrected while engaged) to ``path``: ``.glb`` a copy of the
+        model's glTF with the animation added or replaced, ``.csv`` a face capture when the clip
+        came from one (its timecodes and rotations kept), else the project's curve."""
+        from blendatten_core.io.clips import write_clip
+
+        posing = self.app.posing
+        animation = posing.state.animation
+        if animation is None:
+            self.app.error = "no clip to export: open or start one (Animation menu)"
+            return False
+        weights = posing.clip_applied() if posing.state.engaged else animation.requested
+        if self.guard(write_clip, path, animation, posing.model, weights):
+            self.app.message = f"exported {animation.frame_count} frames to {path}"
+            return True
+        return False
+
     def export_mesh(self, path: str | Path) -> bool:
         """The applied pose, in the format the file name asks for (blendatten_core.io.posed)."""
         from blendatten_core.io.posed import write_posed_mesh
@@ -355,6 +394,17 @@ class Files:
             if keep and self.autosave.behind(self.app.posing.state):
                 self.autosave.save(self.session(), self.app.posing.state)  # the latest
             self.autosave.close(keep=keep)
+
+
+def _animation_names(model) -> list[str]:
+    from blendatten_core.io.gltf_animation import read_gltf_animations
+
+    if getattr(model, "origin", None) is None:
+        return []
+    try:
+        return [clip.name for clip in read_gltf_animations(model)]
+    except InputError:
+        return []  # shown when opened: the error names the problem then
 
 
 def native_file_dialog(title: str, default: str, *, save: bool) -> str | None:

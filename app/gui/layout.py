@@ -10,6 +10,7 @@ it, and the camera frames for it.
 from __future__ import annotations
 
 PANEL_WIDTH = 360.0  # pixels, at the first layout
+TIMELINE_HEIGHT = 300.0  # pixels: the Timeline panel, docked under the view when first shown
 
 #: The first layout: a column of panels on each side, each panel with its first height in
 #: pixels (None: what the others leave), top to bottom, and the column's width.
@@ -27,6 +28,7 @@ def dock_space(app, imgui) -> Rect:
     viewport = imgui.get_main_viewport()
     flags = imgui.DockNodeFlags_.passthru_central_node
     dockspace = imgui.dock_space_over_viewport(0, viewport, flags)
+    app.dockspace_id = dockspace
     if not app.layout_built:
         app.layout_built = True
         _lay_out(imgui, dockspace, viewport, flags)
@@ -63,3 +65,19 @@ def _lay_out(imgui, dockspace: int, viewport, flags: int) -> None:
             internal.dock_builder_dock_window(window, split.id_at_dir)
             column, left_height = split.id_at_opposite_dir, left_height - panel_height
     internal.dock_builder_finish(dockspace)
+
+
+def dock_below(app, imgui, window: str, height: float = TIMELINE_HEIGHT) -> None:
+    """Dock ``window`` under the 3D view the first time it is shown (splitting the central
+    node; the view keeps the top); later the user's arrangement stands."""
+    if window in app.docked_windows:
+        return
+    app.docked_windows.add(window)
+    internal = imgui.internal
+    node = internal.dock_builder_get_central_node(app.dockspace_id)
+    if node is None:
+        return
+    fraction = min(height / max(node.size.y, 1.0), 0.6)
+    split = internal.dock_builder_split_node(node.id_, imgui.Dir.down, fraction)
+    internal.dock_builder_dock_window(window, split.id_at_dir)
+    internal.dock_builder_finish(app.dockspace_id)

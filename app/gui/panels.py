@@ -60,7 +60,7 @@ def slider_groups(names) -> list[tuple[str, list[int]]]:
 
 
 def sliders_panel(app, imgui) -> None:
-    model, state = app.posing.model, app.posing.state
+    model, state = app.posing.model, app.posing.current
     applied = app.applied
     imgui.begin("Sliders")
     changed, text = imgui.input_text_with_hint("##filter", "filter", app.view.filter_text)
@@ -118,13 +118,30 @@ def sliders_panel(app, imgui) -> None:
             if imgui.is_item_hovered():
                 imgui.set_tooltip(f"reset to {model.default_weights[index]:g}")
             imgui.same_line()
-            imgui.text(name)
+            _slider_name(app, imgui, index, name)
             imgui.pop_id()
     imgui.end()
 
 
+def _slider_name(app, imgui, index: int, name: str) -> None:
+    """The slider's name: click to choose it (Ctrl+click: among others); over a clip, marked
+    where it has a key at the playhead."""
+    animation = app.posing.state.animation
+    chosen = app.view.chosen_sliders
+    label = name
+    if animation is not None and animation.edit.keyed(index, animation.clamp(app.posing.frame)):
+        label = f"{name}  [key]"
+    if imgui.selectable(label, index in chosen)[0]:
+        if imgui.get_io().key_ctrl:
+            picked = tuple(sorted(set(chosen) ^ {index}))
+        else:
+            picked = () if chosen == (index,) else (index,)
+        app.set_view(chosen_sliders=picked)
+    app.remember_item(f"name:{name}", imgui)
+
+
 def attenuation_panel(app, imgui) -> None:
-    posing, state = app.posing, app.posing.state
+    posing, state = app.posing, app.posing.current
     imgui.begin("Attenuation")
     engaged = state.engaged
     if imgui.checkbox("Engaged (E)", engaged)[0]:
@@ -190,8 +207,8 @@ def attenuation_panel(app, imgui) -> None:
         imgui.text(f"rest of the move deviates: {100 * metrics.unselected_deviation:.1f}%")
         changed = sliders_changed(state.sliders, posing.applied())
         imgui.text(f"sliders the correction changes: {changed}")
-    elif engaged and not posing.result.solved:
-        imgui.text_wrapped(posing.result.message)
+    elif engaged and posing.status is not None:
+        imgui.text_wrapped(posing.status.message)
     else:
         imgui.text_disabled("engage to hold the selection")
     imgui.end()
@@ -263,7 +280,7 @@ def selection_panel(app, imgui) -> None:
 
 def drag_tool_section(app, imgui) -> None:
     """The drag tool's last drag in numbers, and the pins (listed, each removable)."""
-    grab = app.drag_tool.last_grab(app.posing.state)
+    grab = app.drag_tool.last_grab(app.posing.current)
     if grab is not None:
         result = grab.result
         imgui.text(
@@ -390,6 +407,11 @@ def status_bar(app, imgui) -> None:
             counts = f"{model.n_vertices} vertices   {model.n_targets} targets"
             held = f"selected {selection.vertices.size} vertices ({len(selection)} coordinates)"
             engaged = "   ATTENUATION ON" if posing.state.engaged else ""
+            animation = posing.state.animation
+            if animation is not None:
+                playing = " playing" if app.transport.playing else ""
+                engaged += f"   frame {animation.clamp(posing.frame)}/{animation.frame_count - 1}"
+                engaged += playing
             imgui.text(
                 f"{fps:5.1f} fps   {timing}   {counts}   lengths in {app.view.units}   "
                 f"{held}{engaged}"
@@ -521,11 +543,33 @@ def menu_bar(app, imgui) -> None:
         if imgui.menu_item("Quit", "Ctrl+Q", False)[0]:
             app.request_quit()
         imgui.end_menu()
+    if imgui.begin_menu("Animation"):
+        animation_menu(app, imgui)
+        imgui.end_menu()
     if imgui.begin_menu("Help"):
         if imgui.menu_item("Shortcuts", "F1", app.view.show_help)[0]:
             app.action_toggle("show_help")
         imgui.end_menu()
     imgui.end_main_menu_bar()
+
+
+def animation_menu(app, imgui) -> None:
+    files = app.files
+    if imgui.menu_item("New clip", "", False)[0]:
+        app.action_new_clip()
+    if imgui.menu_item("Open clip (curve, face capture, glTF)...", "", False)[0]:
+        files.ask_path("Open clip", "clip.csv", files.open_clip)
+    names = files.model_animations()
+    if imgui.begin_menu("The rig's animations", bool(names)):
+        for index, name in enumerate(names):
+            if imgui.menu_item(f"{name}##{index}", "", False)[0]:
+                files.open_clip(files.source.model, index)
+        imgui.end_menu()
+    clip = app.posing.state.animation is not None
+    if imgui.menu_item("Export animation (.glb, .csv)...", "", False, clip)[0]:
+        files.ask_path("Export animation", "corrected.csv", files.export_animation)
+    if imgui.menu_item("Close clip", "", False, clip)[0]:
+        app.action_close_clip()
 
 
 def dialogs(app, imgui) -> None:

@@ -75,12 +75,16 @@ class Scene:
             if renderer is not None:
                 renderer.set_parts(*self._parts)
 
-    def update(self, state: PoseState, applied: np.ndarray, shown: Shown) -> None:
-        """Re-blend and upload only when the pose (or what the view shows of it) changed."""
+    def update(
+        self, state: PoseState, applied: np.ndarray, shown: Shown, *, heat_reference=None
+    ) -> None:
+        """Re-blend and upload only when the pose (or what the view shows of it) changed.  The
+        heat map shows the motion since ``heat_reference`` (the neutral face when None)."""
         weights = state.sliders if shown.uncorrected else applied
-        heat_reference = None  # motion since engaging (from the neutral face otherwise)
-        if shown.heat_map:
-            heat_reference = state.reference if state.reference is not None else self._rest
+        if not shown.heat_map:
+            heat_reference = None
+        elif heat_reference is None:
+            heat_reference = self._rest
         heat_scale = None
         if (shown.split or shown.ghost) and state.engaged:
             uncorrected = self.uncorrected

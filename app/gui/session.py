@@ -9,7 +9,16 @@ A session file is JSON::
                "bounds": true, "sparse": 0.0, "new_axes": "xyz", "pins": [vertex, ...]},
      "camera": {"target": [x, y, z], "distance": d, "yaw": deg, "pitch": deg, "up": "y"},
      "view": {"wireframe": false, "heat_map": false,
-              "parts": [{"name": "head", "visible": true, "pickable": true}, ...]}}
+              "parts": [{"name": "head", "visible": true, "pickable": true}, ...]},
+     "animation": null | {"name": "take 3", "rate": 60, "frames": 240, "playhead": 12,
+                   "source": {"path": "/takes/take3.csv" | null, "kind": "capture",
+                              "animation": null},
+                   "base": {"constant": {name: w}, "columns": [name, ...],
+                            "rows": [[w, ...] one per frame]},
+                   "keys": {name: [[frame, offset, "linear" | "step"], ...]}}}
+
+The clip is kept whole (its base layer frame by frame, the edit layer's keys), so a session
+opens even when the file the clip came from has moved.
 
 ``vertices`` is the model's vertex count when the session was saved: a session never opens on a
 model that has changed under it.
@@ -21,15 +30,24 @@ the user's state folder (``$BLENDATTEN_STATE_DIR``, else ``$XDG_STATE_HOME/blend
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from blendatten_core import BlendshapeModel, InputError, Selection
 from blendatten_core.io import read_json, write_json
+from blendatten_core.timeline import (
+    KEY_INTERPOLATIONS,
+    Animation,
+    ClipSource,
+    EditLayer,
+    KeyTrack,
+)
+from blendatten_core.tolerances import LIMITS, TOL
 
 from ..camera import UP_AXES, Camera
 from .state import FREE_MODES, PoseState
@@ -71,7 +89,12 @@ def _weights(model: BlendshapeModel, weights: np.ndarray) -> dict[str, float]:
 
 
 def session_json(
-    source: Source, model: BlendshapeModel, state: PoseState, camera: Camera, view: dict
+    source: Source,
+    model: BlendshapeModel,
+    state: PoseState,
+    camera: Camera,
+    view: dict,
+    playhead: int = 0,
 ) -> dict:
     alpha = state.alpha
     return {
@@ -101,7 +124,100 @@ def session_json(
             "up": camera.up,
         },
         "view": dict(view),
+        "animation": None
+        if state.animation is None
+        else animation_json(model, state.animation, playhead),
     }
+
+
+def animation_json(model: BlendshapeModel, animation: Animation, playhead: int) -> dict:
+    base, names = animation.base, model.names
+    varying = np.flatnonzero(np.any(base != base[0], axis=0))
+    constant = {
+        names[j]: float(base[0, j])
+        for j in np.flatnonzero(base[0] != 0)
+        if j not in set(varying.tolist())
+    }
+    keys = {
+        names[slider]: [
+            [int(f), float(v), "step" if step else "linear"]
+            for f, v, step in zip(track.frames, track.values, track.step, strict=True)
+        ]
+        for slider, track in sorted(animation.edit.tracks.items())
+    }
+    source = animation.source
+    return {
+        "name": animation.name,
+        "rate": animation.rate,
+        "frames": animation.frame_count,
+        "playhead": int(animation.clamp(playhead)),
+        "source": {"path": source.path, "kind": source.kind, "animation": source.animation},
+        "base": {
+            "constant": constant,
+            "columns": [names[j] for j in varying],
+            "rows": base[:, varying].tolist(),
+        },
+        "keys": keys,
+    }
+
+
+def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
+    """The clip of a session and its playhead; ValueError (or KeyError, TypeError) naming what
+    is malformed."""
+    from blendatten_core.animation import check_rate
+    from blendatten_core.io.clips import KINDS
+
+    if not isinstance(saved, dict):
+        raise ValueError("animation must be an object")
+    count = saved["frames"]
+    if not isinstance(count, int) or isinstance(count, bool) or count < 1:
+        raise ValueError("animation frames must be a whole number above 0")
+    if count * model.n_targets > LIMITS.max_curve_values:
+        raise ValueError(f"animation of {count} frames: beyond the limit of the clips read")
+    rate = check_rate(float(saved["rate"]))
+    base_fields = saved["base"]
+    base = np.repeat(model.weight_vector(base_fields.get("constant", {}))[None], count, axis=0)
+    columns = [model.target_index(name) for name in base_fields.get("columns", [])]
+    if len(set(columns)) != len(columns):
+        raise ValueError("animation base columns are repeated")
+    if columns:
+        rows = np.array(base_fields["rows"], dtype=np.float64)
+        if rows.shape != (count, len(columns)):
+            raise ValueError(f"animation base rows must be {count} rows of {len(columns)}")
+        base[:, columns] = rows
+    if not np.all(np.isfinite(base)) or np.abs(base).max(initial=0) > TOL.max_weight:
+        raise ValueError("animation base weights must be finite and within the weight limit")
+    tracks = {}
+    for name, keys in saved.get("keys", {}).items():
+        slider = model.target_index(name)
+        frames = [k[0] for k in keys]
+        if not keys or not all(
+            isinstance(f, int) and not isinstance(f, bool) and 0 <= f < count for f in frames
+        ):
+            raise ValueError(f"keys of {name} must be at frames 0 to {count - 1}")
+        if any(b <= a for a, b in itertools.pairwise(frames)):
+            raise ValueError(f"keys of {name} must be at increasing frames")
+        values = np.array([float(k[1]) for k in keys])
+        if not np.all(np.isfinite(values)) or np.abs(values).max() > TOL.max_weight:
+            raise ValueError(f"keys of {name} must be finite and within the weight limit")
+        modes = [k[2] for k in keys]
+        if any(mode not in KEY_INTERPOLATIONS for mode in modes):
+            raise ValueError(f"keys of {name}: interpolation must be linear or step")
+        step = np.array([mode == "step" for mode in modes])
+        tracks[slider] = KeyTrack(np.array(frames, dtype=np.int64), values, step)
+    source = saved.get("source") or {}
+    kind = source.get("kind", "curve")
+    path = source.get("path")
+    if kind not in KINDS or (path is not None and not isinstance(path, str)):
+        raise ValueError("animation source must name a file (or null) and a clip kind")
+    chosen = source.get("animation")
+    name = str(saved.get("name", "clip"))
+    clip_source = ClipSource(path, kind, None if chosen is None else str(chosen))
+    animation = Animation(name, base, rate, EditLayer(tracks), clip_source)
+    playhead = saved.get("playhead", 0)
+    if not isinstance(playhead, int) or isinstance(playhead, bool):
+        raise ValueError("animation playhead must be a frame number")
+    return animation, animation.clamp(playhead)
 
 
 def read_session_file(path: str | Path) -> dict:
@@ -182,8 +298,13 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
             new_axes=axes,
             pins=tuple(sorted(set(pins))),
         )
+        if obj.get("animation") is not None:
+            animation, playhead = animation_state(obj["animation"], model)
+            state = replace(state, animation=animation)
         camera = _camera_fields(obj.get("camera", {}))
         view = _view_fields(obj.get("view", {}), model)
+        if state.animation is not None:
+            view["playhead"] = playhead
     except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(path, f"malformed session: {error}") from None
     return state, camera, view

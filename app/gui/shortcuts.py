@@ -15,6 +15,7 @@ class Shortcut:
     alt: bool = False
     name: str = ""  # how to show it, where the key's name is not what one types ("?")
     arguments: tuple = ()  # passed to the action
+    clip: bool = False  # acts on the clip being edited (Timeline)
 
     @property
     def label(self) -> str:
@@ -77,6 +78,41 @@ SHORTCUTS = (
     Shortcut("m", "mirror_pose", "mirror the pose: swap left and right sliders", shift=True),
     Shortcut("i", "invert_selection", "invert the selection", ctrl=True),
     Shortcut("a", "clear_selection", "clear the selection", alt=True),
+    Shortcut("p", "play", "play / pause the clip", clip=True),
+    Shortcut("left_arrow", "step_frame", "previous frame", name="Left", arguments=(-1,), clip=True),
+    Shortcut("right_arrow", "step_frame", "next frame", name="Right", arguments=(1,), clip=True),
+    Shortcut("down_arrow", "step_key", "previous key", name="Down", arguments=(-1,), clip=True),
+    Shortcut("up_arrow", "step_key", "next key", name="Up", arguments=(1,), clip=True),
+    Shortcut("home", "first_frame", "first frame", name="Home", clip=True),
+    Shortcut("end", "last_frame", "last frame", name="End", clip=True),
+    Shortcut(
+        "k",
+        "key",
+        "key the chosen sliders at this frame (every slider when none is chosen)",
+        arguments=("chosen",),
+        clip=True,
+    ),
+    Shortcut(
+        "k", "key", "key every slider at this frame", shift=True, arguments=("all",), clip=True
+    ),
+    Shortcut(
+        "k",
+        "delete_keys",
+        "delete the chosen sliders' keys at this frame (every slider's when none is chosen)",
+        alt=True,
+        arguments=("chosen",),
+        clip=True,
+    ),
+    Shortcut(
+        "k",
+        "delete_keys",
+        "delete every key at this frame",
+        shift=True,
+        alt=True,
+        name="Shift+Alt+K",
+        arguments=("all",),
+        clip=True,
+    ),
     Shortcut("s", "save_session", "save the session", ctrl=True),
     Shortcut("o", "open_model", "open a model", ctrl=True),
     Shortcut("q", "quit", "quit (asks first if there are unsaved changes)", ctrl=True),
@@ -98,6 +134,8 @@ MOUSE_HELP = (
     ("drag tool: X, Y, Z while dragging", "along that axis only (again: free)"),
     ("drag tool: Esc or Ctrl+Z while dragging", "cancel the drag"),
     ("drag tool: Ctrl+click", "pin a vertex, or unpin it (pins stay put while you drag)"),
+    ("click a slider's name", "choose it (Ctrl: several): keys act on it, the Timeline plots it"),
+    ("drag the Timeline's yellow line", "scrub"),
     ("middle drag, Alt+left drag", "orbit"),
     ("Shift+middle drag, Alt+middle drag", "pan"),
     ("wheel, Alt+right drag", "zoom"),

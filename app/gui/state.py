@@ -16,7 +16,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection
-from blendatten_core.solver import SolveMetrics, SolveResult, SolverSettings, default_alpha
+from blendatten_core.solver import (
+    FREE_ALL,
+    SolveMetrics,
+    SolveResult,
+    SolverSettings,
+    SolveStatus,
+    default_alpha,
+)
+from blendatten_core.timeline import Animation, ClipSolve, EditLayer
 
 FREE_MODES = ("all", "used")
 
@@ -34,6 +42,9 @@ class PoseState:
     sparse: float = 0.0  # prefer corrections that change few sliders (the solver's L1 strength)
     new_axes: str = "xyz"  # axes that newly selected vertices get
     pins: tuple[int, ...] = ()  # vertices a drag keeps where they are (sorted)
+    #: A clip being edited (blendatten_core.timeline): the sliders then show its layers at the
+    #: playhead (Posing.current), and slider moves key its edit layer.
+    animation: Animation | None = None
 
     @property
     def engaged(self) -> bool:
@@ -142,36 +153,117 @@ def toggle_lock(state: PoseState, index: int) -> PoseState:
     return replace(state, locked=state.locked ^ {index})
 
 
+# -- edits of the animation ---------------------------------------------------------------------
+
+
+def set_animation(state: PoseState, animation: Animation | None) -> PoseState:
+    """Edit ``animation`` from now on (None: back to a single pose)."""
+    return replace(state, animation=animation)
+
+
+def close_animation(state: PoseState, shown: np.ndarray) -> PoseState:
+    """Back to a single pose: the sliders the playhead showed (``shown``) stay."""
+    reference = shown.copy() if state.engaged else None
+    return replace(state, animation=None, sliders=np.array(shown, float), reference=reference)
+
+
+def key_sliders(state: PoseState, sliders, frame: int, interpolation: str) -> PoseState:
+    """Keys of ``sliders`` at ``frame`` holding what they ask for there now."""
+    animation = state.animation
+    sliders = [int(s) for s in sliders]
+    values = animation.requested[frame, sliders]
+    return set_animation(state, animation.keyed(sliders, frame, values, interpolation))
+
+
+def delete_keys(state: PoseState, sliders, frame: int) -> PoseState:
+    animation = state.animation
+    edit = animation.edit.without_keys(sliders, frame)
+    if edit.key_count == animation.edit.key_count:
+        return state
+    return set_animation(state, animation.with_edit(edit))
+
+
+def bake_correction(state: PoseState, applied: np.ndarray) -> PoseState:
+    """Release over a clip: the sliders the correction changed get the applied weights keyed at
+    every frame (so the face does not jump); the others keep their keys."""
+    animation = state.animation
+    changed = np.flatnonzero(np.any(applied != animation.requested, axis=0))
+    baked = EditLayer.from_offsets(applied - animation.base)
+    tracks = {s: t for s, t in animation.edit.tracks.items() if s not in set(changed.tolist())}
+    tracks.update({s: t for s, t in baked.tracks.items() if s in set(changed.tolist())})
+    return replace(state, animation=animation.with_edit(EditLayer(tracks)), reference=None)
+
+
 # -- the live solve -----------------------------------------------------------------------------
 
 
 class Posing:
-    """The model, the current state, and the applied weights that follow from it."""
+    """The model, the current state, and the applied weights that follow from it.
+
+    With an animation, ``frame`` is the playhead: :attr:`current` is the state as that frame
+    shows it, and the applied weights come from :class:`~blendatten_core.timeline.ClipSolve`,
+    which solves each frame once until its inputs change.
+    """
 
     def __init__(self, model: BlendshapeModel, state: PoseState | None = None):
         self.model = model
         self.solver = AttenuationSolver(model)
+        self.clip = ClipSolve(AttenuationSolver(model))
         self.state = initial_state(model) if state is None else state
+        self.frame = 0  # the playhead, where the state has an animation
         self.solve_seconds = 0.0
-        self._solved_for: PoseState | None = None
+        self._solved_for: tuple | None = None  # (id(state), frame) of the applied weights
+        self._solved_state: PoseState | None = None
         self._applied = self.state.sliders
-        self._result: SolveResult | None = None  # the last solve, while engaged
+        self._result: SolveResult | None = None  # the last solve, while engaged (single pose)
+        self._current: tuple | None = None  # (state, frame, the state it shows, the base row)
+        self._clip_settings: tuple | None = None  # (what they follow from, SolverSettings)
+
+    @property
+    def current(self) -> PoseState:
+        """The state as the playhead shows it: with an animation, the sliders its layers ask
+        for at the frame and, engaged, its base there as the reference; else the state."""
+        state = self.state
+        animation = state.animation
+        if animation is None:
+            return state
+        frame = animation.clamp(self.frame)
+        if self._current is None or self._current[0] is not state or self._current[1] != frame:
+            base = animation.base[frame]
+            reference = base if state.engaged else None
+            current = replace(state, sliders=animation.requested[frame], reference=reference)
+            self._current = (state, frame, current, base)
+        return self._current[2]
+
+    @property
+    def heat_reference(self) -> np.ndarray | None:
+        """What the heat map measures motion from: the base at the playhead over a clip, the
+        reference while engaged, else None (the neutral face)."""
+        if self.state.animation is not None:
+            self.current  # noqa: B018 (keeps the frame's rows, one object per frame)
+            return self._current[3]
+        return self.state.reference
 
     def applied(self) -> np.ndarray:
         """The weights the face shows: the sliders, corrected while attenuation is engaged."""
         state = self.state
-        if state is self._solved_for:
+        frame = self.frame if state.animation is not None else 0
+        if self._solved_for is not None and self._solved_for == (id(state), frame):
             return self._applied
         start = time.perf_counter()
         self._result = None
+        current = self.current
         if not state.engaged:
-            self._applied = state.sliders
+            self._applied = current.sliders
+        elif state.animation is not None:
+            self.clip.update(state.animation, self.clip_settings(state))
+            self._applied = self.clip.applied(state.animation.clamp(self.frame))
         else:
             self.solver.configure(self.solver_settings(state))
             self._result = self.solver.solve(state.sliders, state.reference)
             self._applied = self._result.weights
         self.solve_seconds = time.perf_counter() - start
-        self._solved_for = state
+        self._solved_for, self._solved_state = (id(state), frame), state  # (kept: ids stay unique)
         return self._applied
 
     def solver_settings(self, state: PoseState) -> SolverSettings:
@@ -181,30 +273,69 @@ class Posing:
         finite = state.alpha is None or bool(np.isfinite(state.alpha))
         free = np.ones(self.model.n_targets, dtype=bool)
         if state.free_mode == "used":
-            free = (state.sliders != 0) | (state.reference != 0)
+            if state.animation is not None:  # one rule for the whole clip
+                animation = state.animation
+                free = np.any(animation.requested != 0, axis=0) | np.any(
+                    animation.base != 0, axis=0
+                )
+            else:
+                free = (state.sliders != 0) | (state.reference != 0)
         if state.locked:
             free[list(state.locked)] = False
         return SolverSettings(
             state.selection,
             alpha=state.alpha,
-            free="all" if free.all() else tuple(np.flatnonzero(free).tolist()),
+            free=FREE_ALL if free.all() else tuple(np.flatnonzero(free).tolist()),
             bounds=state.bounds and finite,
             sparse=state.sparse if finite else 0.0,
         )
 
+    def clip_settings(self, state: PoseState) -> SolverSettings:
+        """:meth:`solver_settings` for a clip, the same value while what they follow from is
+        the same (the clip solve keeps its frames while they are)."""
+        follows = (
+            state.selection, state.alpha, state.free_mode, state.locked, state.bounds,
+            state.sparse, state.animation if state.free_mode == "used" else None,
+        )  # fmt: skip
+        if self._clip_settings is None or not all(
+            a is b or (not isinstance(a, (Selection, Animation)) and a == b)
+            for a, b in zip(follows, self._clip_settings[0], strict=True)
+        ):
+            self._clip_settings = (follows, self.solver_settings(state))
+        return self._clip_settings[1]
+
+    def clip_settings_now(self) -> SolverSettings:
+        return self.clip_settings(self.state)
+
+    def clip_applied(self) -> np.ndarray:
+        """(frames, m) the applied weights of every frame of the clip, engaged."""
+        self.clip.update(self.state.animation, self.clip_settings(self.state))
+        return self.clip.applied_all()
+
+    @property
+    def status(self) -> SolveStatus | None:
+        """Why the last solve left the sliders as they are (None: not engaged)."""
+        if not self.state.engaged:
+            return None
+        self.applied()
+        if self.state.animation is not None:
+            return self.clip.status
+        return self._result.status
+
     @property
     def result(self) -> SolveResult | None:
-        """The solve behind :meth:`applied` while engaged, else None."""
+        """The solve behind :meth:`applied` while engaged on a single pose, else None."""
         self.applied()
         return self._result
 
     @property
     def metrics(self) -> SolveMetrics | None:
         """The last solve's metrics while engaged and solved (computed on demand), else None."""
-        result = self.result
-        if result is None or not result.solved:
+        if self.status is not SolveStatus.SOLVED:
             return None
-        return result.metrics
+        if self.state.animation is not None:
+            return self.clip.metrics(self.state.animation.clamp(self.frame))
+        return self._result.metrics
 
     @property
     def default_alpha(self) -> float:

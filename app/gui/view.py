@@ -46,6 +46,9 @@ class ViewSettings:
     tool: str = "select"  # one of TOOLS
     brush_radius: float = 0.01  # model units (a fraction of the face, whatever the units)
     brush_strength: float = 1.0
+    #: Sliders chosen in the Sliders panel (clicking their names): what keys act on and the
+    #: Timeline's curves show.
+    chosen_sliders: tuple[int, ...] = ()
 
     @classmethod
     def for_model(cls, model: BlendshapeModel) -> ViewSettings:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..animation import Clip, Track, check_rate
-from ..errors import InputError
+from ..errors import InputError, NoRateError
 from ..names import ARKIT_NAMES, NameIndex, arkit_name
 from ..tolerances import LIMITS
 from .files import parse_numbers, read_text, write_atomic, write_number_rows
@@ -180,7 +180,7 @@ def _capture_rate(path: Path, seconds: np.ndarray, frames: np.ndarray, rate) -> 
             if highest < common <= highest + 2:
                 return float(common)
         return float(math.floor(highest) + 1)
-    raise InputError(
+    raise NoRateError(
         path,
         "the timecodes do not show the frame rate (the take is under a second): give it",
     )

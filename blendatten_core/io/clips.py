@@ -19,13 +19,14 @@ extra columns kept), a curve as a curve, a glTF animation into the model's own g
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..animation import Clip
-from ..errors import InputError
+from ..errors import InputError, NoRateError
+from ..timeline import Animation, ClipSource
 from .capture import is_capture_csv, read_capture_csv, write_capture_csv
 from .files import read_frames_csv, read_weights, write_frames_csv
 from .gltf import read_gltf
@@ -73,7 +74,7 @@ def read_frames(path, model, *, rate: float | None = None, animation=None) -> Fr
         try:
             times = clip.frame_times(rate)
         except ValueError as error:
-            raise InputError(path, f"{error} (--rate)") from None
+            raise NoRateError(path, f"{error} (--rate)") from None
         return Frames("gltf", clip.sample(times), times, _numbers(times), list(model.names), clip)
     raise InputError(path, "weights must be a .json pose, a .csv curve or capture, or a glTF file")
 
@@ -157,6 +158,45 @@ def write_frames(path, frames: Frames, model, weights: np.ndarray, *, name: str 
         write_animated_glb(path, model, BakedAnimation(title, frames.times, weights))
     else:
         raise InputError(path, "the output of an animation must be a .csv or a .glb file")
+
+
+def read_clip(path, model, *, animation=None, rate: float = 30.0) -> tuple[Animation, str]:
+    """A clip to edit (a curve, a capture or a glTF animation) as a base layer, and a note for
+    the user ("" when none): files that give no frame rate are read at ``rate``."""
+    path = Path(path)
+    note = ""
+    try:
+        frames = read_frames(path, model, animation=animation)
+    except NoRateError:
+        frames = read_frames(path, model, rate=rate, animation=animation)
+        note = f"{path.name} gives no frame rate: read at {rate:g} fps"
+    if frames.kind == "pose":
+        raise InputError(path, "a pose is one frame, not a clip: load it as a pose")
+    if frames.timed and frames.clip is not None and frames.clip.rate is not None:
+        rate = frames.clip.rate
+    elif frames.timed and len(frames.times) > 1 and not note:
+        rate = 1.0 / float(np.mean(np.diff(frames.times)))
+    elif not note:
+        note = f"{path.name} gives no frame rate: played at {rate:g} fps"
+    name = frames.clip.name if frames.clip is not None and frames.clip.name else path.stem
+    chosen = frames.clip.name if frames.kind == "gltf" else None
+    source = ClipSource(str(path.resolve()), frames.kind, chosen)
+    try:
+        return Animation(name, frames.weights, rate, source=source, frames=frames), note
+    except ValueError as error:
+        raise InputError(path, str(error)) from None
+
+
+def write_clip(path, animation: Animation, model, weights: np.ndarray) -> None:
+    """``weights`` ((frames, m), a clip's frames as applied) as :func:`write_frames` writes
+    them for the clip's file kind, at the clip's rate (as a curve when the file is unknown)."""
+    frames = animation.frames
+    times = np.arange(animation.frame_count) / animation.rate
+    if not isinstance(frames, Frames) or len(frames.weights) != animation.frame_count:
+        frames = Frames("curve", weights, times, _numbers(times), list(model.names))
+    elif not frames.timed:
+        frames = replace(frames, times=times)
+    write_frames(path, frames, model, weights, name=animation.name)
 
 
 def _numbers(times: np.ndarray) -> list[str]:
