@@ -407,3 +407,19 @@ def test_attenuate_animation_errors_are_one_line(tmp_path, weights, extra, messa
     assert result.returncode == 2 and "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
+
+
+def test_plain_and_quoted_csv_tables_read_alike_and_bad_rows_are_named():
+    from blendatten_core.io.files import read_number_table
+
+    plain = "frame,a,b\n0,0.5,1e-3\n\n1,-0.25,2\n"
+    quoted = 'frame,"a",b\n"0",0.5,1e-3\n\n1,"-0.25",2\n'
+    for text in (plain, quoted, plain.replace("\n", "\r\n")):
+        header, firsts, values = read_number_table("c.csv", text, "weight")
+        assert [cell.strip('"') for cell in header] == ["frame", "a", "b"]
+        assert firsts == ["0", "1"]
+        np.testing.assert_array_equal(values, [[0.5, 1e-3], [-0.25, 2.0]])
+    with pytest.raises(InputError, match="line 3: 2 fields, the header has 3"):
+        read_number_table("c.csv", "frame,a,b\n0,1,2\n1,2\n", "weight")
+    with pytest.raises(InputError, match="line 3: a weight is not a number"):
+        read_number_table("c.csv", "frame,a,b\n0,1,2\n1,2,x\n", "weight")

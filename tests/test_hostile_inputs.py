@@ -615,18 +615,21 @@ def test_a_corrected_result_beyond_the_weight_limit_is_refused(tmp_path):
 
 def test_csv_curves_with_a_long_cell_or_a_byte_order_mark(rig):
     (rig / "long.csv").write_text("frame,jawOpen\n0," + "1" * 140_000 + "\n")
+    (rig / "long_text.csv").write_text('frame,jawOpen\n0,"' + "x" * 140_000 + '"\n')
     (rig / "bom.csv").write_bytes("\ufeffframe,jawOpen\n0,0.5\n1,1\n".encode())
     (rig / "bom.json").write_bytes('\ufeff{"weights": {"jawOpen": 0.5}}'.encode())
     common = ["attenuate", rig / "rig.npz", "--select", rig / "sel.json", "--weights"]
     batch = run_batch([
         [*common, rig / "long.csv", "--out", rig / "long_out.csv"],
+        [*common, rig / "long_text.csv", "--out", rig / "long_out.csv"],
         [*common, rig / "bom.csv", "--out", rig / "bom_out.csv"],
         [*common, rig / "bom.json", "--out", rig / "bom_out.json"],
     ])  # fmt: skip
-    one_line(batch.results[0], "long.csv: line 2: field larger than field limit (131072)")
-    assert batch.results[1]["rc"] == 0, batch.results[1]["stderr"]
-    assert (rig / "bom_out.csv").read_text().splitlines()[0].startswith("frame,jawOpen")
+    one_line(batch.results[0], "long.csv: line 2: weights must lie within +-1e+06, got inf")
+    one_line(batch.results[1], "long_text.csv: line 2: field larger than field limit (131072)")
     assert batch.results[2]["rc"] == 0, batch.results[2]["stderr"]
+    assert (rig / "bom_out.csv").read_text().splitlines()[0].startswith("frame,jawOpen")
+    assert batch.results[3]["rc"] == 0, batch.results[3]["stderr"]
 
 
 def test_huge_deltas_and_positions_are_refused_at_load(tmp_path):

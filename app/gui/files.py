@@ -237,6 +237,10 @@ class Files:
         model = self.app.posing.model
         return self.app.cached("model animations", (model,), lambda: _animation_names(model))
 
+    def open_rig_animation(self, index: int) -> bool:
+        """Edit the model's own glTF animation number ``index`` (of :meth:`model_animations`)."""
+        return self.open_clip(self.app.posing.model.origin.path, index)
+
     def open_clip(self, path: str | Path, animation=None) -> bool:
         """Edit a clip (a curve or face-capture CSV, a glTF animation: ``animation`` its name or
         index) as the base layer, under a new edit layer."""

@@ -563,7 +563,7 @@ def animation_menu(app, imgui) -> None:
     if imgui.begin_menu("The rig's animations", bool(names)):
         for index, name in enumerate(names):
             if imgui.menu_item(f"{name}##{index}", "", False)[0]:
-                files.open_clip(files.source.model, index)
+                files.open_rig_animation(index)
         imgui.end_menu()
     clip = app.posing.state.animation is not None
     if imgui.menu_item("Export animation (.glb, .csv)...", "", False, clip)[0]:

@@ -180,11 +180,10 @@ def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
     columns = [model.target_index(name) for name in base_fields.get("columns", [])]
     if len(set(columns)) != len(columns):
         raise ValueError("animation base columns are repeated")
-    if columns:
-        rows = np.array(base_fields["rows"], dtype=np.float64)
-        if rows.shape != (count, len(columns)):
-            raise ValueError(f"animation base rows must be {count} rows of {len(columns)}")
-        base[:, columns] = rows
+    rows = np.array(base_fields.get("rows", [[]] * count), dtype=np.float64)
+    if rows.shape != (count, len(columns)):
+        raise ValueError(f"animation base rows must be {count} rows of {len(columns)}")
+    base[:, columns] = rows
     if not np.all(np.isfinite(base)) or np.abs(base).max(initial=0) > TOL.max_weight:
         raise ValueError("animation base weights must be finite and within the weight limit")
     tracks = {}

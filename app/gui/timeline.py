@@ -104,7 +104,7 @@ def _clip_row(app, imgui) -> None:
         if imgui.begin_combo("##animations", preview):
             for index, name in enumerate(names):
                 if imgui.selectable(f"{name}##{index}", name == current)[0]:
-                    app.files.open_clip(app.files.source.model, index)
+                    app.files.open_rig_animation(index)
             imgui.end_combo()
         app.remember_item("animations", imgui)
         imgui.same_line()

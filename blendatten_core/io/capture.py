@@ -19,7 +19,6 @@ a shorter take needs it given.
 from __future__ import annotations
 
 import csv
-import io
 import math
 import re
 from pathlib import Path
@@ -30,7 +29,7 @@ from ..animation import Clip, Track, check_rate
 from ..errors import InputError, NoRateError
 from ..names import ARKIT_NAMES, NameIndex, arkit_name
 from ..tolerances import LIMITS
-from .files import parse_numbers, read_text, write_atomic, write_number_rows
+from .files import read_number_table, read_text, write_atomic, write_number_rows
 
 #: Live Link Face's column order: the coefficients, then the rotations.
 CAPTURE_COEFFICIENTS = (
@@ -92,14 +91,10 @@ def read_capture_csv(path: str | Path, model, *, rate: float | None = None) -> C
     row, the extra columns beside.  ``rate``: the frame rate when the file does not show it."""
     path = Path(path)
     text = read_text(path, "a CSV file")
-    reader = csv.reader(io.StringIO(text.lstrip("\ufeff")))
-    try:
-        rows = [row for row in reader if any(cell.strip() for cell in row)]
-    except csv.Error as error:
-        raise InputError(path, f"line {reader.line_num}: {error}") from None
-    if len(rows) < 2:
+    header, timecodes, table = read_number_table(path, text.lstrip("\ufeff"), "value")
+    if not timecodes:
         raise InputError(path, "a capture needs a header and at least one frame")
-    header = [cell.strip() for cell in rows[0]]
+    header = [cell.strip() for cell in header]
     if header[:1] != ["Timecode"] and header[0].lower() != "timecode":
         raise InputError(path, 'a capture\'s first column must be "Timecode"')
     count_column = 1 if len(header) > 1 and header[1].lower() == "blendshapecount" else None
@@ -107,7 +102,7 @@ def read_capture_csv(path: str | Path, model, *, rate: float | None = None) -> C
     columns = header[first_value:]
     if len(set(columns)) != len(columns):
         raise InputError(path, "a column appears twice in the header")
-    if (len(rows) - 1) * max(len(columns), model.n_targets) > LIMITS.max_curve_values:
+    if len(timecodes) * max(len(columns), model.n_targets) > LIMITS.max_curve_values:
         raise InputError(path, f"more than {LIMITS.max_curve_values} values (the limit)")
     names = NameIndex(model.names)
     sliders, slider_columns, extra_columns, missing = [], [], [], []
@@ -126,16 +121,14 @@ def read_capture_csv(path: str | Path, model, *, rate: float | None = None) -> C
     if not sliders:
         raise InputError(path, "no column of this capture names a target of the model")
     seconds, frames = [], []
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise InputError(path, f"line {line}: {len(row)} fields, the header has {len(header)}")
+    for line, timecode in enumerate(timecodes, start=2):
         try:
-            whole, frame = parse_timecode(row[0])
+            whole, frame = parse_timecode(timecode)
         except ValueError as error:
             raise InputError(path, f"line {line}: {error}") from None
         seconds.append(whole)
         frames.append(frame)
-    values = parse_numbers(path, [row[first_value:] for row in rows[1:]], "value")
+    values = table[:, first_value - 1 :]
     if not np.all(np.isfinite(values)):
         raise InputError(path, "the capture contains NaN or Inf")
     if np.abs(values).max(initial=0.0) > LIMITS.max_coordinate:
