@@ -302,3 +302,23 @@ def box_kkt_violation(A, b, x, lower, upper) -> float:
         1 + np.abs(x).max(initial=0.0)
     )
     return float(np.abs(projected).max(initial=0.0) / max(scale, 1e-300))
+
+
+def pygltflib_weights(path, animation: int, at: np.ndarray) -> np.ndarray:
+    """The first channel's LINEAR weights at the times ``at`` of the glTF file ``path``'s
+    animation ``animation``: an independent decoding (pygltflib parses, numpy reads the bytes)."""
+    import pygltflib
+
+    gltf = pygltflib.GLTF2().load(str(path))
+    blob = (path.parent / gltf.buffers[0].uri).read_bytes()
+
+    def floats(index):
+        accessor = gltf.accessors[index]
+        view = gltf.bufferViews[accessor.bufferView]
+        start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
+        return np.frombuffer(blob, "<f4", accessor.count, start).astype(np.float64)
+
+    sampler = gltf.animations[animation].samplers[0]
+    times, outputs = floats(sampler.input), floats(sampler.output)
+    outputs = outputs.reshape(len(times), -1)
+    return np.column_stack([np.interp(at, times, outputs[:, k]) for k in range(outputs.shape[1])])

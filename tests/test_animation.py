@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from cli_runner import run
 from gltf_builder import Builder, quad
-from reference import dense_solve, random_model
+from reference import dense_solve, pygltflib_weights, random_model
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, InputError, Selection
 from blendatten_core.animation import Clip, Track
@@ -175,23 +175,11 @@ def test_the_khronos_animated_samples_play_as_pygltflib_decodes_them(sample):
     LINEAR interpolation by hand; our clip must give the same weights at every frame."""
     pygltflib = pytest.importorskip("pygltflib")
     path = SAMPLES / sample / "glTF" / f"{sample}.gltf"
-    gltf = pygltflib.GLTF2().load(str(path))
-    blob = (path.parent / gltf.buffers[0].uri).read_bytes()
-
-    def floats(index):
-        accessor = gltf.accessors[index]
-        view = gltf.bufferViews[accessor.bufferView]
-        start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
-        return np.frombuffer(blob, "<f4", accessor.count, start).astype(np.float64)
-
-    sampler = gltf.animations[0].samplers[0]
-    times, outputs = floats(sampler.input), floats(sampler.output).reshape(-1, 2)
     model = read_gltf(path)
     clip = read_gltf_animations(model)[0]
-    assert clip.name == gltf.animations[0].name and clip.rate == 30
+    assert clip.name == pygltflib.GLTF2().load(str(path)).animations[0].name and clip.rate == 30
     at = clip.frame_times()
-    assert len(at) == len(times)
-    expected = np.column_stack([np.interp(at, times, outputs[:, k]) for k in range(2)])
+    expected = pygltflib_weights(path, 0, at)
     np.testing.assert_allclose(clip.sample(at), expected, atol=1e-6)
 
 

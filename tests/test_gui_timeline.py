@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from blendatten_app.gui import state as edits
+from reference import pygltflib_weights
 from test_animation import CAPTURE
 
 from blendatten_core import InputError, Selection, examples
@@ -39,24 +40,6 @@ def host():
 
 def sample(name: str) -> Path:
     return SAMPLES / name / "glTF" / f"{name}.gltf"
-
-
-def pygltflib_weights(path: Path, animation: int, at: np.ndarray) -> np.ndarray:
-    """The first channel's LINEAR weights at the times ``at``, decoded by pygltflib and numpy."""
-    pygltflib = pytest.importorskip("pygltflib")
-    gltf = pygltflib.GLTF2().load(str(path))
-    blob = (path.parent / gltf.buffers[0].uri).read_bytes()
-
-    def floats(index):
-        accessor = gltf.accessors[index]
-        view = gltf.bufferViews[accessor.bufferView]
-        start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
-        return np.frombuffer(blob, "<f4", accessor.count, start).astype(np.float64)
-
-    sampler = gltf.animations[animation].samplers[0]
-    times, outputs = floats(sampler.input), floats(sampler.output)
-    outputs = outputs.reshape(len(times), -1)
-    return np.column_stack([np.interp(at, times, outputs[:, k]) for k in range(outputs.shape[1])])
 
 
 @needs_samples
