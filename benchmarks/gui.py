@@ -2,9 +2,11 @@
 """Posing-tool benchmark: frame times of the real UI (imgui + viewport) while dragging sliders,
 and while dragging a point of the face with the drag tool (mouse events through imgui, the
 sliders following), with attenuation off and on, and the cost of picking, on an offscreen EGL
-context.
+context; then playback of a clip in real time (Timeline open, a selection held and engaged,
+the edit layer keyed): the frames drawn per second and how many of the clip's frames were shown
+or dropped.
 
-    python benchmarks/gui.py [--frames 60] [--size 1280x800]
+    python benchmarks/gui.py [--frames 60] [--size 1280x800] [--seconds 4]
 
 Models: the embedded face, and a 26,719-vertex, 57-target synthetic rig (the size of an
 ICT-FaceKit-style OBJ set).  Medians in ms; fps = 1000 / frame.  The frames include imgui's own
@@ -86,6 +88,40 @@ def measure(name, model, size, frames):
     )  # fmt: skip
 
 
+def playback(name, model, size, seconds: float, rate: float = 30.0):
+    """Play a 10 s clip (every slider moving, as in a capture) for ``seconds`` of wall time,
+    engaged, with the curves shown; (name, drawn fps, clip frames shown, frames due, frame ms)."""
+    from animation import clip_weights
+
+    from blendatten_core.timeline import Animation
+
+    host = HeadlessHost(model, size=size)
+    app = host.app
+    host.frame()
+    clip = Animation("bench", clip_weights(int(10 * rate), model.n_targets) * 0.5, rate)
+    app.open_clip(clip)
+    centre = model.neutral[np.argsort(np.abs(model.neutral[:, 0]))[:6]]
+    held = np.argsort(np.linalg.norm(model.neutral - centre.mean(axis=0), axis=1))[:6]
+    app.edit(edits.set_selection, Selection.from_vertices(held))
+    app.action_toggle_attenuation()
+    app.set_view(chosen_sliders=(0, 1))
+    app.edit(edits.set_slider, model, 0, 0.7)  # a key on the edit layer
+    for _ in range(3):
+        host.frame()
+    host.ctx.finish()
+    app.action_play()
+    times, start = [], time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        before = time.perf_counter()
+        host.frame()
+        host.ctx.finish()
+        times.append(1000 * (time.perf_counter() - before))
+    wall = time.perf_counter() - start
+    shown = app.transport.frames_shown
+    host.close()
+    return name, len(times) / wall, shown, int(wall * rate), statistics.median(times)
+
+
 ROUNDS = 4
 
 
@@ -144,6 +180,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--size", default="1280x800")
+    parser.add_argument("--seconds", type=float, default=4.0, help="of playback per model")
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     rows = [
@@ -172,6 +209,15 @@ def main() -> int:
     for row in rows:
         name, n, m, *times = row
         print(f"{name:<15}{n:>13}{m:>13}" + "".join(f"{t:>13.2f}" for t in times))
+    plays = [
+        playback("embedded face", default_model(), size, args.seconds),
+        playback("synthetic 26k", grid_rig(26_719, 57), size, args.seconds),
+    ]
+    print(f"# playback of a 30 fps clip, engaged, Timeline curves shown, {args.seconds:g} s each")
+    header = ("model", "drawn fps", "clip frames", "frames due", "frame ms")
+    print(f"{header[0]:<15}" + "".join(f"{h:>13}" for h in header[1:]))
+    for name, fps, shown, due, frame_ms in plays:
+        print(f"{name:<15}{fps:>13.1f}{shown:>13}{due:>13}{frame_ms:>13.2f}")
     return 0
 
 
