@@ -525,6 +525,8 @@ def animation_holds_the_eyelid_over_a_base_blink(driver, face):
     while the brow moves as keyed.  Then the curves, the export and the session."""
     import tempfile
 
+    from imgui_bundle import imgui
+
     from blendatten_core import AttenuationSolver
     from blendatten_core.io.clips import read_frames
 
@@ -534,7 +536,15 @@ def animation_holds_the_eyelid_over_a_base_blink(driver, face):
     rows = "".join(f"{k},{w:.6f}\n" for k, w in enumerate(blink))
     (folder / "blink.csv").write_text("frame,eyeBlinkLeft\n" + rows)
     assert app.files.open_clip(folder / "blink.csv")
-    assert "gives no frame rate" in app.message  # read at the fps field's 30
+    assert app.posing.state.animation is None  # a curve gives no frame rate: asked first
+    driver.frames(2)
+    assert app.files.prompt.title == "Frame rate of blink.csv"
+    driver.click(*driver.centre_of("prompt path"))
+    driver.key("a", ctrl=True)
+    driver.type_text("30")
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, True))
+    driver.frames(1, lambda io: io.add_key_event(imgui.Key.enter, False))
+    assert app.files.prompt is None
     driver.frames(2)
     animation = app.posing.state.animation
     assert animation.frame_count == 25 and animation.rate == 30.0

@@ -283,3 +283,23 @@ def test_a_new_clip_is_the_rest_pose_at_the_rate_asked(host):
     animation = app.posing.state.animation
     assert isinstance(animation, Animation) and animation.rate == 24.0
     assert not animation.base.any() and animation.edit.key_count == 0
+
+
+def test_a_clip_without_a_frame_rate_opens_once_it_is_given(host, tmp_path):
+    app = host.app
+    (tmp_path / "curve.csv").write_text("frame,jawOpen\n0,0\n1,0.5\n2,1\n")
+    assert app.files.open_clip(tmp_path / "curve.csv")
+    assert app.posing.state.animation is None and app.files.prompt.text == "30"
+    app.files.edit_prompt("fast")
+    app.files.close_prompt(accept=True)
+    assert "frame rate 'fast'" in app.error and app.posing.state.animation is None
+    app.dismiss_error()
+    app.files.open_clip(tmp_path / "curve.csv")
+    app.files.edit_prompt("24")
+    app.files.close_prompt(accept=True)
+    animation = app.posing.state.animation
+    assert animation.rate == 24.0 and animation.frame_count == 3 and app.clip_rate == 24.0
+    app.files.open_clip(tmp_path / "curve.csv")
+    assert app.files.prompt.text == "24"  # the last rate given
+    app.files.close_prompt(accept=False)
+    assert app.posing.state.animation is animation  # cancelled: nothing changed

@@ -71,7 +71,7 @@ class PosingApp:
         self._cache: dict[str, tuple[tuple, object]] = {}
         self.camera = Camera(aspect=self.aspect)
         self.transport = Transport()
-        self.clip_rate = 30.0  # frames per second of clips whose files give none
+        self.clip_rate = 30.0  # frames per second: new clips, and files that give none (asked)
         self.dockspace_id = 0
         self.docked_windows: set[str] = set()
         self._show(model)

@@ -48,6 +48,7 @@ class Prompt:
     title: str
     text: str
     action: Callable[[str], object]
+    label: str = "file:"
 
 
 class Files:
@@ -243,15 +244,38 @@ class Files:
 
     def open_clip(self, path: str | Path, animation=None) -> bool:
         """Edit a clip (a curve or face-capture CSV, a glTF animation: ``animation`` its name or
-        index) as the base layer, under a new edit layer."""
+        index) as the base layer, under a new edit layer.  A file that gives no frame rate is
+        opened once the user has said it (a prompt, the last rate given as its default)."""
         from blendatten_core.io.clips import read_clip
 
         def load():
             model = self.app.posing.model
             clip, note = read_clip(path, model, animation=animation, rate=self.app.clip_rate)
+            if not note:
+                self.app.open_clip(clip)
+                return
+            name = Path(path).name
+            self.prompt = Prompt(
+                f"Frame rate of {name}",
+                f"{self.app.clip_rate:g}",
+                lambda text: self._open_clip_at(path, animation, text),
+                label=f"{name} gives no frame rate; frames per second:",
+            )
+
+        return self.guard(load)
+
+    def _open_clip_at(self, path, animation, text: str) -> bool:
+        from blendatten_core.animation import check_rate
+        from blendatten_core.io.clips import read_clip
+
+        def load():
+            try:
+                rate = check_rate(float(text))
+            except ValueError as error:
+                raise InputError(path, f"frame rate {text!r}: {error}") from None
+            clip, _ = read_clip(path, self.app.posing.model, animation=animation, rate=rate)
+            self.app.clip_rate = rate
             self.app.open_clip(clip)
-            if note:
-                self.app.message = note
 
         return self.guard(load)
 

@@ -581,7 +581,7 @@ def dialogs(app, imgui) -> None:
         imgui.open_popup(prompt.title)
         imgui.set_next_window_size((520, 0))
         if imgui.begin_popup_modal(prompt.title, None, imgui.WindowFlags_.always_auto_resize)[0]:
-            imgui.text("file:")
+            imgui.text(prompt.label)
             imgui.set_next_item_width(480)
             if imgui.is_window_appearing():
                 imgui.set_keyboard_focus_here()

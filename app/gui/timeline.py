@@ -118,11 +118,6 @@ def _clip_row(app, imgui) -> None:
     imgui.same_line()
     if imgui.button("Close clip"):
         app.action_close_clip()
-    imgui.same_line()
-    imgui.set_next_item_width(60)
-    changed, rate = imgui.input_float("fps for files without", app.clip_rate, 0, 0, "%.3g")
-    if changed and 0 < rate <= 1000:
-        app.clip_rate = rate
 
 
 def _transport_row(app, imgui, animation: Animation, frame: int) -> None:
