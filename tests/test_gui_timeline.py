@@ -87,6 +87,19 @@ def test_one_of_several_animations_of_the_rig_is_chosen():
         host.close()
 
 
+def test_a_session_keeps_a_moving_base_exactly(host, tmp_path, rng):
+    app, face = host.app, host.app.posing.model
+    base = rng.uniform(0, 1, size=(40, face.n_targets)) * (rng.uniform(size=face.n_targets) > 0.5)
+    base[:, 0] = 0.25  # a constant column
+    app.open_clip(Animation("take", base, 60.0))
+    app.set_frame(33)
+    assert app.files.save_session(tmp_path / "s.json")
+    assert app.files.open_session(tmp_path / "s.json")
+    restored = app.posing.state.animation
+    np.testing.assert_array_equal(restored.base, base)
+    assert (restored.name, restored.rate, app.posing.frame) == ("take", 60.0, 33)
+
+
 def keyed_clip(app, face):
     """A new clip, the eyelid held and engaged, browDownLeft keyed 0 at frame 0 and 0.8 at 30."""
     app.action_new_clip()
@@ -252,7 +265,8 @@ def test_a_rig_from_no_gltf_file_refuses_a_glb_in_one_line(tmp_path, rng):
         (lambda a: a.update(frames=0), "frames must be a whole number"),
         (lambda a: a.update(frames=10**9), "beyond the limit"),
         (lambda a: a.update(rate=0), "frame rate"),
-        (lambda a: a["base"].update(rows=[[0.1]]), "base rows must be"),
+        (lambda a: a["base"].update(frames="AAAAAAAAAAA="), "base frames must be"),
+        (lambda a: a["base"].update(frames="not base64!"), "not base64"),
         (lambda a: a["base"].update(columns=["nope"]), "nope"),
         (lambda a: a["keys"].update(jawOpen=[[999, 0.1, "linear"]]), "frames 0 to"),
         (lambda a: a["keys"].update(jawOpen=[[3, 0.1, "linear"], [1, 0, "step"]]), "increasing"),

@@ -14,11 +14,13 @@ A session file is JSON::
                    "source": {"path": "/takes/take3.csv" | null, "kind": "capture",
                               "animation": null},
                    "base": {"constant": {name: w}, "columns": [name, ...],
-                            "rows": [[w, ...] one per frame]},
+                            "frames": "<base64>"},
                    "keys": {name: [[frame, offset, "linear" | "step"], ...]}}}
 
 The clip is kept whole (its base layer frame by frame, the edit layer's keys), so a session
-opens even when the file the clip came from has moved.
+opens even when the file the clip came from has moved.  The base's columns that vary are its
+``frames``: little-endian float64, frame by frame, in base64 (exact, and a 10,000-frame
+capture costs an autosave milliseconds, where JSON numbers would cost a second).
 
 ``vertices`` is the model's vertex count when the session was saved: a session never opens on a
 model that has changed under it.
@@ -30,6 +32,8 @@ the user's state folder (``$BLENDATTEN_STATE_DIR``, else ``$XDG_STATE_HOME/blend
 
 from __future__ import annotations
 
+import base64
+import binascii
 import itertools
 import math
 import os
@@ -155,7 +159,7 @@ def animation_json(model: BlendshapeModel, animation: Animation, playhead: int) 
         "base": {
             "constant": constant,
             "columns": [names[j] for j in varying],
-            "rows": base[:, varying].tolist(),
+            "frames": base64.b64encode(base[:, varying].astype("<f8").tobytes()).decode("ascii"),
         },
         "keys": keys,
     }
@@ -180,10 +184,13 @@ def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
     columns = [model.target_index(name) for name in base_fields.get("columns", [])]
     if len(set(columns)) != len(columns):
         raise ValueError("animation base columns are repeated")
-    rows = np.array(base_fields.get("rows", [[]] * count), dtype=np.float64)
-    if rows.shape != (count, len(columns)):
-        raise ValueError(f"animation base rows must be {count} rows of {len(columns)}")
-    base[:, columns] = rows
+    try:
+        data = base64.b64decode(base_fields.get("frames", ""), validate=True)
+    except (binascii.Error, TypeError) as error:
+        raise ValueError(f"animation base frames are not base64: {error}") from None
+    if len(data) != 8 * count * len(columns):
+        raise ValueError(f"animation base frames must be {count} frames of {len(columns)} values")
+    base[:, columns] = np.frombuffer(data, "<f8").reshape(count, len(columns))
     if not np.all(np.isfinite(base)) or np.abs(base).max(initial=0) > TOL.max_weight:
         raise ValueError("animation base weights must be finite and within the weight limit")
     tracks = {}
