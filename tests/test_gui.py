@@ -71,3 +71,43 @@ def test_no_display_is_one_clear_line(tmp_path):
     assert result.returncode == 3
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot open a window" in lines[0] and "DISPLAY" in lines[0]
+
+
+IDLE_SCRIPT = """
+import threading, time
+from blendatten_app.gui.window import WindowHost
+from blendatten_core.resources import default_model
+
+host = WindowHost(default_model(), interactive=False)
+
+def count_frames(seconds):
+    def wake():  # the end of the measurement ends the wait too
+        time.sleep(seconds)
+        host.glfw.post_empty_event()
+
+    threading.Thread(target=wake, daemon=True).start()
+    frames, stop = 0, time.monotonic() + seconds
+    while time.monotonic() < stop:
+        host.frame()
+        frames += 1
+        host.idle()
+    return frames
+
+untouched = count_frames(2.0)
+host.app.action_new_clip()
+host.app.action_play()
+playing = count_frames(1.0)
+print("frames", untouched, playing)
+host.close()
+"""
+
+
+def test_an_untouched_window_sleeps_and_a_playing_clip_keeps_drawing(xvfb_display):
+    env = {**os.environ, "DISPLAY": xvfb_display}
+    result = subprocess.run([sys.executable, "-c", IDLE_SCRIPT], capture_output=True, text=True,
+                            env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    untouched, playing = (int(v) for v in result.stdout.split()[-2:])
+    # Redrawing without cause drew 60 or more frames a second; asleep, a handful settle first.
+    assert untouched <= 10, untouched
+    assert playing >= 10, playing

@@ -216,6 +216,17 @@ class PosingApp:
             if imgui.is_key_pressed(getattr(imgui.Key, shortcut.key), False):
                 getattr(self, f"action_{shortcut.action}")(*shortcut.arguments)
 
+    def wake_in(self) -> float | None:
+        """Seconds until a frame is needed with no input: the clip's next frame while it plays,
+        the next autosave; None when nothing will change until the user does something (the
+        window then sleeps)."""
+        waits = [self.files.wake_in()]
+        animation = self.posing.state.animation
+        if self.transport.playing and animation is not None:
+            waits.append(self.transport.seconds_to_next_frame(animation))
+        waits = [wait for wait in waits if wait is not None]
+        return min(waits) if waits else None
+
     def draw(self, framebuffer, framebuffer_size) -> None:
         """The 3D view into the host's framebuffer (before imgui draws over it)."""
         scale = framebuffer_size[0] / max(self.size[0], 1)

@@ -206,6 +206,13 @@ class Autosave:
         """The document ``key`` has changes the autosave does not have yet."""
         return key is not self._saved_key
 
+    def seconds_until_due(self) -> float | None:
+        """How long until :meth:`due` turns true (None: nothing to save)."""
+        if self._changed_at is None:
+            return None
+        now = self.clock()
+        return max(self._changed_at + self.delay - now, self._retry_at - now, 0.0)
+
     def due(self) -> bool:
         now = self.clock()
         return (

@@ -323,6 +323,15 @@ class Files:
         elif chosen:
             action(chosen)
 
+    def wake_in(self) -> float | None:
+        """Seconds until the files need a frame with no input (an autosave due, a screenshot
+        asked for); None: nothing pending."""
+        if self.pending_screenshot is not None or (self.pending_drops and not self.modal_open):
+            return 0.0
+        if self.autosave is None:
+            return None
+        return self.autosave.seconds_until_due()
+
     def edit_prompt(self, text: str) -> None:
         if self.prompt is not None:
             self.prompt = replace(self.prompt, text=text)

@@ -50,6 +50,14 @@ class Transport:
         if self.playing:
             self._start = (self.clock(), frame)
 
+    def seconds_to_next_frame(self, animation: Animation) -> float:
+        """While playing: how long until the clock reaches the clip's next frame (the window
+        has nothing new to show before)."""
+        elapsed = self.clock() - self._start[0]
+        return max(
+            (math.floor(elapsed * animation.rate + 1e-9) + 1) / animation.rate - elapsed, 0.0
+        )
+
     def frame_now(self, animation: Animation) -> int:
         """The frame the clock has reached (dropping those there was no time to show)."""
         started, first = self._start

@@ -9,6 +9,7 @@ and accept synthetic input queued into imgui before each frame."""
 from __future__ import annotations
 
 import ctypes
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,9 @@ from .session import Source
 
 #: Renderers that rasterise on the CPU, where multisampling would double the frame time.
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+#: Frames drawn after an input before the window sleeps again (hover highlights, popups that
+#: open and size themselves, the next frame's layout of what the input changed).
+SETTLE_FRAMES = 3
 #: What the window needs beyond the core (the "gui" extras).
 GUI_MODULES = ("moderngl", "imgui_bundle", "glfw", "PIL")
 
@@ -153,6 +157,7 @@ class WindowHost(Host):
             self.app.files.offer_restore()
         self._title = title
         self.swap = True
+        self._settling = SETTLE_FRAMES
         glfw.set_drop_callback(self.window, lambda window, paths: self.app.files.dropped(paths))
 
     @property
@@ -167,6 +172,25 @@ class WindowHost(Host):
         """One frame; with ``swap=False`` the frame stays in the back buffer for :meth:`image`."""
         self.swap = swap
         super().frame(inject)
+
+    def idle(self) -> None:
+        """Between frames: sleep until input (or what :meth:`PosingApp.wake_in` asks for) once
+        the last input has had its few frames (imgui settles hovers and popups over frames);
+        an untouched window draws nothing."""
+        if self._settling > 0:
+            self._settling -= 1
+            return
+        wake_in = self.app.wake_in()
+        if wake_in == 0.0:
+            return
+        if wake_in is None:
+            self.glfw.wait_events()
+            self._settling = SETTLE_FRAMES
+            return
+        start = time.monotonic()
+        self.glfw.wait_events_timeout(wake_in)
+        if time.monotonic() - start < 0.9 * wake_in:  # woken early: by input, not the timer
+            self._settling = SETTLE_FRAMES
 
     def _begin_frame(self) -> None:
         self.glfw.poll_events()
@@ -219,6 +243,8 @@ def run_window(
             last = frames is not None and count + 1 >= frames
             host.frame(swap=not last)
             count += 1
+            if frames is None:
+                host.idle()
             if last:
                 if screenshot is not None:
                     save_png(screenshot, host.image())
