@@ -113,3 +113,44 @@ def test_interference_plots_and_posing_a_pair(engaged):
     driver.click(x, y)
     sliders = app.posing.state.sliders
     assert sliders[row] == 1.0 and sliders[column] == 1.0 and np.count_nonzero(sliders) == 2
+
+
+def test_the_sliders_panel_builds_only_the_rows_in_view(rng):
+    """A 1,000-target rig: the panel submits the rows it shows, not all of them; the filter and
+    folded groups still reach every slider."""
+    from blendatten_app.gui.panels import slider_rows
+    from blendatten_app.gui.window import HeadlessHost
+    from gui_driver import Driver
+    from reference import random_model
+
+    names = [f"shape{k:04d}" for k in range(1000)]
+    model = random_model(rng, n=60, m=1000, names=names, faces=True)
+    host = HeadlessHost(model, size=(1280, 800))
+    try:
+        host.frame()
+        host.frame()
+        app = host.app
+        built = [item for item in app.item_rects if item.startswith("slider:")]
+        assert 10 < len(built) < 60  # the visible ones
+        app.set_view(filter_text="shape0987")
+        host.frame()
+        assert "slider:shape0987" in app.item_rects
+        driver = Driver(host)
+        driver.click(*driver.centre_of("group:Sliders"))  # fold the group away
+        assert app.view.collapsed_groups == {"Sliders"}
+        app.item_rects.clear()
+        driver.frames(2)
+        assert not [item for item in app.item_rects if item.startswith("slider:")]
+        driver.click(*driver.centre_of("group:Sliders"))
+        assert not app.view.collapsed_groups
+    finally:
+        host.close()
+    groups = [("A", [0, 1, 2]), ("B", [3, 4])]
+    names = ["a0", "a1", "b2", "b3", "b4"]
+    assert slider_rows(groups, names, "", frozenset()) == [
+        ("group", ("A", 3)), ("slider", 0), ("slider", 1), ("slider", 2),
+        ("group", ("B", 2)), ("slider", 3), ("slider", 4),
+    ]  # fmt: skip
+    assert slider_rows(groups, names, "b", frozenset({"B"})) == [
+        ("group", ("A", 1)), ("slider", 2), ("group", ("B", 2)),
+    ]  # fmt: skip

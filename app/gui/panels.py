@@ -73,54 +73,83 @@ def sliders_panel(app, imgui) -> None:
     app.remember_item("mirror pose", imgui)
     if imgui.is_item_hovered():
         imgui.set_tooltip("swap the values of left and right sliders (Shift+M)")
-    needle = app.view.filter_text.strip().lower()
-    for title, members in app.groups:
-        shown = [i for i in members if needle in model.names[i].lower()]
+    rows = app.cached(
+        "slider rows",
+        (app.groups, app.view.filter_text, app.view.collapsed_groups),
+        lambda: slider_rows(app.groups, model.names, app.view.filter_text,
+                            app.view.collapsed_groups),
+    )  # fmt: skip
+    # Only the rows in view are built (a 1,000-target rig costs what the embedded face does).
+    clipper = imgui.ListClipper()
+    clipper.begin(len(rows), imgui.get_frame_height_with_spacing())
+    while clipper.step():
+        for row in range(clipper.display_start, clipper.display_end):
+            kind, item = rows[row]
+            if kind == "group":
+                _group_header(app, imgui, *item)
+            else:
+                _slider_row(app, imgui, model, state, applied, item)
+    imgui.end()
+
+
+def slider_rows(groups, names, filter_text: str, collapsed) -> list[tuple[str, object]]:
+    """The Sliders panel's rows: ("group", (title, count shown)) then, unless the group is
+    collapsed, ("slider", index) for each of its sliders that the filter keeps."""
+    needle = filter_text.strip().lower()
+    rows = []
+    for title, members in groups:
+        shown = [i for i in members if needle in names[i].lower()]
         if not shown:
             continue
-        if not imgui.collapsing_header(
-            f"{title} ({len(shown)})", imgui.TreeNodeFlags_.default_open
-        ):
-            continue
-        for index in shown:
-            name = model.names[index]
-            low, high = (float(v) for v in model.ranges[index])
-            imgui.push_id(index)
-            locked = index in state.locked
-            if imgui.small_button("L" if locked else "-"):
-                app.edit(edits.toggle_lock, index)
-            if imgui.is_item_hovered():
-                imgui.set_tooltip(
-                    "locked: attenuation never corrects this slider" if locked else "lock"
-                )
-            imgui.same_line()
-            imgui.set_next_item_width(SLIDER_WIDTH)
-            changed, value = imgui.slider_float(
-                f"##{name}", float(state.sliders[index]), low, high, "%.3f"
-            )
-            app.remember_item(f"slider:{name}", imgui)
-            if changed:
-                app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
-            if imgui.is_item_hovered() and not changed:
-                imgui.set_tooltip("drag, or Ctrl+click to type a value")
-            # The applied (corrected) value, where attenuation changes it visibly.
-            imgui.same_line()
-            correction = applied[index] - state.sliders[index]
-            if state.engaged and abs(correction) >= 5e-4:
-                imgui.text_colored(CHANGED_COLOUR, f"{applied[index]:6.3f}")
-                if imgui.is_item_hovered():
-                    imgui.set_tooltip(f"applied: {applied[index]:.4f} ({correction:+.4f})")
-            else:
-                imgui.text_disabled("      ")
-            imgui.same_line()
-            if imgui.small_button("R"):
-                app.edit(edits.reset_slider, model, index)
-            if imgui.is_item_hovered():
-                imgui.set_tooltip(f"reset to {model.default_weights[index]:g}")
-            imgui.same_line()
-            _slider_name(app, imgui, index, name)
-            imgui.pop_id()
-    imgui.end()
+        rows.append(("group", (title, len(shown))))
+        if title not in collapsed:
+            rows.extend(("slider", i) for i in shown)
+    return rows
+
+
+def _group_header(app, imgui, title: str, count: int) -> None:
+    collapsed = app.view.collapsed_groups
+    imgui.set_next_item_open(title not in collapsed, imgui.Cond_.always)
+    opened = imgui.collapsing_header(f"{title} ({count})###group {title}")
+    app.remember_item(f"group:{title}", imgui)
+    if opened == (title in collapsed):
+        app.set_view(collapsed_groups=collapsed ^ {title})
+
+
+def _slider_row(app, imgui, model, state, applied, index: int) -> None:
+    name = model.names[index]
+    low, high = (float(v) for v in model.ranges[index])
+    imgui.push_id(index)
+    locked = index in state.locked
+    if imgui.small_button("L" if locked else "-"):
+        app.edit(edits.toggle_lock, index)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("locked: attenuation never corrects this slider" if locked else "lock")
+    imgui.same_line()
+    imgui.set_next_item_width(SLIDER_WIDTH)
+    changed, value = imgui.slider_float(f"##{name}", float(state.sliders[index]), low, high, "%.3f")
+    app.remember_item(f"slider:{name}", imgui)
+    if changed:
+        app.edit(edits.set_slider, model, index, value, merge=f"slider {index}")
+    if imgui.is_item_hovered() and not changed:
+        imgui.set_tooltip("drag, or Ctrl+click to type a value")
+    # The applied (corrected) value, where attenuation changes it visibly.
+    imgui.same_line()
+    correction = applied[index] - state.sliders[index]
+    if state.engaged and abs(correction) >= 5e-4:
+        imgui.text_colored(CHANGED_COLOUR, f"{applied[index]:6.3f}")
+        if imgui.is_item_hovered():
+            imgui.set_tooltip(f"applied: {applied[index]:.4f} ({correction:+.4f})")
+    else:
+        imgui.text_disabled("      ")
+    imgui.same_line()
+    if imgui.small_button("R"):
+        app.edit(edits.reset_slider, model, index)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(f"reset to {model.default_weights[index]:g}")
+    imgui.same_line()
+    _slider_name(app, imgui, index, name)
+    imgui.pop_id()
 
 
 def _slider_name(app, imgui, index: int, name: str) -> None:

@@ -43,6 +43,7 @@ class ViewSettings:
     show_interference: bool = False
     show_help: bool = False
     filter_text: str = ""  # the sliders panel's filter
+    collapsed_groups: frozenset[str] = frozenset()  # the Sliders panel's groups folded away
     tool: str = "select"  # one of TOOLS
     brush_radius: float = 0.01  # model units (a fraction of the face, whatever the units)
     brush_strength: float = 1.0
