@@ -41,6 +41,9 @@ class Camera:
     fov_y: float = 30.0  # degrees
     aspect: float = 1.0
     up: str = "y"  # the model's up axis: a key of UP_AXES
+    #: Where the view's centre sits on the screen, in normalised device coordinates: the middle
+    #: of the area the panels leave free (an off-centre lens, so the target stays in sight).
+    shift: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
     def framing(
@@ -52,6 +55,7 @@ class Camera:
         aspect: float = 1.0,
         margin: float = 1.1,
         up: str = "y",
+        fov_y: float = 30.0,
     ) -> Camera:
         """A camera that shows the box ``low..high`` whole, from a named view."""
         if view not in VIEWS:
@@ -62,7 +66,6 @@ class Camera:
         centre = (low + high) / 2
         radius = max(float(np.linalg.norm(high - low)) / 2, 1e-9)
         yaw, pitch = VIEWS[view]
-        fov_y = 30.0
         # The bounding sphere fits the narrower of the two fields of view.
         half = math.radians(fov_y) / 2
         half = min(half, math.atan(math.tan(half) * aspect))
@@ -73,12 +76,20 @@ class Camera:
         yaw, pitch = VIEWS[view]
         return replace(self, yaw=yaw, pitch=pitch)
 
-    def framing_points(self, points: np.ndarray, *, margin: float = 1.1) -> Camera:
-        """This camera's direction and lens, moved to show ``points`` ((k, 3)) whole."""
+    def framing_points(
+        self, points: np.ndarray, *, margin: float = 1.1, visible=(1.0, 1.0)
+    ) -> Camera:
+        """This camera's direction and lens, moved to show ``points`` ((k, 3)) whole in the
+        ``visible`` fractions of the screen's width and height (what the panels leave)."""
         points = np.asarray(points, dtype=np.float64)
+        width, height = (min(max(float(v), 1e-3), 1.0) for v in visible)
+        # The visible area is a smaller screen seen through the same lens: a narrower field of
+        # view, of its own aspect.
+        fov_y = math.degrees(2 * math.atan(math.tan(math.radians(self.fov_y) / 2) * height))
         framed = Camera.framing(
-            points.min(axis=0), points.max(axis=0), aspect=self.aspect, margin=margin, up=self.up
-        )
+            points.min(axis=0), points.max(axis=0), aspect=self.aspect * width / height,
+            margin=margin, up=self.up, fov_y=fov_y,
+        )  # fmt: skip
         return replace(self, target=framed.target, distance=framed.distance)
 
     @property
@@ -119,6 +130,7 @@ class Camera:
         matrix = np.zeros((4, 4))
         matrix[0, 0] = f / self.aspect
         matrix[1, 1] = f
+        matrix[0, 2], matrix[1, 2] = -self.shift[0], -self.shift[1]
         matrix[2, 2] = (far + near) / (near - far)
         matrix[2, 3] = 2 * far * near / (near - far)
         matrix[3, 2] = -1.0
@@ -126,7 +138,7 @@ class Camera:
 
     def ray(self, x: float, y: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
         """World-space origin and unit direction of the ray through pixel (x, y), y down."""
-        ndc = np.array([2.0 * x / width - 1.0, 1.0 - 2.0 * y / height])
+        ndc = np.array([2.0 * x / width - 1.0, 1.0 - 2.0 * y / height]) - np.asarray(self.shift)
         f = math.tan(math.radians(self.fov_y) / 2)
         direction_view = np.array([ndc[0] * f * self.aspect, ndc[1] * f, -1.0])
         rotation = self.view_matrix()[:3, :3].T  # view -> world

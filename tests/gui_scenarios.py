@@ -62,7 +62,8 @@ def the_papers_workflow(driver, face):
     chosen = []
     for k, vertex in enumerate(case.selection.vertices[:3]):
         positions = app.scene.renderer.positions.astype(np.float64)
-        x, y = app.camera.project(positions[[vertex]], *app.size)[0]
+        # imgui floors the mouse position: the expected pick is at the pixel it sees.
+        x, y = np.floor(app.camera.project(positions[[vertex]], *app.size)[0])
         origin, direction = app.camera.ray(x, y, *app.size)
         expected = independent_pick(origin, direction, positions, face.faces)
         driver.click(x, y, shift=k > 0)
@@ -383,7 +384,7 @@ def visible_vertex(app, face, target: str) -> int:
     ones may sit inside the mouth)."""
     positions = app.scene.renderer.positions.astype(np.float64)
     for vertex in examples.most_moved_vertices(face, target, 40):
-        x, y = app.camera.project(positions[[vertex]], *app.size)[0]
+        x, y = np.floor(app.camera.project(positions[[vertex]], *app.size)[0])
         if independent_pick(*app.camera.ray(x, y, *app.size), positions, face.faces) == vertex:
             return int(vertex)
     raise AssertionError(f"no visible vertex of {target}")

@@ -411,3 +411,25 @@ def test_plain_and_quoted_csv_tables_read_alike_and_bad_rows_are_named():
         read_number_table("c.csv", "frame,a,b\n0,1,2\n1,2\n", "weight")
     with pytest.raises(InputError, match="line 3: a weight is not a number"):
         read_number_table("c.csv", "frame,a,b\n0,1,2\n1,2,x\n", "weight")
+
+
+def test_a_capture_whose_counts_are_not_numbers_still_reads(tmp_path):
+    face = default_model()
+    lines = CAPTURE.splitlines()
+    rows = [",".join([row.split(",")[0], "n/a", *row.split(",")[2:]]) for row in lines[1:]]
+    (tmp_path / "take.csv").write_text("\n".join([lines[0], *rows]) + "\n")
+    clip = read_capture_csv(tmp_path / "take.csv", face)
+    original = read_capture_csv(_written(tmp_path / "orig.csv", CAPTURE), face)
+    np.testing.assert_array_equal(clip.sample([0.0, 0.02]), original.sample([0.0, 0.02]))
+
+
+def _written(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_a_curve_row_of_empty_cells_is_refused_not_skipped(tmp_path):
+    face = default_model()
+    (tmp_path / "c.csv").write_text("frame,jawOpen\n0,0.5\n,\n2,1\n")
+    with pytest.raises(InputError, match="line 3: a weight is not a number"):
+        read_frames(tmp_path / "c.csv", face)

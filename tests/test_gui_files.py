@@ -72,6 +72,7 @@ def test_session_round_trip(host, tmp_path):
     other = HeadlessHost(default_model(), size=(1280, 800))
     try:
         assert other.app.files.open_session(tmp_path / "work.json")
+        other.frame()  # the lens shift follows the panels' layout, drawn once
         same_document(other.app.posing.state, app.posing.state)
         assert other.app.camera == app.camera and other.app.view.wireframe
         assert np.allclose(other.app.posing.applied(), app.posing.applied())

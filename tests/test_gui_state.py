@@ -1,5 +1,7 @@
 """The posing tool's document: edits, the live solve, undo; and picking (no GL, no imgui)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from blendatten_app.camera import Camera
@@ -238,6 +240,27 @@ def test_a_drag_with_any_a_from_a_session_solves(face):
         assert tool.follow(camera, (x, y), state) is None  # not moved yet: nothing solved
         weights = tool.follow(camera, (x, y - 10), state)
         assert weights is not None and np.all(np.isfinite(weights))
+
+
+def test_an_off_centre_lens_keeps_rays_and_projections_together_and_frames_the_free_area(face):
+    """The view's centre follows the area the panels leave (a lens shift): a pixel's ray passes
+    through the point projected there, and framing fits the face inside that area."""
+    size = (1280, 800)
+    # The free area: x 380..920, y 20..480 (a Timeline docked under the view).
+    (x0, y0), (x1, y1) = (380.0, 20.0), (920.0, 480.0)
+    shift = ((x0 + x1) / size[0] - 1.0, 1.0 - (y0 + y1) / size[1])
+    visible = ((x1 - x0) / size[0], (y1 - y0) / size[1])
+    camera = replace(Camera(aspect=1.6, yaw=20.0, pitch=5.0), shift=shift)
+    camera = camera.framing_points(face.neutral, visible=visible)
+    pixels = camera.project(face.neutral, *size)
+    assert pixels[:, 0].min() >= x0 and pixels[:, 0].max() <= x1
+    assert pixels[:, 1].min() >= y0 and pixels[:, 1].max() <= y1
+    target = camera.project(np.array([camera.target]), *size)[0]
+    np.testing.assert_allclose(target, [(x0 + x1) / 2, (y0 + y1) / 2], atol=1e-6)
+    for point, (x, y) in zip(face.neutral[::500], pixels[::500], strict=True):
+        origin, direction = camera.ray(x, y, *size)
+        off = (point - origin) - ((point - origin) @ direction) * direction
+        assert np.linalg.norm(off) < 1e-9 * camera.distance
 
 
 def test_slider_groups():

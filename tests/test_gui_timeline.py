@@ -273,6 +273,11 @@ def test_a_rig_from_no_gltf_file_refuses_a_glb_in_one_line(tmp_path, rng):
         (lambda a: a["keys"].update(jawOpen=[[1, 0.1, "cubic"]]), "linear or step"),
         (lambda a: a["keys"].update(jawOpen=[[1, float("nan"), "step"]]), "finite"),
         (lambda a: a["source"].update(kind="video"), "clip kind"),
+        (lambda a: a["source"].update(kind="pose"), "clip kind"),
+        (lambda a: a["keys"].update(jawOpen=[[]]), "[frame, offset, interpolation]"),
+        (lambda a: a["keys"].update(jawOpen=[[0, 0.5]]), "[frame, offset, interpolation]"),
+        (lambda a: a["keys"].update(jawOpen=[""]), "[frame, offset, interpolation]"),
+        (lambda a: a["keys"].update(jawOpen={"0": 1}), "[frame, offset, interpolation]"),
         (lambda a: a.update(playhead="end"), "playhead"),
     ],
 )
@@ -317,3 +322,99 @@ def test_a_clip_without_a_frame_rate_opens_once_it_is_given(host, tmp_path):
     assert app.files.prompt.text == "24"  # the last rate given
     app.files.close_prompt(accept=False)
     assert app.posing.state.animation is animation  # cancelled: nothing changed
+
+
+def test_the_panels_close_button_while_engaged_keeps_the_face(host):
+    from gui_driver import Driver
+
+    app, face = host.app, host.app.posing.model
+    keyed_clip(app, face)
+    app.set_frame(20)
+    driver = Driver(host)
+    driver.frames(2)
+    shown = app.applied.copy()
+    driver.click(*driver.centre_of("timeline close clip"))  # the curves were drawn after it
+    assert app.posing.state.animation is None and app.posing.state.engaged
+    driver.frames(1)
+    np.testing.assert_allclose(app.applied, shown, atol=1e-12)  # the same correction shows
+
+
+def test_redo_over_a_clip_after_selecting_and_engaging(host):
+    """The paper's workflow over time: key, undo, select, engage, redo: the key comes back."""
+    app, face = host.app, host.app.posing.model
+    app.action_new_clip()
+    app.set_frame(10)
+    jaw = face.target_index("jawOpen")
+    app.edit(edits.set_slider, face, jaw, 0.6)
+    app.action_undo()
+    assert app.posing.state.animation.edit.key_count == 0
+    app.edit(edits.set_selection, examples.eyelid_case(face).selection)
+    app.action_toggle_attenuation()
+    app.action_redo()
+    animation = app.posing.state.animation
+    assert animation.edit.keyed(jaw, 10) and app.posing.state.engaged
+    assert app.posing.current.sliders[jaw] == pytest.approx(0.6)
+
+
+def test_a_drag_over_an_engaged_clip_keys_only_what_the_drag_moved(host):
+    from gui_driver import Driver
+    from gui_scenarios import grab_and_move, visible_vertex
+
+    app, face = host.app, host.app.posing.model
+    driver = Driver(host)
+    app.action_new_clip()
+    app.set_frame(5)
+    app.edit(edits.set_selection, examples.eyelid_case(face).selection)
+    app.action_toggle_attenuation()
+    app.set_view(tool="drag")
+    driver.frames(2)
+    corner = visible_vertex(app, face, "mouthSmileLeft")
+    before = app.scene.positions[corner].astype(float)
+    grab = grab_and_move(driver, corner, 4.0)
+    keyed = set(app.posing.state.animation.edit.tracks)
+    changed = set(np.flatnonzero(grab.result.weights != grab.start_weights).tolist())
+    assert keyed == changed
+    driver.frames(1)
+    rise = (app.scene.positions[corner].astype(float) - before) @ np.array([0.0, 1.0, 0.0])
+    assert 2.5e-3 < rise < 5.5e-3  # about the 4 mm asked for
+
+
+def test_a_capture_exported_after_reopening_its_session_is_still_a_capture(host, tmp_path):
+    app = host.app
+    (tmp_path / "take.csv").write_text(CAPTURE)
+    assert app.files.open_clip(tmp_path / "take.csv")
+    assert app.files.save_session(tmp_path / "s.json")
+    assert app.files.open_session(tmp_path / "s.json")
+    assert app.files.export_animation(tmp_path / "out.csv"), app.error
+    assert is_capture_csv(tmp_path / "out.csv")
+    # Its file gone, the clip still opens and exports as the project's curve.
+    (tmp_path / "take.csv").unlink()
+    assert app.files.open_session(tmp_path / "s.json")
+    assert app.files.export_animation(tmp_path / "curve.csv")
+    assert (tmp_path / "curve.csv").read_text().startswith("frame,")
+
+
+def test_keying_a_slider_in_use_keeps_the_solved_frames_with_free_used(host):
+    app, face = host.app, host.app.posing.model
+    brow = keyed_clip(app, face)
+    app.edit(edits.set_options, free_mode="used")
+    app.posing.clip_applied()
+    solved = app.posing.clip.solved_frames
+    app.set_frame(60)
+    app.edit(edits.set_slider, face, brow, 0.5)  # browDownLeft is already in use
+    app.posing.clip_applied()
+    count = app.posing.state.animation.frame_count
+    assert app.posing.clip.solved_frames - solved < count  # only the frames the key changed
+
+
+def test_stepping_after_an_undo_to_a_shorter_clip_starts_from_its_last_frame(host):
+    app = host.app
+    app.action_new_clip()
+    app.edit(edits.set_animation, Animation("short", np.zeros((10, app.posing.model.n_targets)),
+                                            30.0))  # fmt: skip
+    app.set_frame(9)
+    app.action_undo()  # back to the 120-frame clip
+    app.action_redo()  # the 10-frame one again; the playhead stayed at 9
+    app.posing.frame = 80
+    app.action_step_frame(-1)
+    assert app.posing.frame == 8

@@ -71,9 +71,11 @@ class PosingApp:
         self._cache: dict[str, tuple[tuple, object]] = {}
         self.camera = Camera(aspect=self.aspect)
         self.transport = Transport()
+        self._press_sliders: np.ndarray | None = None  # over a clip: the sliders at a grab's press
         self.clip_rate = 30.0  # frames per second: new clips, and files that give none (asked)
         self.dockspace_id = 0
         self.docked_windows: set[str] = set()
+        self.reframe = False  # frame the face again once the view's area has changed
         self._show(model)
         self.files = Files(self, source, autosave=autosave)
 
@@ -104,6 +106,10 @@ class PosingApp:
         panels.menu_bar(self, imgui)
         panels.status_bar(self, imgui)
         self.view_rect = layout.dock_space(self, imgui)
+        self.camera = replace(self.camera, shift=self.view_shift())
+        if self.reframe:  # a panel docked into the view (the Timeline): show the face again
+            self.reframe = False
+            self.frame("face")
         panels.sliders_panel(self, imgui)
         panels.attenuation_panel(self, imgui)
         panels.selection_panel(self, imgui)
@@ -171,6 +177,7 @@ class PosingApp:
                 self.message = f"vertex {hit.vertex} {'pinned' if pinned else 'unpinned'}"
                 return
             tool.begin(hit.vertex, self.camera, mouse, self.size, self.applied)
+            self._press_sliders = self.posing.current.sliders.copy()
             return
         if imgui.is_key_pressed(imgui.Key.escape, False):
             self.cancel_grab()
@@ -185,6 +192,11 @@ class PosingApp:
             self.error = f"the drag could not be solved: {error}"
             return
         if weights is not None:
+            if self.posing.state.animation is not None:
+                # The drag starts from the applied weights; over a clip the sliders ask for
+                # base + edit layer, so the drag's change is keyed on top of what they asked
+                # for at the press (unchanged sliders stay unkeyed).
+                weights = self._press_sliders + (weights - tool.grab.start_weights)
             self.edit(edits.set_pose, weights, merge="grab")
 
     def _end_grab(self) -> None:
@@ -240,11 +252,31 @@ class PosingApp:
         """Work that needs the finished frame (a requested screenshot)."""
         self.files.after_draw(lambda: self.scene.screenshot(framebuffer, framebuffer_size))
 
+    def free_rect(self) -> layout.Rect:
+        """The part of the window the panels leave free (the dock space's central node), or the
+        whole window when they leave almost nothing."""
+        (x0, y0), (x1, y1) = self.view_rect
+        width, height = self.size
+        if x1 - x0 > width / 4 and y1 - y0 > height / 4:
+            return (x0, y0), (x1, y1)
+        return (0.0, 0.0), (float(width), float(height))
+
+    def view_shift(self) -> tuple[float, float]:
+        """The centre of the free view in normalised device coordinates of the window: the
+        camera's lens shift."""
+        (x0, y0), (x1, y1) = self.free_rect()
+        width, height = self.size
+        return ((x0 + x1) / max(width, 1) - 1.0, 1.0 - (y0 + y1) / max(height, 1))
+
+    def view_fraction(self) -> tuple[float, float]:
+        """How much of the window's width and height the free view takes."""
+        (x0, y0), (x1, y1) = self.free_rect()
+        return ((x1 - x0) / max(self.size[0], 1), (y1 - y0) / max(self.size[1], 1))
+
     def free_span(self) -> tuple[float, float]:
-        """The horizontal span of the window that the panels leave free (the dock space's central
-        node; the split view halves it)."""
-        (x0, _), (x1, _) = self.view_rect
-        return (x0, x1) if x1 - x0 > self.size[0] / 4 else (0.0, float(self.size[0]))
+        """The horizontal span of the free view (the split view halves it)."""
+        (x0, _), (x1, _) = self.free_rect()
+        return x0, x1
 
     def remember_item(self, name: str, imgui, *, width: float | None = None) -> None:
         """Keep the last item's screen rectangle (its first ``width`` pixels, if given)."""
@@ -388,7 +420,7 @@ class PosingApp:
         points = framed_points(
             self.posing.model, self.scene.positions, which, self.posing.state.selection
         )
-        self.camera = self.camera.framing_points(points)
+        self.camera = self.camera.framing_points(points, visible=self.view_fraction())
 
     # -- actions (shortcuts.SHORTCUTS binds keys to the action_* methods) ----------------------
 
@@ -430,7 +462,8 @@ class PosingApp:
     def action_close_clip(self) -> None:
         if self._clip() is not None:
             self.transport.pause()
-            self.edit(edits.close_animation, self.posing.current.sliders)
+            posing = self.posing
+            self.edit(edits.close_animation, posing.current.sliders, posing.heat_reference)
             self.message = "closed the clip: the playhead's pose stays"
 
     def action_play(self) -> None:
@@ -444,9 +477,10 @@ class PosingApp:
             self.transport.play(animation.clamp(self.posing.frame), animation)
 
     def action_step_frame(self, step: int) -> None:
-        if self._clip() is not None:
+        animation = self._clip()
+        if animation is not None:
             self.transport.pause()
-            self.set_frame(self.posing.frame + step)
+            self.set_frame(animation.clamp(self.posing.frame) + step)
 
     def action_first_frame(self) -> None:
         if self._clip() is not None:

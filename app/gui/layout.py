@@ -81,3 +81,4 @@ def dock_below(app, imgui, window: str, height: float = TIMELINE_HEIGHT) -> None
     split = internal.dock_builder_split_node(node.id_, imgui.Dir.down, fraction)
     internal.dock_builder_dock_window(window, split.id_at_dir)
     internal.dock_builder_finish(app.dockspace_id)
+    app.reframe = True  # the view is smaller now: show the face in what is left of it

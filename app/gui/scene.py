@@ -143,7 +143,8 @@ class Scene:
             self.ctx.clear(*options.background, 1.0, depth=1.0)
             left, right = (round(v) for v in view_span)
             half = (right - left) // 2
-            halves = replace(camera, aspect=half / max(size[1], 1))
+            # Each half is a view of its own, centred across (the lens shift stays up and down).
+            halves = replace(camera, aspect=half / max(size[1], 1), shift=(0.0, camera.shift[1]))
             for x, renderer in ((left, self.uncorrected), (left + half, self.renderer)):
                 self.ctx.viewport = (x, 0, half, size[1])
                 renderer.draw(halves, options, clear=False)

@@ -169,7 +169,7 @@ def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
     """The clip of a session and its playhead; ValueError (or KeyError, TypeError) naming what
     is malformed."""
     from blendatten_core.animation import check_rate
-    from blendatten_core.io.clips import KINDS
+    from blendatten_core.io.clips import CLIP_KINDS
 
     if not isinstance(saved, dict):
         raise ValueError("animation must be an object")
@@ -196,6 +196,8 @@ def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
     tracks = {}
     for name, keys in saved.get("keys", {}).items():
         slider = model.target_index(name)
+        if not isinstance(keys, list) or not all(isinstance(k, list) and len(k) == 3 for k in keys):
+            raise ValueError(f"keys of {name} must be [frame, offset, interpolation] lists")
         frames = [k[0] for k in keys]
         if not keys or not all(
             isinstance(f, int) and not isinstance(f, bool) and 0 <= f < count for f in frames
@@ -214,12 +216,13 @@ def animation_state(saved, model: BlendshapeModel) -> tuple[Animation, int]:
     source = saved.get("source") or {}
     kind = source.get("kind", "curve")
     path = source.get("path")
-    if kind not in KINDS or (path is not None and not isinstance(path, str)):
+    if kind not in CLIP_KINDS or (path is not None and not isinstance(path, str)):
         raise ValueError("animation source must name a file (or null) and a clip kind")
     chosen = source.get("animation")
     name = str(saved.get("name", "clip"))
     clip_source = ClipSource(path, kind, None if chosen is None else str(chosen))
-    animation = Animation(name, base, rate, EditLayer(tracks), clip_source)
+    frames = _source_frames(clip_source, model, count, rate)
+    animation = Animation(name, base, rate, EditLayer(tracks), clip_source, frames)
     playhead = saved.get("playhead", 0)
     if not isinstance(playhead, int) or isinstance(playhead, bool):
         raise ValueError("animation playhead must be a frame number")
@@ -314,6 +317,23 @@ def session_state(obj: dict, model: BlendshapeModel, path) -> tuple[PoseState, d
     except (KeyError, TypeError, ValueError, AttributeError) as error:
         raise InputError(path, f"malformed session: {error}") from None
     return state, camera, view
+
+
+def _source_frames(source: ClipSource, model: BlendshapeModel, count: int, rate: float):
+    """What exporting the clip as its file's kind needs (a capture's timecodes and rotations,
+    a curve's labels and columns), read again from the file it came from; None when that file
+    is gone or no longer the clip (the export is then the project's curve)."""
+    from blendatten_core.io.clips import read_frames
+
+    if source.path is None:
+        return None
+    try:
+        frames = read_frames(source.path, model, rate=rate, animation=source.animation)
+    except InputError:
+        return None
+    if frames.kind != source.kind or len(frames.weights) != count:
+        return None
+    return frames
 
 
 def _camera_fields(camera) -> dict:

@@ -161,9 +161,10 @@ def set_animation(state: PoseState, animation: Animation | None) -> PoseState:
     return replace(state, animation=animation)
 
 
-def close_animation(state: PoseState, shown: np.ndarray) -> PoseState:
-    """Back to a single pose: the sliders the playhead showed (``shown``) stay."""
-    reference = shown.copy() if state.engaged else None
+def close_animation(state: PoseState, shown: np.ndarray, base: np.ndarray) -> PoseState:
+    """Back to a single pose: the sliders the playhead showed (``shown``) stay and, engaged,
+    the base there stays the reference (so the face shows the same correction)."""
+    reference = np.array(base, float) if state.engaged else None
     return replace(state, animation=None, sliders=np.array(shown, float), reference=reference)
 
 
@@ -301,7 +302,10 @@ class Posing:
             a is b or (not isinstance(a, (Selection, Animation)) and a == b)
             for a, b in zip(follows, self._clip_settings[0], strict=True)
         ):
-            self._clip_settings = (follows, self.solver_settings(state))
+            settings = self.solver_settings(state)
+            if self._clip_settings is not None and settings == self._clip_settings[1]:
+                settings = self._clip_settings[1]  # the same value: the solved frames stay
+            self._clip_settings = (follows, settings)
         return self._clip_settings[1]
 
     def clip_settings_now(self) -> SolverSettings:
@@ -411,8 +415,8 @@ class History:
         self._gesture = None
         self._undo.append(current)
         target = self._redo.pop()
-        if self._rebased:
-            return replace(current, sliders=target.sliders)
+        if self._rebased:  # the slider values, and over a clip its keys
+            return replace(current, sliders=target.sliders, animation=target.animation)
         return target
 
     @property

@@ -99,7 +99,10 @@ def timeline_panel(app, imgui) -> None:
     _transport_row(app, imgui, animation, frame)
     _keys_row(app, imgui, animation, frame)
     _clip_row(app, imgui)
-    _curves(app, imgui, animation, frame)
+    # The rows may have keyed, closed or replaced the clip: plot the clip as it is now.
+    animation = posing.state.animation
+    if animation is not None:
+        _curves(app, imgui, animation, animation.clamp(posing.frame))
     imgui.end()
 
 
@@ -126,6 +129,7 @@ def _clip_row(app, imgui) -> None:
     imgui.same_line()
     if imgui.button("Close clip"):
         app.action_close_clip()
+    app.remember_item("timeline close clip", imgui)
 
 
 def _transport_row(app, imgui, animation: Animation, frame: int) -> None:

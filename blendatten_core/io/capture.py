@@ -91,14 +91,16 @@ def read_capture_csv(path: str | Path, model, *, rate: float | None = None) -> C
     row, the extra columns beside.  ``rate``: the frame rate when the file does not show it."""
     path = Path(path)
     text = read_text(path, "a CSV file")
-    header, timecodes, table = read_number_table(path, text.lstrip("\ufeff"), "value")
+    text = text.lstrip("\ufeff")
+    first_line = [cell.strip().strip('"').lower() for cell in text.split("\n", 1)[0].split(",")]
+    counted = first_line[1:2] == ["blendshapecount"]  # a column of counts, never read
+    header, timecodes, values = read_number_table(path, text, "value", skipped=int(counted))
     if not timecodes:
         raise InputError(path, "a capture needs a header and at least one frame")
     header = [cell.strip() for cell in header]
     if header[:1] != ["Timecode"] and header[0].lower() != "timecode":
         raise InputError(path, 'a capture\'s first column must be "Timecode"')
-    count_column = 1 if len(header) > 1 and header[1].lower() == "blendshapecount" else None
-    first_value = 2 if count_column else 1
+    first_value = 1 + int(counted)
     columns = header[first_value:]
     if len(set(columns)) != len(columns):
         raise InputError(path, "a column appears twice in the header")
@@ -128,7 +130,6 @@ def read_capture_csv(path: str | Path, model, *, rate: float | None = None) -> C
             raise InputError(path, f"line {line}: {error}") from None
         seconds.append(whole)
         frames.append(frame)
-    values = table[:, first_value - 1 :]
     if not np.all(np.isfinite(values)):
         raise InputError(path, "the capture contains NaN or Inf")
     if np.abs(values).max(initial=0.0) > LIMITS.max_coordinate:

@@ -35,6 +35,7 @@ from .gltf_source import BakedAnimation
 
 GLTF_SUFFIXES = (".glb", ".gltf")
 KINDS = ("pose", "curve", "capture", "gltf")
+CLIP_KINDS = KINDS[1:]  # the kinds of many frames
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,10 +72,13 @@ def read_frames(path, model, *, rate: float | None = None, animation=None) -> Fr
         return Frames("curve", weights, times, labels, columns)
     if suffix in GLTF_SUFFIXES:
         clip = read_animation(path, model, animation)
+        if rate is None and clip.rate is None:
+            raise NoRateError(path, "the animation's keys are not evenly spaced: give its "
+                                    "frame rate (--rate)")  # fmt: skip
         try:
             times = clip.frame_times(rate)
         except ValueError as error:
-            raise NoRateError(path, f"{error} (--rate)") from None
+            raise InputError(path, str(error)) from None
         return Frames("gltf", clip.sample(times), times, _numbers(times), list(model.names), clip)
     raise InputError(path, "weights must be a .json pose, a .csv curve or capture, or a glTF file")
 

@@ -368,26 +368,32 @@ def read_frames_csv(
     return labels, columns, frames
 
 
-def read_number_table(path, text: str, what: str) -> tuple[list[str], list[str], np.ndarray]:
-    """A CSV whose cells are numbers after the first of each row (a curve, a capture): its header
-    cells, each row's first cell, and the rest as a (rows, columns) float64 array; blank lines
-    are skipped.  Plain files (no quotes) go through numpy's parser, three times faster than
-    the csv module; any other, and any problem, through csv, whose errors name the line."""
+def read_number_table(
+    path, text: str, what: str, *, skipped: int = 0
+) -> tuple[list[str], list[str], np.ndarray]:
+    """A CSV whose cells are numbers after the first of each row (a curve, a capture) and the
+    ``skipped`` cells after it (left unread): its header cells, each row's first cell, and the
+    numbers as a (rows, columns) float64 array; blank lines are skipped.  Plain files (no
+    quotes) go through numpy's parser, three times faster than the csv module; any other, and
+    any problem, through csv, whose errors name the line."""
+    start = 1 + skipped
     if '"' not in text and "\r" not in text:
         lines = [line for line in text.split("\n") if line.strip()]
         if len(lines) > 1:
             header = lines[0].split(",")
             try:
-                firsts, rests = zip(*(line.split(",", 1) for line in lines[1:]), strict=True)
-                values = np.loadtxt(rests, delimiter=",", comments=None, ndmin=2)
-            except ValueError:  # a line without a comma, a bad number, a ragged row
+                cells = [line.split(",", start) for line in lines[1:]]
+                values = np.loadtxt([row[start] for row in cells], delimiter=",", comments=None,
+                                    ndmin=2)  # fmt: skip
+            except (ValueError, IndexError):  # too few commas, a bad number, a ragged row
                 pass
             else:
-                if values.shape == (len(lines) - 1, len(header) - 1):
-                    return header, list(firsts), values
+                if values.shape == (len(lines) - 1, len(header) - start):
+                    return header, [row[0] for row in cells], values
     reader = csv.reader(io.StringIO(text))
     try:
-        rows = [row for row in reader if any(cell.strip() for cell in row)]
+        # Blank lines go; a row of empty cells stays (and is refused below).
+        rows = [row for row in reader if row and (len(row) > 1 or row[0].strip())]
     except csv.Error as error:  # a field over csv.field_size_limit(), a NUL
         raise InputError(path, f"line {reader.line_num}: {error}") from None
     if not rows:
@@ -396,7 +402,7 @@ def read_number_table(path, text: str, what: str) -> tuple[list[str], list[str],
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             raise InputError(path, f"line {line}: {len(row)} fields, the header has {len(header)}")
-    values = parse_numbers(path, [row[1:] for row in rows[1:]], what)
+    values = parse_numbers(path, [row[start:] for row in rows[1:]], what)
     return header, [row[0] for row in rows[1:]], values
 
 
