@@ -17,7 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from blendatten_core.errors import SetupError
-from blendatten_core.geometry import vertex_face_incidence, vertex_normals
+from blendatten_core.geometry import (
+    face_normals,
+    unit_normals,
+    vertex_face_incidence,
+    vertex_normals,
+)
 from blendatten_core.model import BlendshapeModel
 from blendatten_core.selection import Selection
 
@@ -64,50 +69,149 @@ def create_offscreen_context():
 
 
 class PoseBlender:
-    """``f0 + D w`` in float32, recomputed only when the weights change."""
+    """``f0 + D w`` for the GPU, recomputed only as far as the weights changed.
+
+    :meth:`positions` keeps the pose in float64 and updates it by what changed since the last
+    call: a few sliders (a slider drag) add their columns of ``D``; a move along the same
+    direction in weight space as the last one (a slider drag while attenuation is engaged: within
+    one set of sliders at their limits the applied weights move along a line) adds that
+    direction's motion, kept from when it was first seen; anything else is blended from scratch.
+    Every :data:`EXACT_EVERY` updates the pose is blended from scratch again, so rounding never
+    adds up.  :attr:`moved` says which vertices the last update moved (None: any), so that
+    normals and the upload do only that much.
+    """
 
     def __init__(self, model: BlendshapeModel):
         self.model = model
-        self._neutral = model.neutral.astype(np.float32)
-        self._rows = model.delta_rows.astype(np.float32)
+        self._neutral = model.neutral.reshape(-1).astype(np.float64)
+        self._rows = model.delta_rows  # CSR, float64: the from-scratch blend
+        self._columns = model.deltas  # CSC: a few sliders' columns
+        self._column_sizes = np.diff(self._columns.indptr)
         self._normal_rows = None
         if model.normal_deltas is not None and model.normals is not None:
             self._normal_rows = model.normal_deltas.tocsr().astype(np.float32)
             self._neutral_normals = model.normals.astype(np.float32)
-        self._cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # slot: (weights, positions)
+        self._reference: tuple[np.ndarray, np.ndarray] | None = None  # (weights, positions)
         self._incidence = None
         if model.faces is not None and len(model.faces):
             self._incidence = vertex_face_incidence(model.faces, model.n_vertices)
+        self._weights: np.ndarray | None = None  # of the pose kept
+        self._pose = self._neutral.copy()  # (3n,) float64
+        self._positions: np.ndarray | None = None  # (n, 3) float32 of the pose
+        self._updates = 0  # since the last blend from scratch
+        self._direction: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # d, D d, moved
+        self._face_normals: np.ndarray | None = None  # of the last normals computed
+        self._normals: np.ndarray | None = None
+        self.moved: np.ndarray | None = None  # vertices the last update moved (None: any)
+        #: vertices whose normals the last normals() computed again (None: all of them)
+        self.renormalised: np.ndarray | None = None
 
     def blend(self, weights) -> np.ndarray:
-        """(n, 3) float32 positions at ``weights``, computed now."""
-        return self._neutral + (self._rows @ np.asarray(weights, dtype=np.float32)).reshape(-1, 3)
+        """(n, 3) float32 positions at ``weights``, computed now (from scratch)."""
+        weights = np.asarray(weights, dtype=np.float64)
+        return (self._neutral + self._rows @ weights).reshape(-1, 3).astype(np.float32)
 
     def positions(self, weights) -> np.ndarray:
-        """Like :meth:`blend`, but reuses the last result while the weights stay the same."""
-        return self._cached("pose", weights)
+        """(n, 3) float32 positions at ``weights``, updated from the last ones (see the class
+        text); the same array while the weights stay the same."""
+        weights = np.array(weights, dtype=np.float64)
+        previous = self._weights
+        if previous is not None and np.array_equal(weights, previous):
+            self.moved = np.zeros(0, np.int64)
+            return self._positions
+        self._weights = weights
+        if previous is None:
+            return self._from_scratch(weights, None)
+        delta = weights - previous
+        if self._updates >= EXACT_EVERY:
+            return self._from_scratch(weights, delta)
+        changed = np.flatnonzero(delta)
+        if self._column_sizes[changed].sum() <= self._columns.nnz // FEW_COLUMNS:
+            self._add_columns(changed, delta[changed])
+        elif self._along_direction(delta):
+            pass
+        else:
+            return self._from_scratch(weights, delta)
+        self._updates += 1
+        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
+        return self._positions
+
+    def _from_scratch(self, weights: np.ndarray, delta: np.ndarray | None) -> np.ndarray:
+        old = self._pose
+        self._pose = self._neutral + self._rows @ weights
+        self._updates, self.moved = 0, None
+        self._direction = None
+        if delta is not None:  # a new direction: its motion, for the moves that follow it
+            length = float(np.linalg.norm(delta))
+            motion = (self._pose - old) / length
+            moved = np.unique(np.flatnonzero(motion) // 3)
+            self._direction = (delta / length, motion, moved)
+        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
+        return self._positions
+
+    def _add_columns(self, sliders: np.ndarray, amounts: np.ndarray) -> None:
+        columns, moved = self._columns, []
+        for slider, amount in zip(sliders, amounts, strict=True):
+            span = slice(columns.indptr[slider], columns.indptr[slider + 1])
+            rows = columns.indices[span]
+            self._pose[rows] += columns.data[span] * amount  # rows are distinct in a column
+            moved.append(rows // 3)
+        self.moved = np.unique(np.concatenate(moved)) if moved else np.zeros(0, np.int64)
+
+    def _along_direction(self, delta: np.ndarray) -> bool:
+        if self._direction is None:
+            return False
+        direction, motion, moved = self._direction
+        step = float(delta @ direction)
+        if np.abs(delta - step * direction).max() > PARALLEL_TOLERANCE * np.abs(delta).max():
+            return False
+        self._pose += step * motion
+        self.moved = moved
+        return True
 
     def reference(self, weights) -> np.ndarray:
-        """The reference pose of a heat map, cached apart from the pose itself."""
-        return self._cached("reference", weights)
+        """The reference pose of a heat map (from scratch, kept while its weights stay)."""
+        weights = np.asarray(weights, dtype=np.float64)
+        if self._reference is None or not np.array_equal(weights, self._reference[0]):
+            self._reference = (weights.copy(), self.blend(weights))
+        return self._reference[1]
 
-    def _cached(self, slot: str, weights) -> np.ndarray:
-        weights = np.asarray(weights, dtype=np.float32)
-        cached = self._cache.get(slot)
-        if cached is None or not np.array_equal(weights, cached[0]):
-            cached = self._cache[slot] = (weights.copy(), self.blend(weights))
-        return cached[1]
-
-    def normals(self, positions: np.ndarray, weights=None) -> np.ndarray:
+    def normals(self, positions: np.ndarray, weights=None, moved=None) -> np.ndarray:
         """Normals of a pose: from the normal targets when the model has them (and the pose is
-        a pure blend), else recomputed from the triangles."""
+        a pure blend), else from the triangles; with ``moved`` (the vertices that moved since
+        the last normals of this blender), only the triangles around them are recomputed."""
         if self._normal_rows is not None and weights is not None:
             normals = self._neutral_normals + (
                 self._normal_rows @ np.asarray(weights, np.float32)
             ).reshape(-1, 3)
             length = np.linalg.norm(normals, axis=1, keepdims=True)
             return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-        return vertex_normals(positions, self.model.faces, incidence=self._incidence)
+        faces, incidence = self.model.faces, self._incidence
+        self.renormalised = None  # every vertex's normal was computed
+        if incidence is None:
+            return vertex_normals(positions, faces)
+        if moved is None or self._normals is None or moved.size > len(positions) // 4:
+            self._face_normals = face_normals(positions, faces)
+            self._normals = unit_normals(incidence @ self._face_normals)
+            return self._normals
+        touched = np.unique(incidence[moved].indices)  # the triangles around what moved
+        self._face_normals[touched] = face_normals(positions, faces[touched])
+        corners = np.unique(faces[touched])
+        normals = self._normals.copy()
+        normals[corners] = unit_normals(incidence[corners] @ self._face_normals)
+        self._normals = normals
+        self.renormalised = corners
+        return normals
+
+
+#: Blends kept up to date between two from scratch (rounding in float64 stays below 1e-13).
+EXACT_EVERY = 256
+#: Changed sliders are added column by column while their columns hold at most this fraction
+#: (one over) of ``D``'s non-zeros.
+FEW_COLUMNS = 8
+#: A move is along the last direction when what is left of it off that line is this small
+#: (relative): the solver's rounding, never a real change of direction.
+PARALLEL_TOLERANCE = 1e-9
 
 
 def unique_edges(faces: np.ndarray) -> np.ndarray:
@@ -186,8 +290,9 @@ class Renderer:
         self._selected_vertices = np.zeros(0, np.int64)
         self._selected_axes = np.zeros((0, 3), np.float32)
         self._selected_weights = np.zeros(0, np.float32)
-        self.positions = self.blender.positions(np.zeros(model.n_targets))
-        self.update(self.positions)
+        self._heat_shown = False  # the buffer holds a heat map
+        self._shown_by_blender = False  # the buffer holds the blender's pose (else update()'s)
+        self.update(self.blender.positions(np.zeros(model.n_targets)))
 
     # -- parts -----------------------------------------------------------------------------------
 
@@ -225,23 +330,45 @@ class Renderer:
         """Blend and upload the pose at ``weights``, with heat relative to ``reference_weights``
         when given.  ``heat_scale`` (metres) is the hottest motion, by default the largest one
         in the pose; returns the scale used (0 without a reference)."""
-        positions = self.blender.positions(weights)
+        blender = self.blender
+        positions = blender.positions(weights)
+        if positions is self.positions and reference_weights is None and not self._heat_shown:
+            return 0.0  # the same pose, already uploaded
+        moved = blender.moved if self._shown_by_blender else None
         heat = None
         if reference_weights is not None:
-            reference = self.blender.reference(reference_weights)
+            reference = blender.reference(reference_weights)
             if heat_scale is None:
                 heat_scale = float(np.linalg.norm(positions - reference, axis=1).max())
             heat = heat_values(positions, reference, heat_scale)
-        self.update(positions, normals=self.blender.normals(positions, weights), heat=heat)
+            moved = None  # the heat of every vertex may change with its scale
+        normals = blender.normals(positions, weights, moved)
+        if moved is not None:  # the buffer changes where vertices moved or normals turned
+            renormalised = blender.renormalised
+            moved = None if renormalised is None else np.union1d(moved, renormalised)
+        self.update(positions, normals=normals, heat=heat, moved=moved)
+        self._shown_by_blender = True
         return 0.0 if heat is None else heat_scale
 
-    def update(self, positions: np.ndarray, *, normals=None, heat=None) -> None:
-        """Upload arbitrary positions (e.g. a frozen-vertices pose): one buffer write."""
+    def update(self, positions: np.ndarray, *, normals=None, heat=None, moved=None) -> None:
+        """Upload arbitrary positions (e.g. a frozen-vertices pose): one buffer write, of the
+        span of vertices ``moved`` when given (the rest as last uploaded)."""
         positions = np.asarray(positions, dtype=np.float32)
         self.positions = positions
+        self._shown_by_blender = False
+        if moved is not None and heat is None and not self._heat_shown:
+            if moved.size:
+                low, high = int(moved.min()), int(moved.max()) + 1
+                self.vertices[low:high, 0:3] = positions[low:high]
+                self.vertices[low:high, 3:6] = normals[low:high]
+                offset = low * self.vertices.itemsize * self.vertices.shape[1]
+                self.vbo.write(self.vertices[low:high], offset=offset)
+            self._upload_markers()
+            return
         self.vertices[:, 0:3] = positions
         self.vertices[:, 3:6] = self.blender.normals(positions) if normals is None else normals
         self.vertices[:, 6] = 0.0 if heat is None else heat
+        self._heat_shown = heat is not None
         self.vbo.write(self.vertices)
         self._upload_markers()
 

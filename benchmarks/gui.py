@@ -2,14 +2,18 @@
 """Posing-tool benchmark: frame times of the real UI (imgui + viewport) while dragging sliders,
 and while dragging a point of the face with the drag tool (mouse events through imgui, the
 sliders following), with attenuation off and on, and the cost of picking, on an offscreen EGL
-context; then playback of a clip in real time (Timeline open, a selection held and engaged,
-the edit layer keyed): the frames drawn per second and how many of the clip's frames were shown
-or dropped.
+context; the CPU side of a frame split (solve, scene update, UI build); opening (to the first
+frame, then engaging to the first corrected frame) and peak memory beside the size of the
+sparse deltas, each rig in a process of its own; then playback of a clip in real time
+(Timeline open, a selection held and engaged, the edit layer keyed): the frames drawn per
+second and how many of the clip's frames were shown or dropped.
 
     python benchmarks/gui.py [--frames 60] [--size 1280x800] [--seconds 4]
+                             [--rigs embedded,ict,metahuman,film] [--json]
 
-Models: the embedded face, and a 26,719-vertex, 57-target synthetic rig (the size of an
-ICT-FaceKit-style OBJ set).  Medians in ms; fps = 1000 / frame.  The frames include imgui's own
+Models: the embedded face; synthetic grid rigs of 26,719 x 57 (an ICT-FaceKit-style OBJ set),
+24,000 x 669 (a MetaHuman head: 2.9M non-zeros) and 100,000 x 1000 (a film rig: 18M).  Medians
+in ms; fps = 1000 / frame.  The frames include imgui's own
 drawing and the 3D view at the window size, but not a swap to a screen.
 """
 
@@ -17,9 +21,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import math
 import os
+import resource
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -44,18 +51,60 @@ def median_ms(function, repeat: int) -> float:
     return 1000 * timed(function, repeat)
 
 
+class Split:
+    """The CPU side of each frame, split: the solve, the scene update (blend, normals, upload)
+    and the UI build (panels and input), ms, a list per part."""
+
+    def __init__(self, app):
+        self.parts = {"solve": [], "scene": [], "ui": []}
+        self.app = app
+        self._ui = 0.0
+        build_ui = app.build_ui
+
+        def timed_build(imgui):
+            start = time.perf_counter()
+            build_ui(imgui)
+            self._ui = 1000 * (time.perf_counter() - start)
+
+        app.build_ui = timed_build
+
+    def reset(self) -> None:
+        for times in self.parts.values():
+            times.clear()
+
+    def after_frame(self) -> None:
+        """Keep the frame just drawn (those drawn otherwise, the grabs', are not kept)."""
+        self.parts["ui"].append(self._ui)
+        self.parts["solve"].append(1000 * self.app.posing.solve_seconds)
+        self.parts["scene"].append(1000 * self.app.scene.blend_seconds)
+
+    def medians(self, prefix: str) -> dict:
+        return {f"{prefix}_{part}_ms": statistics.median(times) for part, times in
+                self.parts.items() if times}  # fmt: skip
+
+
 def measure(name, model, size, frames):
+    """One rig's row (a dict): frame times idle, dragging a slider and a point, unengaged and
+    engaged, with the CPU split of a slider-drag frame; picking; opening and memory."""
+    start = time.perf_counter()
     host = HeadlessHost(model, size=size)
     app = host.app
-    for _ in range(3):
+    host.frame()
+    host.ctx.finish()
+    opened = time.perf_counter() - start
+    split = Split(app)
+    for _ in range(2):
         host.frame()
     host.ctx.finish()
 
     def frame():
         host.frame()
         host.ctx.finish()
+        split.after_frame()
 
+    split.reset()
     idle = median_ms(frame, frames)
+    idle_split = split.medians("idle")
     slider = 0
     values = itertools.cycle(np.linspace(0, 1, 30))
 
@@ -65,16 +114,22 @@ def measure(name, model, size, frames):
 
     # Slider drags and grabs alternate in rounds, so that the machine's drift between them (a
     # software renderer on two cores is noisy) falls on both alike; medians over all rounds.
+    split.reset()
     off, grab_off, grab_solve_off = compare_rounds(host, drag, frame, frames)
+    drag_split = split.medians("drag")
     centre = model.neutral[np.argsort(np.abs(model.neutral[:, 0]))[:6]]
     held = Selection.from_vertices(
         np.argsort(np.linalg.norm(model.neutral - centre.mean(axis=0), axis=1))[:6]
     )
     app.edit(edits.set_selection, held)
+    start = time.perf_counter()
     app.action_toggle_attenuation()
+    frame()  # the first engaged frame: the Gram matrix and the selection's modes
+    ready = time.perf_counter() - start
     slider = model.n_targets // 2
+    split.reset()
     on, grab_on, grab_solve_on = compare_rounds(host, drag, frame, frames)
-    solve = 1000 * app.posing.solve_seconds
+    engaged_split = split.medians("drag_engaged")
     positions = app.scene.renderer.positions
     camera = app.camera
     pixels = camera.project(positions[held.vertices], *size)
@@ -82,10 +137,17 @@ def measure(name, model, size, frames):
     picking = median_ms(lambda: [pick(o, d, positions, model.faces) for o, d in rays[:1]], frames)
     depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size), 10)
     host.close()
-    return (
-        name, model.n_vertices, model.n_targets, idle, off, on, solve,
-        grab_off, grab_on, max(grab_solve_off, grab_solve_on), picking, depth,
-    )  # fmt: skip
+    deltas = model.deltas
+    return {
+        "model": name, "vertices": model.n_vertices, "targets": model.n_targets,
+        "nonzeros": int(deltas.nnz), "idle_ms": idle, "drag_ms": off, "drag_engaged_ms": on,
+        "grab_ms": grab_off, "grab_engaged_ms": grab_on,
+        "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
+        "box_depth_ms": depth, "open_to_first_frame_s": opened, "engage_to_ready_s": ready,
+        "deltas_mb": (deltas.data.nbytes + deltas.indices.nbytes + deltas.indptr.nbytes) / 2**20,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        **idle_split, **drag_split, **engaged_split,
+    }  # fmt: skip
 
 
 def playback(name, model, size, seconds: float, rate: float = 30.0):
@@ -176,39 +238,76 @@ def grab_frames(host, frame, frames: int) -> tuple[list[float], float]:
     return times, solve
 
 
+RIGS = {
+    "embedded": ("embedded face", default_model),
+    "ict": ("synthetic 26k", lambda: grid_rig(26_719, 57)),
+    "metahuman": ("synthetic 24k", lambda: grid_rig(24_000, 669)),
+    "film": ("synthetic 100k", lambda: grid_rig(100_000, 1000)),
+}
+COLUMNS = (
+    ("vertices", "vertices", "d"),
+    ("targets", "targets", "d"),
+    ("idle_ms", "idle", ".2f"),
+    ("drag_ms", "drag", ".2f"),
+    ("drag_engaged_ms", "drag eng.", ".2f"),
+    ("grab_ms", "grab", ".2f"),
+    ("grab_engaged_ms", "grab eng.", ".2f"),
+    ("pick_ms", "pick", ".2f"),
+    ("box_depth_ms", "box depth", ".2f"),
+)
+SPLIT = (
+    ("idle_ui_ms", "idle ui"),
+    ("drag_ui_ms", "drag ui"),
+    ("drag_scene_ms", "drag scene"),
+    ("drag_solve_ms", "drag solve"),
+    ("drag_engaged_scene_ms", "eng. scene"),
+    ("drag_engaged_solve_ms", "eng. solve"),
+)
+OPENING = (
+    ("open_to_first_frame_s", "open s"),
+    ("engage_to_ready_s", "engage s"),
+    ("deltas_mb", "deltas MB"),
+    ("peak_rss_mb", "peak RSS MB"),
+)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--size", default="1280x800")
     parser.add_argument("--seconds", type=float, default=4.0, help="of playback per model")
+    parser.add_argument("--rigs", default=",".join(RIGS), help=f"among {', '.join(RIGS)}")
+    parser.add_argument("--json", action="store_true", help="print the rows as a JSON list")
+    parser.add_argument("--row", help=argparse.SUPPRESS)  # one rig, in a process of its own
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    rows = [
-        measure("embedded face", default_model(), size, args.frames),
-        measure("synthetic 26k", grid_rig(26_719, 57), size, args.frames),
-    ]
+    if args.row:
+        name, build = RIGS[args.row]
+        print(json.dumps(measure(name, build(), size, args.frames)))
+        return 0
+    rows = []
+    for key in args.rigs.split(","):  # a process each: its peak memory is its own
+        command = [sys.executable, __file__, "--row", key, "--frames", str(args.frames),
+                   "--size", args.size]  # fmt: skip
+        output = subprocess.run(command, check=True, capture_output=True, text=True).stdout
+        rows.append(json.loads(output.strip().splitlines()[-1]))
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
     from blendatten_app.renderer import create_offscreen_context
 
     ctx = create_offscreen_context()
     print(f"# {ctx.info['GL_RENDERER']}, {os.cpu_count()} cores, {size[0]}x{size[1]}; medians, ms")
-    header = (
-        "model",
-        "vertices",
-        "targets",
-        "idle frame",
-        "drag",
-        "drag engaged",
-        "solve",
-        "grab",
-        "grab engaged",
-        "grab solve",
-        "pick",
-        "box depth",
-    )
-    print(f"{header[0]:<15}" + "".join(f"{h:>13}" for h in header[1:]))
-    for row in rows:
-        name, n, m, *times = row
-        print(f"{name:<15}{n:>13}{m:>13}" + "".join(f"{t:>13.2f}" for t in times))
+    for columns in (COLUMNS, SPLIT, OPENING):
+        labels = [column[1] for column in columns]
+        print(f"{'model':<16}" + "".join(f"{label:>12}" for label in labels))
+        for row in rows:
+            cells = []
+            for column in columns:
+                form = column[2] if len(column) > 2 else ".2f"
+                cells.append(f"{row.get(column[0], float('nan')):>12{form}}")
+            print(f"{row['model']:<16}" + "".join(cells))
+        print()
     plays = [
         playback("embedded face", default_model(), size, args.seconds),
         playback("synthetic 26k", grid_rig(26_719, 57), size, args.seconds),

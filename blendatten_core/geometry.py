@@ -40,9 +40,15 @@ def vertex_normals(
     if faces is not None and len(faces):
         if incidence is None:
             incidence = vertex_face_incidence(faces, n)
-        normals = np.asarray(incidence @ face_normals(positions, faces), dtype=positions.dtype)
+        normals = incidence @ face_normals(positions, faces)
+    return unit_normals(normals, positions.dtype, fallback)
+
+
+def unit_normals(summed, dtype=np.float32, fallback=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """(k, 3) unit vectors of summed triangle normals (``fallback`` where they cancel out)."""
+    normals = np.array(summed, dtype=dtype)
     length = np.linalg.norm(normals, axis=1)
-    tiny = np.finfo(positions.dtype).tiny ** 0.5
+    tiny = np.finfo(normals.dtype).tiny ** 0.5
     good = length > tiny
     normals[good] /= length[good, None]
     normals[~good] = fallback

@@ -1,0 +1,91 @@
+"""The pose kept up to date by what changed (a few sliders' columns, a move along the last
+direction, the triangles around what moved, the span of the buffer that changed) is the pose
+blended from scratch, after long random sequences of edits of every kind."""
+
+import numpy as np
+import pytest
+from reference import random_model
+
+from blendatten_core import AttenuationSolver, Selection
+from blendatten_core.geometry import vertex_normals
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    from blendatten_app.renderer import create_offscreen_context
+
+    context = create_offscreen_context()
+    yield context
+    context.release()
+
+
+def edits(rng, m, steps):
+    """Weights after each of ``steps`` edits: one slider dragged, several at once, a line of
+    moves (as an engaged drag makes), jumps, and repeats."""
+    weights = rng.uniform(0, 1, m) * (rng.random(m) < 0.5)
+    direction = rng.normal(size=m)
+    for step in range(steps):
+        kind = step % 5
+        if kind == 0:
+            weights = weights.copy()
+            weights[rng.integers(m)] = rng.uniform(-0.5, 1.5)
+        elif kind == 1:
+            weights = weights.copy()
+            weights[rng.integers(m, size=3)] += rng.normal(size=3)
+        elif kind == 2:
+            for _ in range(4):  # along one line
+                weights = weights + rng.uniform(-0.1, 0.1) * direction
+                yield weights
+            direction = rng.normal(size=m)
+        elif kind == 3:
+            weights = rng.uniform(-1, 1, m)
+        yield weights  # kind 4 repeats the last weights
+
+
+def buffer_vertices(renderer) -> np.ndarray:
+    data = np.frombuffer(renderer.vbo.read(), dtype=np.float32)
+    return data.reshape(renderer.vertices.shape)
+
+
+def test_incremental_poses_match_poses_from_scratch(ctx, rng):
+    from blendatten_app.renderer import Renderer
+
+    model = random_model(rng, n=300, m=24, sparsity=0.8, faces=True)
+    renderer = Renderer(ctx, model)
+    blender = renderer.blender
+    span = np.ptp(model.neutral, axis=0).max()
+    kinds = set()
+    for count, weights in enumerate(edits(rng, model.n_targets, 700)):
+        renderer.update_pose(weights)
+        kinds.add("all" if blender.moved is None else "some")
+        expected = (model.neutral + (model.delta_rows @ weights).reshape(-1, 3)).astype(np.float32)
+        np.testing.assert_allclose(renderer.positions, expected, atol=1e-6 * span)
+        vertices = buffer_vertices(renderer)  # what the GPU draws
+        np.testing.assert_allclose(vertices[:, :3], expected, atol=1e-6 * span)
+        normals = vertex_normals(renderer.positions, model.faces)
+        np.testing.assert_allclose(vertices[:, 3:6], normals, atol=1e-5)
+    assert kinds == {"all", "some"}  # both kinds of update were exercised
+
+
+def test_an_engaged_slider_drag_moves_along_one_direction(ctx, rng):
+    """Within one active set an engaged slider drag's applied weights move along a line: the
+    pose follows by one cached motion per frame, and stays the pose from scratch."""
+    from blendatten_app.renderer import Renderer
+
+    model = random_model(rng, n=200, m=12, faces=True)
+    solver = AttenuationSolver(model, Selection.from_vertices([3, 4, 5]))
+    renderer = Renderer(ctx, model)
+    blender = renderer.blender
+    reference = np.zeros(model.n_targets)
+    sliders = reference.copy()
+    scratch_before = None
+    for value in np.linspace(0.0, 0.8, 40):
+        sliders = sliders.copy()
+        sliders[2] = value
+        applied = solver.solve(sliders, reference).weights
+        renderer.update_pose(applied)
+        expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
+        np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
+        if scratch_before is None and blender._direction is not None:
+            scratch_before = blender._updates
+    assert blender._direction is not None and blender._updates >= 30  # no blend from scratch
