@@ -55,7 +55,7 @@ def test_incremental_poses_match_poses_from_scratch(ctx, rng):
     blender = renderer.blender
     span = np.ptp(model.neutral, axis=0).max()
     kinds = set()
-    for count, weights in enumerate(edits(rng, model.n_targets, 700)):
+    for weights in edits(rng, model.n_targets, 700):
         renderer.update_pose(weights)
         kinds.add("all" if blender.moved is None else "some")
         expected = (model.neutral + (model.delta_rows @ weights).reshape(-1, 3)).astype(np.float32)
