@@ -144,7 +144,7 @@ class PoseBlender:
         if delta is not None:  # a new direction: its motion, for the moves that follow it
             length = float(np.linalg.norm(delta))
             motion = (self._pose - old) / length
-            moved = np.unique(np.flatnonzero(motion) // 3)
+            moved = distinct(np.flatnonzero(motion) // 3, self.model.n_vertices)
             self._direction = (delta / length, motion, moved)
         self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
@@ -156,7 +156,7 @@ class PoseBlender:
             rows = columns.indices[span]
             self._pose[rows] += columns.data[span] * amount  # rows are distinct in a column
             moved.append(rows // 3)
-        self.moved = np.unique(np.concatenate(moved)) if moved else np.zeros(0, np.int64)
+        self.moved = distinct(np.concatenate(moved), self.model.n_vertices)
 
     def _along_direction(self, delta: np.ndarray) -> bool:
         if self._direction is None:
@@ -194,14 +194,22 @@ class PoseBlender:
             self._face_normals = face_normals(positions, faces)
             self._normals = unit_normals(incidence @ self._face_normals)
             return self._normals
-        touched = np.unique(incidence[moved].indices)  # the triangles around what moved
+        touched = distinct(incidence[moved].indices, len(faces))  # triangles around what moved
         self._face_normals[touched] = face_normals(positions, faces[touched])
-        corners = np.unique(faces[touched])
+        corners = distinct(faces[touched].ravel(), len(positions))
         normals = self._normals.copy()
         normals[corners] = unit_normals(incidence[corners] @ self._face_normals)
         self._normals = normals
         self.renormalised = corners
         return normals
+
+
+def distinct(indices: np.ndarray, size: int) -> np.ndarray:
+    """The distinct values of ``indices`` (each below ``size``), ascending: a mask, several
+    times faster than sorting or hashing for the tens of thousands a drag touches."""
+    mask = np.zeros(size, dtype=bool)
+    mask[indices] = True
+    return np.flatnonzero(mask)
 
 
 #: Blends kept up to date between two from scratch (rounding in float64 stays below 1e-13).
@@ -345,7 +353,10 @@ class Renderer:
         normals = blender.normals(positions, weights, moved)
         if moved is not None:  # the buffer changes where vertices moved or normals turned
             renormalised = blender.renormalised
-            moved = None if renormalised is None else np.union1d(moved, renormalised)
+            if renormalised is None:
+                moved = None
+            else:
+                moved = distinct(np.concatenate([moved, renormalised]), len(positions))
         self.update(positions, normals=normals, heat=heat, moved=moved)
         self._shown_by_blender = True
         return 0.0 if heat is None else heat_scale
