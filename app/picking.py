@@ -51,6 +51,56 @@ def pick(origin, direction, positions, faces) -> Hit | None:
     return Hit(triangle, float(distances[triangle]), point, int(nearest))
 
 
+class Picker:
+    """:func:`pick` on a fixed set of triangles of a posable mesh, testing only the triangles
+    near the ray: a triangle the ray hits has its corners within its longest edge of the hit
+    point, and no edge of a pose is longer than the longest at rest plus twice the furthest any
+    vertex moved.  So the corners within that reach of the ray, and their triangles, are all
+    that can be hit: the same answer as testing every triangle, a few times faster on large
+    meshes (the reach's pose is remembered while the positions array stays the same)."""
+
+    def __init__(self, faces: np.ndarray, rest: np.ndarray):
+        self.faces = np.asarray(faces)
+        self.rest = np.asarray(rest, dtype=np.float64)
+        self._incidence = None
+        self._rest_edge = 0.0
+        if len(self.faces):
+            from blendatten_core.geometry import vertex_face_incidence
+
+            self._incidence = vertex_face_incidence(self.faces, len(self.rest))
+            corners = self.rest[self.faces]
+            edges = corners - np.roll(corners, 1, axis=1)
+            self._rest_edge = float(np.sqrt(np.einsum("fij,fij->fi", edges, edges)).max())
+        self._moved: tuple[np.ndarray, float] | None = None  # (positions, furthest move)
+
+    def _reach(self, positions: np.ndarray) -> float:
+        if self._moved is None or self._moved[0] is not positions:
+            moved = np.asarray(positions, np.float64) - self.rest
+            self._moved = (positions, float(np.sqrt(np.einsum("ij,ij->i", moved, moved).max())))
+        return self._rest_edge + 2.0 * self._moved[1]
+
+    def pick(self, origin, direction, positions) -> Hit | None:
+        if self._incidence is None:
+            return None
+        origin = np.asarray(origin, dtype=np.float64)
+        direction = np.asarray(direction, dtype=np.float64)
+        relative = np.asarray(positions, np.float64) - origin
+        along = relative @ direction
+        off = np.einsum("ij,ij->i", relative, relative) - along * along  # squared, to the ray
+        # A margin for the rounding of both (float64: far below any triangle's size).
+        reach = self._reach(positions) * (1.0 + 1e-9) + 1e-12 * float(along.max(initial=0.0))
+        near = np.flatnonzero(off <= reach * reach)
+        if not near.size:
+            return None
+        mask = np.zeros(len(self.faces), dtype=bool)
+        mask[self._incidence[near].indices] = True
+        candidates = np.flatnonzero(mask)
+        hit = pick(origin, direction, positions, self.faces[candidates])
+        if hit is None:
+            return None
+        return Hit(int(candidates[hit.triangle]), hit.distance, hit.point, hit.vertex)
+
+
 def visible_vertices(
     pixels: np.ndarray, depths: np.ndarray, depth_image: np.ndarray, *, tolerance: float
 ) -> np.ndarray:

@@ -27,6 +27,7 @@ from blendatten_core.model import BlendshapeModel
 from blendatten_core.selection import Selection
 
 from .camera import Camera
+from .picking import Picker
 from .shaders import build_program
 
 SKIN = (0.72, 0.52, 0.42)
@@ -321,6 +322,7 @@ class Renderer:
         faces = self._all_faces[drawn_faces]
         #: (f, 3) triangles that picking and box selection test against.
         self.pick_faces = self._all_faces[picked_faces]
+        self.picker = Picker(self.pick_faces, self.model.neutral)
         edges = unique_edges(faces) if len(faces) else np.zeros((0, 2), np.int64)
         self.face_count, self.pick_face_count, self.edge_count = (
             len(faces), len(self.pick_faces), len(edges)

@@ -39,7 +39,6 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from blendatten_app.gui import state as edits  # noqa: E402
 from blendatten_app.gui.window import HeadlessHost  # noqa: E402
-from blendatten_app.picking import pick  # noqa: E402
 from render import grid_rig  # noqa: E402
 from timing import timed  # noqa: E402
 
@@ -134,7 +133,8 @@ def measure(name, model, size, frames):
     camera = app.camera
     pixels = camera.project(positions[held.vertices], *size)
     rays = [camera.ray(x, y, *size) for x, y in pixels]
-    picking = median_ms(lambda: [pick(o, d, positions, model.faces) for o, d in rays[:1]], frames)
+    picker = app.scene.renderer.picker
+    picking = median_ms(lambda: [picker.pick(o, d, positions) for o, d in rays[:1]], frames)
     depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size), 10)
     host.close()
     deltas = model.deltas

@@ -326,3 +326,31 @@ def test_camera_rays_hit_what_the_projection_shows(face):
     x, y = camera.project(face.neutral[[tip]], 1280, 800)[0]
     hit = pick(*camera.ray(x, y, 1280, 800), face.neutral, face.faces)
     assert np.linalg.norm(hit.point - face.neutral[tip]) < 2e-3
+
+
+def test_the_picker_finds_what_testing_every_triangle_finds(rng):
+    """Rays through random points of random triangles of posed meshes (and rays that miss):
+    the picker, which tests only the triangles near the ray, gives the same hit as testing them
+    all, however far the pose moved the vertices."""
+    from blendatten_app.picking import Picker, pick
+    from reference import random_model
+
+    model = random_model(rng, n=400, m=6, faces=True)
+    picker = Picker(model.faces, model.neutral)
+    for scale in (0.0, 0.3, 3.0):
+        positions = model.blend(rng.normal(scale=scale, size=model.n_targets)).astype(np.float32)
+        for _ in range(40):
+            triangle = model.faces[rng.integers(len(model.faces))]
+            u, v = rng.dirichlet([1, 1, 1])[:2]
+            corners = positions[triangle].astype(float)
+            point = corners[0] + u * (corners[1] - corners[0]) + v * (corners[2] - corners[0])
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            origin = point - 5.0 * direction
+            expected = pick(origin, direction, positions, model.faces)
+            found = picker.pick(origin, direction, positions)
+            assert (found is None) == (expected is None)
+            if expected is not None:
+                assert (found.triangle, found.vertex) == (expected.triangle, expected.vertex)
+        far = picker.pick(np.array([100.0, 100.0, 100.0]), np.array([1.0, 0.0, 0.0]), positions)
+        assert far is None and pick([100.0, 100, 100], [1.0, 0, 0], positions, model.faces) is None

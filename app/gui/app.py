@@ -20,7 +20,6 @@ from blendatten_core.names import NameIndex
 from blendatten_core.units import UNIT_NAMES, from_mm, to_mm
 
 from ..camera import Camera, framed_points
-from ..picking import pick
 from . import layout, panels
 from . import state as edits
 from .dragging import AXES, DragTool
@@ -144,7 +143,7 @@ class PosingApp:
         elif selecting and (not io.want_capture_mouse or viewport.box is not None):
             view = self.view
             picked = viewport.select(
-                io, imgui, self.camera, self.size, scene.positions, scene.renderer.pick_faces,
+                io, imgui, self.camera, self.size, scene.positions, scene.renderer.picker,
                 state.selection, state.new_axes, scene.renderer.depth_image,
                 pickable=scene.renderer.pick_vertices,
                 brush=(view.brush_radius, view.brush_strength) if view.brush else None,
@@ -167,7 +166,7 @@ class PosingApp:
                 return
             scene = self.scene
             ray = self.camera.ray(mouse[0], mouse[1], *self.size)
-            hit = pick(*ray, scene.positions, scene.renderer.pick_faces)
+            hit = scene.renderer.picker.pick(*ray, scene.positions)
             if hit is None:
                 return
             self.last_picked = hit.vertex

@@ -14,7 +14,7 @@ import numpy as np
 from blendatten_core import Selection
 
 from ..camera import Camera
-from ..picking import brush_weights, in_rectangle, pick, visible_vertices
+from ..picking import brush_weights, in_rectangle, visible_vertices
 
 LEFT, RIGHT, MIDDLE = 0, 1, 2
 ORBIT_DEGREES_PER_PIXEL = 0.4
@@ -98,7 +98,7 @@ class Viewport:
         camera: Camera,
         size,
         positions,
-        faces,
+        picker,
         selection: Selection,
         axes: str,
         depth_image_of,
@@ -108,10 +108,10 @@ class Viewport:
     ):
         """Click, box and brush selection.  Returns the new selection, or None if unchanged.
 
-        ``faces`` are the triangles that clicks and the brush hit; ``pickable`` ((n,) bool, default
-        all) the vertices that a box or a brush may select; ``brush`` (radius in model units,
-        strength), when the brush tool is on.  ``depth_image_of(camera, size)``
-        renders the depth buffer for the box's visibility test.
+        ``picker`` (:class:`~app.picking.Picker`) finds what clicks and the brush hit;
+        ``pickable`` ((n,) bool, default all) the vertices that a box or a brush may select;
+        ``brush`` (radius in model units, strength), when the brush tool is on;
+        ``depth_image_of(camera, size)`` renders the depth buffer for the box's visibility test.
         """
         if io.key_alt:
             self.box = None
@@ -122,7 +122,7 @@ class Viewport:
             radius, strength = brush
             if not io.mouse_down[LEFT]:
                 return None
-            hit = pick(*self.ray(io, camera, size), positions, faces)
+            hit = picker.pick(*self.ray(io, camera, size), positions)
             if hit is None:
                 return None
             vertices, weights = brush_weights(positions, hit.point, radius)
@@ -148,8 +148,8 @@ class Viewport:
             box, self.box = self.box, None
             dragged = math.dist(box.start, box.end) >= DRAG_THRESHOLD
             if not dragged:
-                hit = pick(
-                    *camera.ray(box.start[0], box.start[1], size[0], size[1]), positions, faces
+                hit = picker.pick(
+                    *camera.ray(box.start[0], box.start[1], size[0], size[1]), positions
                 )
                 if hit is None:
                     return None if (add or remove) else Selection()
