@@ -50,6 +50,14 @@ def median_ms(function, repeat: int) -> float:
     return 1000 * timed(function, repeat)
 
 
+def held_vertices(model, count: int = 6) -> np.ndarray:
+    """The vertices held while engaged: the ``count`` moved vertices nearest the middle of the
+    region the targets move (so that the correction has something to do)."""
+    moved = np.flatnonzero(model.moved_vertex_mask)
+    middle = model.neutral[moved].mean(axis=0)
+    return moved[np.argsort(np.linalg.norm(model.neutral[moved] - middle, axis=1))[:count]]
+
+
 class Split:
     """The CPU side of each frame, split: the solve, the scene update (blend, normals, upload)
     and the UI build (panels and input), ms, a list per part."""
@@ -91,6 +99,8 @@ def measure(name, model, size, frames):
     host.frame()
     host.ctx.finish()
     opened = time.perf_counter() - start
+    app.posing.wait_until_ready()  # a big rig's Gram matrix, in the background meanwhile
+    ready = time.perf_counter() - start
     split = Split(app)
     for _ in range(2):
         host.frame()
@@ -116,16 +126,14 @@ def measure(name, model, size, frames):
     split.reset()
     off, grab_off, grab_solve_off = compare_rounds(host, drag, frame, frames)
     drag_split = split.medians("drag")
-    centre = model.neutral[np.argsort(np.abs(model.neutral[:, 0]))[:6]]
-    held = Selection.from_vertices(
-        np.argsort(np.linalg.norm(model.neutral - centre.mean(axis=0), axis=1))[:6]
-    )
+    held = Selection.from_vertices(held_vertices(model))
     app.edit(edits.set_selection, held)
     start = time.perf_counter()
     app.action_toggle_attenuation()
-    frame()  # the first engaged frame: the Gram matrix and the selection's modes
-    ready = time.perf_counter() - start
-    slider = model.n_targets // 2
+    frame()  # the first engaged frame: the selection's modes
+    engaged = time.perf_counter() - start
+    # The slider that moves the held points most: the interference the correction removes.
+    slider = int(np.argmax(np.abs(model.selected_rows(held.coordinates)).sum(axis=0)))
     split.reset()
     on, grab_on, grab_solve_on = compare_rounds(host, drag, frame, frames)
     engaged_split = split.medians("drag_engaged")
@@ -143,7 +151,8 @@ def measure(name, model, size, frames):
         "nonzeros": int(deltas.nnz), "idle_ms": idle, "drag_ms": off, "drag_engaged_ms": on,
         "grab_ms": grab_off, "grab_engaged_ms": grab_on,
         "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
-        "box_depth_ms": depth, "open_to_first_frame_s": opened, "engage_to_ready_s": ready,
+        "box_depth_ms": depth, "open_to_first_frame_s": opened, "open_to_ready_s": ready,
+        "engage_s": engaged,
         "deltas_mb": (deltas.data.nbytes + deltas.indices.nbytes + deltas.indptr.nbytes) / 2**20,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         **idle_split, **drag_split, **engaged_split,
@@ -162,9 +171,7 @@ def playback(name, model, size, seconds: float, rate: float = 30.0):
     host.frame()
     clip = Animation("bench", clip_weights(int(10 * rate), model.n_targets) * 0.5, rate)
     app.open_clip(clip)
-    centre = model.neutral[np.argsort(np.abs(model.neutral[:, 0]))[:6]]
-    held = np.argsort(np.linalg.norm(model.neutral - centre.mean(axis=0), axis=1))[:6]
-    app.edit(edits.set_selection, Selection.from_vertices(held))
+    app.edit(edits.set_selection, Selection.from_vertices(held_vertices(model)))
     app.action_toggle_attenuation()
     app.set_view(chosen_sliders=(0, 1))
     app.edit(edits.set_slider, model, 0, 0.7)  # a key on the edit layer
@@ -264,8 +271,9 @@ SPLIT = (
     ("drag_engaged_solve_ms", "eng. solve"),
 )
 OPENING = (
-    ("open_to_first_frame_s", "open s"),
-    ("engage_to_ready_s", "engage s"),
+    ("open_to_first_frame_s", "1st frame s"),
+    ("open_to_ready_s", "ready s"),
+    ("engage_s", "engage s"),
     ("deltas_mb", "deltas MB"),
     ("peak_rss_mb", "peak RSS MB"),
 )

@@ -312,13 +312,33 @@ class BlendshapeModel:
 
     # -- derived quantities, computed once ------------------------------------------------------
 
-    @cached_property
+    @property
     def gram(self) -> np.ndarray:
         """(m, m) float64 ``G = D^T D``, from the sparse form, computed once."""
+        gram = self.__dict__.get("_gram")
+        return gram if gram is not None else self.compute_gram()
+
+    def compute_gram(self, progress=None) -> np.ndarray:
+        """:attr:`gram`, computed now if it was not, a block of columns at a time, telling
+        ``progress(fraction)`` after each (seconds on a 1000-target film rig; the sparse
+        products release the GIL, so a thread can do it while a window stays responsive)."""
+        gram = self.__dict__.get("_gram")
+        if gram is not None:
+            return gram
         D = self._deltas
-        G = (D.T @ D).toarray()
+        m = D.shape[1]
+        rows = D.T.tocsr()
+        G = np.empty((m, m))
+        step = max(1, m // 20)
+        for start in range(0, m, step):
+            stop = min(start + step, m)
+            G[:, start:stop] = (rows @ D[:, start:stop]).toarray()
+            if progress is not None:
+                progress(stop / m)
         # Symmetric by construction; remove rounding asymmetry so eigh sees a symmetric input.
-        return 0.5 * (G + G.T)
+        G = 0.5 * (G + G.T)
+        self.__dict__["_gram"] = G
+        return G
 
     @cached_property
     def max_abs_delta(self) -> float:

@@ -349,6 +349,13 @@ class _Held:
         weighted = np.sqrt(selection.weights)[:, None] * rows
         return cls(model, selection, rows, weighted, selected, _ratio(selected, unselected))
 
+    def prepare(self, progress=None) -> None:
+        """Compute now what the first solve with every slider free would: the Gram matrix
+        (``progress(fraction)`` as it goes) and its eigendecomposition.  Seconds on a film rig;
+        a thread may run it while nothing else uses this solver."""
+        self._model.compute_gram(progress)
+        self._whitening(None, None)
+
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
         """Metrics of the requested move ``dw1`` and the applied ``dw2`` (O(k m + m^2))."""
         G = self.model.gram
@@ -568,6 +575,13 @@ class AttenuationSolver:
             w_ref = model.check_weights(w_ref, what="reference weights")
         free = self._free_mask(frames, w_ref)
         return CurveResult(*self._solve_frames(frames, frames - w_ref, free))
+
+    def prepare(self, progress=None) -> None:
+        """Compute now what the first solve with every slider free would: the Gram matrix
+        (``progress(fraction)`` as it goes) and its eigendecomposition.  Seconds on a film rig;
+        a thread may run it while nothing else uses this solver."""
+        self._model.compute_gram(progress)
+        self._whitening(None, None)
 
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
         """The metrics of a requested move ``dw1`` and an applied ``dw2`` ((m,) each) with the

@@ -154,3 +154,52 @@ def test_the_sliders_panel_builds_only_the_rows_in_view(rng):
     assert slider_rows(groups, names, "b", frozenset({"B"})) == [
         ("group", ("A", 1)), ("slider", 2), ("group", ("B", 2)),
     ]  # fmt: skip
+
+
+def test_a_big_rig_is_prepared_in_the_background_while_the_sliders_work(monkeypatch):
+    """The Gram matrix and its eigendecomposition of a big rig come from a thread: until they
+    are done the sliders move the face unattenuated, the status bar shows the progress, and an
+    engage asked meanwhile happens once they are ready."""
+    import threading
+
+    from blendatten_app.gui import state as posing_module
+    from blendatten_app.gui.window import HeadlessHost
+
+    from blendatten_core import AttenuationSolver, examples
+    from blendatten_core.resources import default_model
+
+    gate = threading.Event()
+    prepare = AttenuationSolver.prepare
+
+    def held_prepare(self, progress=None):
+        gate.wait(30)  # the test decides when the "long" preparation ends
+        prepare(self, progress)
+
+    monkeypatch.setattr(AttenuationSolver, "prepare", held_prepare)
+    monkeypatch.setattr(posing_module, "BACKGROUND_NONZEROS", 0)
+    face = default_model()
+    host = HeadlessHost(face, size=(1280, 800))
+    try:
+        app = host.app
+        host.frame()
+        assert not app.posing.ready and "preparing" in app.item_rects
+        case = examples.eyelid_case(face)
+        app.edit(edits.set_selection, case.selection)
+        app.action_toggle_attenuation()
+        assert not app.posing.state.engaged and app.engage_when_ready
+        app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
+        host.frame()
+        np.testing.assert_array_equal(app.applied, case.w_slider)  # unattenuated meanwhile
+        assert app.wake_in() is not None  # frames keep coming for the progress bar
+        woken = threading.Event()
+        app.wake = woken.set
+        gate.set()
+        assert app.posing.wait_until_ready(30) and woken.wait(5)
+        host.frame()
+        assert app.posing.state.engaged and not app.engage_when_ready
+        app.edit(lambda s: edits.replace(s, sliders=case.w_ref + 2 * (case.w_slider - case.w_ref)))
+        host.frame()
+        assert np.abs(app.applied - app.posing.state.sliders).max() > 1e-3  # corrected now
+    finally:
+        gate.set()
+        host.close()

@@ -33,6 +33,7 @@ from .view import ViewSettings
 from .viewport import Viewport
 
 TITLE = "blendatten"
+PROGRESS_INTERVAL = 0.1  # seconds between frames while a big rig is prepared (the progress bar)
 
 
 class PosingApp:
@@ -50,7 +51,9 @@ class PosingApp:
         autosave: bool = False,
     ):
         self.ctx = ctx
-        self.posing = Posing(model)
+        self.wake = lambda: None  # the host's: end the window's wait for input (any thread)
+        self.engage_when_ready = False  # engaging was asked while the rig was being prepared
+        self.posing = self._posing(model)
         self.history = History()
         self.drag_tool = DragTool(model)
         self.scene = Scene(ctx, model, samples=samples)
@@ -80,10 +83,18 @@ class PosingApp:
 
     # -- the frame ------------------------------------------------------------------------------
 
+    def _posing(self, model: BlendshapeModel, state: PoseState | None = None) -> Posing:
+        posing = Posing(model, state)
+        posing.on_ready = lambda: self.wake()  # a frame at once when the preparation ends
+        return posing
+
     def step(self, imgui) -> None:
         """One frame, between imgui's new_frame and render: solve (the panels show the result),
         panels and input, solve again for their edits, update the scene."""
         self._play()
+        if self.engage_when_ready and self.posing.ready:
+            self.engage_when_ready = False
+            self.action_toggle_attenuation()
         self.solve()
         self.build_ui(imgui)
         self.solve()
@@ -231,7 +242,7 @@ class PosingApp:
         """Seconds until a frame is needed with no input: the clip's next frame while it plays,
         the next autosave; None when nothing will change until the user does something (the
         window then sleeps)."""
-        waits = [self.files.wake_in()]
+        waits = [self.files.wake_in(), None if self.posing.ready else PROGRESS_INTERVAL]
         animation = self.posing.state.animation
         if self.transport.playing and animation is not None:
             waits.append(self.transport.seconds_to_next_frame(animation))
@@ -343,7 +354,8 @@ class PosingApp:
         self, model: BlendshapeModel, source: Source, state: PoseState | None = None
     ) -> None:
         """Show another model: a new document (and history) around it."""
-        self.posing = Posing(model, state)
+        self.posing = self._posing(model, state)
+        self.engage_when_ready = False
         self.history = History()
         self.drag_tool = DragTool(model)
         self.scene.set_model(model)
@@ -566,6 +578,9 @@ class PosingApp:
             self.message = "released: the corrected weights are now the sliders"
         elif not self.posing.state.selection:
             self.message = "select the points to hold before engaging"
+        elif not self.posing.ready:
+            self.engage_when_ready = True
+            self.message = "attenuation engages once the rig is prepared (the status bar)"
         else:
             self.edit(edits.engage, applied)
             self.message = (

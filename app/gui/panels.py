@@ -236,6 +236,8 @@ def attenuation_panel(app, imgui) -> None:
         imgui.text(f"rest of the move deviates: {100 * metrics.unselected_deviation:.1f}%")
         changed = sliders_changed(state.sliders, posing.applied())
         imgui.text(f"sliders the correction changes: {changed}")
+    elif engaged and not posing.ready:
+        imgui.text_wrapped("preparing the rig for attenuation: the sliders are shown as they are")
     elif engaged and posing.status is not None:
         imgui.text_wrapped(posing.status.message)
     else:
@@ -445,6 +447,11 @@ def status_bar(app, imgui) -> None:
                 f"{fps:5.1f} fps   {timing}   {counts}   lengths in {app.view.units}   "
                 f"{held}{engaged}"
             )
+            if posing.progress is not None:  # a big rig's Gram matrix, in the background
+                imgui.same_line()
+                fraction = posing.progress
+                imgui.progress_bar(fraction, (180, 0), f"preparing {100 * fraction:.0f}%")
+                app.remember_item("preparing", imgui)
             if app.files.warning:
                 imgui.text_colored(CHANGED_COLOUR, f"   {app.files.warning}")
             imgui.end_menu_bar()
@@ -739,6 +746,10 @@ def interference_window(app, imgui) -> None:
                 implot.end_plot()
         else:
             imgui.text_disabled("select points to see which sliders move them")
+        if not app.posing.ready:  # the overlap is the Gram matrix, still being computed
+            imgui.text_disabled("the target overlap follows once the rig is prepared")
+            imgui.end()
+            return
         overlap = app.cached("overlap", (model,), lambda: target_overlap(model))
         m = model.n_targets
         imgui.text("Target overlap (cosine of the deltas); click a cell to pose that pair")

@@ -10,6 +10,7 @@ changed.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field, replace
 
@@ -27,6 +28,9 @@ from blendatten_core.solver import (
 from blendatten_core.timeline import Animation, ClipSolve, EditLayer
 
 FREE_MODES = ("all", "used")
+#: Rigs with at least this many non-zero deltas prepare their solvers in the background (the
+#: 24,000 x 669 MetaHuman-size rig has 2.9 million; its Gram matrix takes about a second here).
+BACKGROUND_NONZEROS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -206,10 +210,21 @@ class Posing:
     which solves each frame once until its inputs change.
     """
 
-    def __init__(self, model: BlendshapeModel, state: PoseState | None = None):
+    def __init__(self, model: BlendshapeModel, state: PoseState | None = None, *, background=None):
+        """``background``: prepare the solvers in a thread (None: when the rig is big enough for
+        it to take a while, :data:`BACKGROUND_NONZEROS`); until then the face shows the sliders
+        as they are, unattenuated."""
         self.model = model
         self.solver = AttenuationSolver(model)
         self.clip = ClipSolve(AttenuationSolver(model))
+        self.progress: float | None = None  # preparing in the background: how far (0..1)
+        self._preparing: threading.Thread | None = None
+        if background is None:
+            background = model.deltas.nnz >= BACKGROUND_NONZEROS
+        if background:
+            self.progress = 0.0
+            self._preparing = threading.Thread(target=self._prepare, daemon=True)
+            self._preparing.start()
         self.state = initial_state(model) if state is None else state
         self.frame = 0  # the playhead, where the state has an animation
         self.solve_seconds = 0.0
@@ -219,6 +234,33 @@ class Posing:
         self._result: SolveResult | None = None  # the last solve, while engaged (single pose)
         self._current: tuple | None = None  # (state, frame, the state it shows, the base row)
         self._clip_settings: tuple | None = None  # (what they follow from, SolverSettings)
+
+    def _prepare(self) -> None:
+        """The worker: the Gram matrix and the solvers' first factorisations (the sparse
+        products and LAPACK release the GIL: the window keeps drawing)."""
+
+        def advance(fraction: float) -> None:
+            self.progress = 0.9 * fraction  # the eigendecompositions take the rest
+
+        try:
+            self.solver.prepare(advance)
+            self.clip.solver.prepare()
+        finally:
+            self.progress = None
+            if self.on_ready is not None:
+                self.on_ready()
+
+    on_ready = None  # called (in the worker) when the preparation ends: the window wakes
+
+    @property
+    def ready(self) -> bool:
+        """The solvers can solve at once (a big rig's preparation has finished)."""
+        return self.progress is None
+
+    def wait_until_ready(self, timeout: float | None = None) -> bool:
+        if self._preparing is not None:
+            self._preparing.join(timeout)
+        return self.ready
 
     @property
     def current(self) -> PoseState:
@@ -254,8 +296,10 @@ class Posing:
         start = time.perf_counter()
         self._result = None
         current = self.current
-        if not state.engaged:
+        if not state.engaged or not self.ready:  # preparing: unattenuated until it is done
             self._applied = current.sliders
+            if not self.ready:
+                return self._applied  # solved again once ready
         elif state.animation is not None:
             self.clip.update(state.animation, self.clip_settings(state))
             self._applied = self.clip.applied(state.animation.clamp(self.frame))
@@ -312,14 +356,17 @@ class Posing:
         return self.clip_settings(self.state)
 
     def clip_applied(self) -> np.ndarray:
-        """(frames, m) the applied weights of every frame of the clip, engaged."""
+        """(frames, m) the applied weights of every frame of the clip, engaged (as asked while
+        the solvers are being prepared)."""
+        if not self.ready:
+            return self.state.animation.requested
         self.clip.update(self.state.animation, self.clip_settings(self.state))
         return self.clip.applied_all()
 
     @property
     def status(self) -> SolveStatus | None:
         """Why the last solve left the sliders as they are (None: not engaged)."""
-        if not self.state.engaged:
+        if not self.state.engaged or not self.ready:
             return None
         self.applied()
         if self.state.animation is not None:

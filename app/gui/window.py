@@ -153,6 +153,7 @@ class WindowHost(Host):
             self.ctx, model, size=size, title=title, samples=samples, source=source,
             autosave=interactive,
         )  # fmt: skip
+        self.app.wake = glfw.post_empty_event  # thread-safe: ends wait_events at once
         if interactive:
             self.app.files.offer_restore()
         self._title = title
