@@ -72,6 +72,22 @@ class Camera:
         distance = margin * radius / math.sin(half)
         return cls(tuple(centre.tolist()), distance, yaw, pitch, fov_y, aspect, up)
 
+    def part(self, size, low, high) -> Camera:
+        """The camera that shows the rectangle ``low``..``high`` (window pixels, x right, y
+        down) of this camera's view of a ``size`` window, filling an image of the rectangle's
+        size: the same rays through the same pixels, and the same depths, for rendering part
+        of a view."""
+        width, height = (float(v) for v in size)
+        (x0, y0), (x1, y1) = low, high
+        w, h = max(float(x1 - x0), 1.0), max(float(y1 - y0), 1.0)
+        fov_y = math.degrees(2 * math.atan(math.tan(math.radians(self.fov_y) / 2) * h / height))
+        aspect = self.aspect * (w / width) / (h / height)
+        across = (x0 + x1) / width - 1.0 - self.shift[0]  # the centre, unshifted, in NDC
+        up = 1.0 - (y0 + y1) / height - self.shift[1]
+        return replace(
+            self, fov_y=fov_y, aspect=aspect, shift=(-across * width / w, -up * height / h)
+        )
+
     def with_view(self, view: str) -> Camera:
         yaw, pitch = VIEWS[view]
         return replace(self, yaw=yaw, pitch=pitch)

@@ -452,9 +452,15 @@ class Renderer:
             self.wire_vao.render(moderngl.LINES, vertices=2 * self.edge_count)
         self.ctx.disable(moderngl.BLEND)
 
-    def depth_image(self, camera: Camera, size: tuple[int, int]) -> np.ndarray:
+    def depth_image(self, camera: Camera, size: tuple[int, int], region=None) -> np.ndarray:
         """(height, width) float32 depth buffer (top row first) of the pickable parts of the
-        mesh alone: what box selection tests visibility against."""
+        mesh alone: what box selection tests visibility against.  With ``region`` ((x0, y0),
+        (x1, y1), whole pixels of the ``size`` view), only that rectangle of it: the same
+        depths at the same pixels, rendered in a fraction of the time."""
+        if region is not None:
+            (x0, y0), (x1, y1) = region
+            camera = camera.part(size, (x0, y0), (x1, y1))
+            size = (int(x1 - x0), int(y1 - y0))
         ctx = self.ctx
         depth = ctx.depth_texture(size)
         framebuffer = ctx.framebuffer(depth_attachment=depth)

@@ -143,7 +143,9 @@ def measure(name, model, size, frames):
     rays = [camera.ray(x, y, *size) for x, y in pixels]
     picker = app.scene.renderer.picker
     picking = median_ms(lambda: [picker.pick(o, d, positions) for o, d in rays[:1]], frames)
-    depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size), 10)
+    # A box of a sixth of the window's width, as box selections go.
+    box = ((size[0] * 5 // 12, size[1] * 5 // 12), (size[0] * 7 // 12, size[1] * 7 // 12))
+    depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size, box), 10)
     host.close()
     deltas = model.deltas
     return {

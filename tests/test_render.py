@@ -1,6 +1,7 @@
 """Offscreen rendering on EGL (Mesa llvmpipe): a ladder from exact pixels to golden images."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -297,4 +298,23 @@ def test_selection_markers_show_their_axes(ctx):
     assert x_only[0] > x_only[1] + 60 and x_only[0] > x_only[2] + 60  # red
     assert y_only[1] > y_only[0] + 60 and y_only[1] > y_only[2] + 60  # green
     assert every[0] > 150 and every[1] > 120 and every[2] < 80  # the all-axes colour (amber)
+    renderer.release()
+
+
+def test_the_depth_of_part_of_a_view_is_that_part_of_the_whole(ctx, face):
+    """Box selection renders the depth of the box alone: the same depths at the same pixels as
+    the whole view's, so the same vertices are visible; with an off-centre lens too."""
+    renderer = Renderer(ctx, face)
+    size = (320, 200)
+    for shift in ((0.0, 0.0), (0.1, -0.2)):
+        camera = replace(Camera(aspect=1.6, yaw=30.0), shift=shift).framing_points(face.neutral)
+        whole = renderer.depth_image(camera, size)
+        for (x0, y0), (x1, y1) in (
+            ((100, 50), (220, 150)),
+            ((0, 0), (37, 23)),
+            ((300, 190), (320, 200)),
+        ):
+            part = renderer.depth_image(camera, size, ((x0, y0), (x1, y1)))
+            assert part.shape == (y1 - y0, x1 - x0)
+            np.testing.assert_allclose(part, whole[y0:y1, x0:x1], atol=1e-6)
     renderer.release()

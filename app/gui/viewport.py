@@ -111,7 +111,8 @@ class Viewport:
         ``picker`` (:class:`~app.picking.Picker`) finds what clicks and the brush hit;
         ``pickable`` ((n,) bool, default all) the vertices that a box or a brush may select;
         ``brush`` (radius in model units, strength), when the brush tool is on;
-        ``depth_image_of(camera, size)`` renders the depth buffer for the box's visibility test.
+        ``depth_image_of(camera, size, region)`` renders the depth buffer of a region of the
+        view for the box's visibility test.
         """
         if io.key_alt:
             self.box = None
@@ -162,10 +163,16 @@ class Viewport:
                 inside &= pickable
             inside = np.flatnonzero(inside)
             if inside.size:
-                depth = depth_image_of(camera, (int(size[0]), int(size[1])))
+                # The depth of the box alone (and a pixel around it, for the 3x3 test).
+                width, height = int(size[0]), int(size[1])
+                low = np.clip(np.floor(np.minimum(box.start, box.end)) - 2, 0, (width, height))
+                high = np.clip(np.ceil(np.maximum(box.start, box.end)) + 3, 0, (width, height))
+                region = (tuple(int(v) for v in low), tuple(int(v) for v in high))
+                depth = depth_image_of(camera, (width, height), region)
                 seen = visible_vertices(
-                    pixels[inside], window_depths(camera, positions[inside]), depth, tolerance=2e-4
-                )
+                    pixels[inside] - low, window_depths(camera, positions[inside]), depth,
+                    tolerance=2e-4,
+                )  # fmt: skip
                 inside = inside[seen]
             return combine(selection, Selection.from_vertices(inside, axes), add=add, remove=remove)
         return None
