@@ -100,7 +100,8 @@ class PoseBlender:
         self._pose = self._neutral.copy()  # (3n,) float64
         self._positions: np.ndarray | None = None  # (n, 3) float32 of the pose
         self._updates = 0  # since the last blend from scratch
-        self._direction: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # d, D d, moved
+        #: Recent directions of moves, most recent first: (d, D d, the vertices D d moves).
+        self._directions: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._face_normals: np.ndarray | None = None  # of the last normals computed
         self._normals: np.ndarray | None = None
         self.moved: np.ndarray | None = None  # vertices the last update moved (None: any)
@@ -125,7 +126,7 @@ class PoseBlender:
             return self._from_scratch(weights, None)
         delta = weights - previous
         if self._updates >= EXACT_EVERY:
-            return self._from_scratch(weights, delta)
+            return self._from_scratch(weights, None)
         changed = np.flatnonzero(delta)
         if self._column_sizes[changed].sum() <= self._columns.nnz // FEW_COLUMNS:
             self._add_columns(changed, delta[changed])
@@ -141,12 +142,12 @@ class PoseBlender:
         old = self._pose
         self._pose = self._neutral + self._rows @ weights
         self._updates, self.moved = 0, None
-        self._direction = None
-        if delta is not None:  # a new direction: its motion, for the moves that follow it
+        if delta is not None:  # a new direction: its motion, for the moves along it to come
             length = float(np.linalg.norm(delta))
             motion = (self._pose - old) / length
             moved = distinct(np.flatnonzero(motion) // 3, self.model.n_vertices)
-            self._direction = (delta / length, motion, moved)
+            self._directions.insert(0, (delta / length, motion, moved))
+            del self._directions[DIRECTIONS_KEPT:]
         self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
 
@@ -160,15 +161,18 @@ class PoseBlender:
         self.moved = distinct(np.concatenate(moved), self.model.n_vertices)
 
     def _along_direction(self, delta: np.ndarray) -> bool:
-        if self._direction is None:
-            return False
-        direction, motion, moved = self._direction
-        step = float(delta @ direction)
-        if np.abs(delta - step * direction).max() > PARALLEL_TOLERANCE * np.abs(delta).max():
-            return False
-        self._pose += step * motion
-        self.moved = moved
-        return True
+        """Move along one of the recent directions, if ``delta`` is; a slider dragged back and
+        forth while engaged meets the same few sets of sliders at their limits, so the same
+        few directions, again and again."""
+        size = np.abs(delta).max()
+        for index, (direction, motion, moved) in enumerate(self._directions):
+            step = float(delta @ direction)
+            if np.abs(delta - step * direction).max() <= PARALLEL_TOLERANCE * size:
+                self._pose += step * motion
+                self.moved = moved
+                self._directions.insert(0, self._directions.pop(index))
+                return True
+        return False
 
     def reference(self, weights) -> np.ndarray:
         """The reference pose of a heat map (from scratch, kept while its weights stay)."""
@@ -215,6 +219,9 @@ def distinct(indices: np.ndarray, size: int) -> np.ndarray:
 
 #: Blends kept up to date between two from scratch (rounding in float64 stays below 1e-13).
 EXACT_EVERY = 256
+#: Directions of moves kept (each 24 bytes a vertex: 38 MB in all at 100,000 vertices; a slider
+#: swept over its range on a 1000-target rig meets about a dozen).
+DIRECTIONS_KEPT = 16
 #: Changed sliders are added column by column while their columns hold at most this fraction
 #: (one over) of ``D``'s non-zeros.
 FEW_COLUMNS = 8

@@ -86,6 +86,35 @@ def test_an_engaged_slider_drag_moves_along_one_direction(ctx, rng):
         renderer.update_pose(applied)
         expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
         np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
-        if scratch_before is None and blender._direction is not None:
+        if scratch_before is None and blender._directions:
             scratch_before = blender._updates
-    assert blender._direction is not None and blender._updates >= 30  # no blend from scratch
+    assert blender._directions and blender._updates >= 30  # no blend from scratch
+
+
+def test_a_slider_dragged_back_and_forth_reuses_its_directions(ctx, rng):
+    """Within the slider ranges an engaged drag meets a few sets of sliders at their limits,
+    each a direction of its own: the second sweep finds them all kept, and blends nothing from
+    scratch, while every pose stays the pose from scratch."""
+    from blendatten_app.renderer import Renderer
+
+    model = random_model(rng, n=200, m=12, faces=True)
+    solver = AttenuationSolver(model, Selection.from_vertices([3, 4, 5]), bounds=True)
+    renderer = Renderer(ctx, model)
+    blender = renderer.blender
+    blends = []
+    from_scratch = blender._from_scratch
+    blender._from_scratch = lambda *args: blends.append(1) or from_scratch(*args)
+    sweep = [*np.linspace(0.0, 1.0, 25), *np.linspace(1.0, 0.0, 25)[1:]]
+    counts = []
+    reference = np.full(model.n_targets, 0.9)  # near the top: the correction meets it
+    for _ in range(2):
+        before = len(blends)
+        for value in sweep:
+            sliders = reference.copy()
+            sliders[2] = value
+            applied = solver.solve(sliders, reference).weights
+            renderer.update_pose(applied)
+            expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
+            np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
+        counts.append(len(blends) - before)
+    assert counts[0] >= 3 and counts[1] == 0  # several sets met, all of them kept
