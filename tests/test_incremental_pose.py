@@ -78,17 +78,20 @@ def test_an_engaged_slider_drag_moves_along_one_direction(ctx, rng):
     blender = renderer.blender
     reference = np.zeros(model.n_targets)
     sliders = reference.copy()
-    scratch_before = None
     for value in np.linspace(0.0, 0.8, 40):
-        sliders = sliders.copy()
-        sliders[2] = value
-        applied = solver.solve(sliders, reference).weights
-        renderer.update_pose(applied)
-        expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
-        np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
-        if scratch_before is None and blender._directions:
-            scratch_before = blender._updates
+        drag_to(renderer, solver, sliders, reference, value)
     assert blender._directions and blender._updates >= 30  # no blend from scratch
+
+
+def drag_to(renderer, solver, sliders, reference, value) -> None:
+    """Slider 2 at ``value``, engaged: the renderer shows the corrected pose, as from scratch."""
+    model = renderer.model
+    sliders = sliders.copy()
+    sliders[2] = value
+    applied = solver.solve(sliders, reference).weights
+    renderer.update_pose(applied)
+    expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
+    np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
 
 
 def test_a_slider_dragged_back_and_forth_reuses_its_directions(ctx, rng):
@@ -110,11 +113,6 @@ def test_a_slider_dragged_back_and_forth_reuses_its_directions(ctx, rng):
     for _ in range(2):
         before = len(blends)
         for value in sweep:
-            sliders = reference.copy()
-            sliders[2] = value
-            applied = solver.solve(sliders, reference).weights
-            renderer.update_pose(applied)
-            expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
-            np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
+            drag_to(renderer, solver, reference, reference, value)
         counts.append(len(blends) - before)
     assert counts[0] >= 3 and counts[1] == 0  # several sets met, all of them kept
