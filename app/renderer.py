@@ -100,8 +100,9 @@ class PoseBlender:
         self._pose = self._neutral.copy()  # (3n,) float64
         self._positions: np.ndarray | None = None  # (n, 3) float32 of the pose
         self._updates = 0  # since the last blend from scratch
-        #: Recent directions of moves, most recent first: (d, D d, the vertices D d moves).
-        self._directions: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        #: Directions of moves, most recent first: [d, D d, the vertices D d moves, the moves
+        #: along it since it was kept].
+        self._directions: list[list] = []
         self._face_normals: np.ndarray | None = None  # of the last normals computed
         self._normals: np.ndarray | None = None
         self.moved: np.ndarray | None = None  # vertices the last update moved (None: any)
@@ -146,8 +147,11 @@ class PoseBlender:
             length = float(np.linalg.norm(delta))
             motion = (self._pose - old) / length
             moved = distinct(np.flatnonzero(motion) // 3, self.model.n_vertices)
-            self._directions.insert(0, (delta / length, motion, moved))
-            del self._directions[DIRECTIONS_KEPT:]
+            if len(self._directions) >= DIRECTIONS_KEPT:
+                # The least used goes (a point drag's one-off directions before a slider's).
+                uses = [entry[3] for entry in self._directions]
+                del self._directions[len(uses) - 1 - int(np.argmin(uses[::-1]))]
+            self._directions.insert(0, [delta / length, motion, moved, 0])
         self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
 
@@ -165,11 +169,13 @@ class PoseBlender:
         forth while engaged meets the same few sets of sliders at their limits, so the same
         few directions, again and again."""
         size = np.abs(delta).max()
-        for index, (direction, motion, moved) in enumerate(self._directions):
+        for index, entry in enumerate(self._directions):
+            direction, motion, moved, _ = entry
             step = float(delta @ direction)
             if np.abs(delta - step * direction).max() <= PARALLEL_TOLERANCE * size:
                 self._pose += step * motion
                 self.moved = moved
+                entry[3] += 1
                 self._directions.insert(0, self._directions.pop(index))
                 return True
         return False
