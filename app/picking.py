@@ -54,30 +54,34 @@ def pick(origin, direction, positions, faces) -> Hit | None:
 class Picker:
     """:func:`pick` on a fixed set of triangles of a posable mesh, testing only the triangles
     near the ray: a triangle the ray hits has its corners within its longest edge of the hit
-    point, and no edge of a pose is longer than the longest at rest plus twice the furthest any
-    vertex moved.  So the corners within that reach of the ray, and their triangles, are all
-    that can be hit: the same answer as testing every triangle, a few times faster on large
-    meshes (the reach's pose is remembered while the positions array stays the same)."""
+    point, so the corners within the pose's longest edge of the ray, and their triangles, are
+    all that can be hit: the same answer as testing every triangle, several times faster on
+    large meshes (the longest edge is measured once per pose: while the positions array stays
+    the same)."""
 
     def __init__(self, faces: np.ndarray, rest: np.ndarray):
         self.faces = np.asarray(faces)
-        self.rest = np.asarray(rest, dtype=np.float64)
         self._incidence = None
-        self._rest_edge = 0.0
+        self._ends = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         if len(self.faces):
             from blendatten_core.geometry import vertex_face_incidence
 
-            self._incidence = vertex_face_incidence(self.faces, len(self.rest))
-            corners = self.rest[self.faces]
-            edges = corners - np.roll(corners, 1, axis=1)
-            self._rest_edge = float(np.sqrt(np.einsum("fij,fij->fi", edges, edges)).max())
-        self._moved: tuple[np.ndarray, float] | None = None  # (positions, furthest move)
+            self._incidence = vertex_face_incidence(self.faces, len(rest))
+            pairs = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]],
+                                            self.faces[:, [2, 0]]]), axis=1)  # fmt: skip
+            keys = np.unique(pairs[:, 0].astype(np.int64) * len(rest) + pairs[:, 1])
+            self._ends = (keys // len(rest), keys % len(rest))  # each edge once
+        self._longest: tuple[np.ndarray, float] | None = None  # (positions, longest edge)
 
     def _reach(self, positions: np.ndarray) -> float:
-        if self._moved is None or self._moved[0] is not positions:
-            moved = np.asarray(positions, np.float64) - self.rest
-            self._moved = (positions, float(np.sqrt(np.einsum("ij,ij->i", moved, moved).max())))
-        return self._rest_edge + 2.0 * self._moved[1]
+        if self._longest is None or self._longest[0] is not positions:
+            points = np.asarray(positions)
+            edges = points.take(self._ends[0], axis=0)
+            edges -= points.take(self._ends[1], axis=0)
+            longest = float(np.sqrt(np.einsum("ij,ij->i", edges, edges).max()))
+            # In the positions' own precision: a margin for its rounding.
+            self._longest = (positions, longest * (1.0 + 1e-5))
+        return self._longest[1]
 
     def pick(self, origin, direction, positions) -> Hit | None:
         if self._incidence is None:
