@@ -22,8 +22,10 @@ def ray_triangle_distances(origin, direction, positions, faces) -> np.ndarray:
     edge1, edge2 = corners[:, 1] - a, corners[:, 2] - a
     p = np.cross(direction, edge2)
     det = np.einsum("ij,ij->i", edge1, p)
-    scale = np.abs(det).max(initial=0.0)
-    ok = np.abs(det) > 1e-14 * max(scale, 1e-300)
+    # Edge-on to the ray (or degenerate), each triangle judged by its own size: the answer
+    # does not depend on which other triangles are tested.
+    size = np.sqrt(np.einsum("ij,ij->i", edge1, edge1) * np.einsum("ij,ij->i", edge2, edge2))
+    ok = np.abs(det) > 1e-14 * size * float(np.linalg.norm(direction)) + 1e-300
     safe = np.where(ok, det, 1.0)
     t_vec = origin - a
     u = np.einsum("ij,ij->i", t_vec, p) / safe
@@ -89,7 +91,7 @@ class Picker:
         origin = np.asarray(origin, dtype=np.float64)
         direction = np.asarray(direction, dtype=np.float64)
         relative = np.asarray(positions, np.float64) - origin
-        along = relative @ direction
+        along = relative @ (direction / np.linalg.norm(direction))
         off = np.einsum("ij,ij->i", relative, relative) - along * along  # squared, to the ray
         # A margin for the rounding of both (float64: far below any triangle's size).
         reach = self._reach(positions) * (1.0 + 1e-9) + 1e-12 * float(along.max(initial=0.0))

@@ -126,7 +126,7 @@ class PoseBlender:
         if previous is None:
             return self._from_scratch(weights, None)
         delta = weights - previous
-        if self._updates >= EXACT_EVERY:
+        if self._updates >= EXACT_EVERY or not np.all(np.isfinite(delta)):
             return self._from_scratch(weights, None)
         changed = np.flatnonzero(delta)
         if self._column_sizes[changed].sum() <= self._columns.nnz // FEW_COLUMNS:
@@ -143,14 +143,19 @@ class PoseBlender:
         old = self._pose
         self._pose = self._neutral + self._rows @ weights
         self._updates, self.moved = 0, None
-        if delta is not None:  # a new direction: its motion, for the moves along it to come
-            length = float(np.linalg.norm(delta))
+        length = 0.0 if delta is None else float(np.linalg.norm(delta))
+        # A new direction: its motion, for the moves along it to come, from the difference of
+        # the two poses (free; its rounding, ulp / length, is why tiny steps keep none).
+        if length > MIN_DIRECTION_STEP * max(1.0, float(np.abs(weights).max())):
             motion = (self._pose - old) / length
             moved = distinct(np.flatnonzero(motion) // 3, self.model.n_vertices)
             if len(self._directions) >= DIRECTIONS_KEPT:
-                # The least used goes (a point drag's one-off directions before a slider's).
+                # The least used goes (a point drag's one-off directions before a slider's);
+                # the uses of the others halve, so that old favourites give way in time.
                 uses = [entry[3] for entry in self._directions]
                 del self._directions[len(uses) - 1 - int(np.argmin(uses[::-1]))]
+                for entry in self._directions:
+                    entry[3] //= 2
             self._directions.insert(0, [delta / length, motion, moved, 0])
         self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
@@ -225,6 +230,8 @@ def distinct(indices: np.ndarray, size: int) -> np.ndarray:
 
 #: Blends kept up to date between two from scratch (rounding in float64 stays below 1e-13).
 EXACT_EVERY = 256
+#: Steps shorter than this (relative to the weights) keep no direction.
+MIN_DIRECTION_STEP = 1e-6
 #: Directions of moves kept (each 24 bytes a vertex: 38 MB in all at 100,000 vertices; a slider
 #: swept over its range on a 1000-target rig meets about a dozen).
 DIRECTIONS_KEPT = 16

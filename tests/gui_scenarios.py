@@ -356,10 +356,7 @@ def the_papers_keystrokes(driver, face):
     driver.key("z", ctrl=True)  # undo it
     assert app.posing.state.sliders[brow] == 0.0
     for k, vertex in enumerate(case.selection.vertices):  # select what it disturbed
-        x, y = app.camera.project(
-            app.scene.renderer.positions[[vertex]].astype(np.float64), *app.size
-        )[0]
-        driver.click(x, y, shift=k > 0)
+        driver.click(*pixel_picking(app, face, vertex), shift=k > 0)
     held = app.posing.state.selection.vertices
     assert held.size >= 3
     driver.key("e")  # engage
@@ -388,6 +385,18 @@ def visible_vertex(app, face, target: str) -> int:
         if independent_pick(*app.camera.ray(x, y, *app.size), positions, face.faces) == vertex:
             return int(vertex)
     raise AssertionError(f"no visible vertex of {target}")
+
+
+def pixel_picking(app, face, vertex: int) -> tuple[float, float]:
+    """A whole pixel (what imgui sees: it floors the mouse position) near ``vertex`` on screen
+    where a click picks it, by the independent ray cast."""
+    positions = app.scene.renderer.positions.astype(np.float64)
+    x, y = np.floor(app.camera.project(positions[[vertex]], *app.size)[0])
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1), (-1, 0), (0, -1), (-1, -1), (1, -1), (-1, 1)):
+        ray = app.camera.ray(x + dx, y + dy, *app.size)
+        if independent_pick(*ray, positions, face.faces) == vertex:
+            return x + dx, y + dy
+    raise AssertionError(f"no pixel near vertex {vertex} picks it")
 
 
 def grab_and_move(driver, vertex: int, up_mm: float, *, keys=(), cancel=False):

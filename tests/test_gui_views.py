@@ -167,6 +167,7 @@ def test_a_big_rig_is_prepared_in_the_background_while_the_sliders_work(monkeypa
 
     from blendatten_core import AttenuationSolver, examples
     from blendatten_core.resources import default_model
+    from blendatten_core.timeline import Animation
 
     gate = threading.Event()
     prepare = AttenuationSolver.prepare
@@ -190,6 +191,14 @@ def test_a_big_rig_is_prepared_in_the_background_while_the_sliders_work(monkeypa
         app.edit(lambda s: edits.replace(s, sliders=case.w_slider.copy()))
         host.frame()
         np.testing.assert_array_equal(app.applied, case.w_slider)  # unattenuated meanwhile
+        # An engaged clip (as a session restores it) draws too, its curves as asked.
+        engaged_clip = edits.replace(
+            app.posing.state, reference=case.w_ref.copy(), animation=Animation.new(face)
+        )
+        before = app.posing.state
+        app.posing.state = engaged_clip
+        host.frame()
+        app.posing.state = before
         assert app.wake_in() is not None  # frames keep coming for the progress bar
         woken = threading.Event()
         app.wake = woken.set
@@ -203,3 +212,34 @@ def test_a_big_rig_is_prepared_in_the_background_while_the_sliders_work(monkeypa
     finally:
         gate.set()
         host.close()
+
+
+def test_a_failed_preparation_is_one_line_in_the_window(monkeypatch):
+    from blendatten_app.gui import state as posing_module
+    from blendatten_app.gui.window import HeadlessHost
+
+    from blendatten_core import AttenuationSolver
+    from blendatten_core.resources import default_model
+
+    def failing(self, progress=None):
+        raise MemoryError("out of memory for the Gram matrix")
+
+    monkeypatch.setattr(AttenuationSolver, "prepare", failing)
+    monkeypatch.setattr(posing_module, "BACKGROUND_NONZEROS", 0)
+    host = HeadlessHost(default_model(), size=(640, 480))
+    try:
+        assert host.app.posing.wait_until_ready(30)
+        host.frame()
+        assert "preparing the rig for attenuation failed" in host.app.error
+        assert "\n" not in host.app.error
+    finally:
+        host.close()
+
+
+def test_a_typed_nan_leaves_the_slider_and_the_pose_as_they_were():
+    from blendatten_core.resources import default_model
+
+    face = default_model()
+    state = edits.initial_state(face)
+    assert edits.set_slider(state, face, 0, float("nan")) is state
+    assert edits.set_slider(state, face, 0, float("inf")) is state

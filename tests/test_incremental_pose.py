@@ -116,3 +116,20 @@ def test_a_slider_dragged_back_and_forth_reuses_its_directions(ctx, rng):
             drag_to(renderer, solver, reference, reference, value)
         counts.append(len(blends) - before)
     assert counts[0] >= 3 and counts[1] == 0  # several sets met, all of them kept
+
+
+def test_a_pose_of_non_finite_weights_does_not_stay(ctx, rng):
+    """Weights with a NaN make a NaN pose; the next finite weights make the right pose at once
+    (a move from NaN is no move to add)."""
+    from blendatten_app.renderer import Renderer
+
+    model = random_model(rng, n=100, m=6, faces=True)
+    renderer = Renderer(ctx, model)
+    weights = np.zeros(model.n_targets)
+    renderer.update_pose(weights)
+    with np.errstate(invalid="ignore"):
+        renderer.update_pose(np.full(model.n_targets, np.nan))
+    weights[2] = 0.5
+    renderer.update_pose(weights)
+    expected = model.neutral + (model.delta_rows @ weights).reshape(-1, 3)
+    np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)

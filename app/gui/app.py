@@ -78,6 +78,7 @@ class PosingApp:
         self.dockspace_id = 0
         self.docked_windows: set[str] = set()
         self.reframe = False  # frame the face again once the view's area has changed
+        self.camera_restored = False  # the camera is a session's: no reframing
         self._show(model)
         self.files = Files(self, source, autosave=autosave)
 
@@ -92,6 +93,8 @@ class PosingApp:
         """One frame, between imgui's new_frame and render: solve (the panels show the result),
         panels and input, solve again for their edits, update the scene."""
         self._play()
+        if self.posing.failure and not self.error:
+            self.error, self.posing.failure = self.posing.failure, ""
         if self.engage_when_ready and self.posing.ready:
             self.engage_when_ready = False
             self.action_toggle_attenuation()
@@ -117,9 +120,12 @@ class PosingApp:
         panels.status_bar(self, imgui)
         self.view_rect = layout.dock_space(self, imgui)
         self.camera = replace(self.camera, shift=self.view_shift())
-        if self.reframe:  # a panel docked into the view (the Timeline): show the face again
+        if self.reframe and self.layout_built:
+            # The panels' first layout, or a panel docked into the view (the Timeline): show
+            # the face in what they leave free (a session's own camera stays).
             self.reframe = False
-            self.frame("face")
+            if not self.camera_restored:
+                self.frame("face")
         panels.sliders_panel(self, imgui)
         panels.attenuation_panel(self, imgui)
         panels.selection_panel(self, imgui)
@@ -373,6 +379,7 @@ class PosingApp:
         self.applied = self.posing.applied()
         self.camera = replace(self.camera, up=model.up, yaw=0.0, pitch=0.0)
         self.frame("face")
+        self.reframe, self.camera_restored = True, False  # again once the panels are laid out
 
     # -- the view -------------------------------------------------------------------------------
 
@@ -386,6 +393,7 @@ class PosingApp:
     def restore_view(self, camera: dict, view: dict) -> None:
         """A session's camera and view fields, already checked by ``session_state``."""
         self.camera = replace(self.camera, **camera)
+        self.camera_restored = True
         changes = {"wireframe": view["wireframe"], "heat_map": view["heat_map"]}
         if "part_visible" in view:
             changes["part_visible"] = tuple(view["part_visible"])

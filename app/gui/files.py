@@ -207,6 +207,7 @@ class Files:
         from blendatten_core.io import write_json
 
         posing = self.app.posing
+        posing.wait_until_ready()
         weights = posing.model.weight_mapping(posing.applied())
         return self.guard(write_json, path, {"weights": weights})
 
@@ -290,6 +291,7 @@ class Files:
         if animation is None:
             self.app.error = "no clip to export: open or start one (Animation menu)"
             return False
+        posing.wait_until_ready()  # what is written is corrected, as the face will show it
         weights = posing.clip_applied() if posing.state.engaged else animation.requested
         if self.guard(write_clip, path, animation, posing.model, weights):
             self.app.message = f"exported {animation.frame_count} frames to {path}"
@@ -301,6 +303,7 @@ class Files:
         from blendatten_core.io.posed import write_posed_mesh
 
         posing = self.app.posing
+        posing.wait_until_ready()  # the pose as corrected, not as it shows while preparing
         return self.guard(write_posed_mesh, path, posing.model, posing.applied())
 
     def save_screenshot(self, path: str | Path) -> None:

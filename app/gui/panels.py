@@ -447,9 +447,9 @@ def status_bar(app, imgui) -> None:
                 f"{fps:5.1f} fps   {timing}   {counts}   lengths in {app.view.units}   "
                 f"{held}{engaged}"
             )
-            if posing.progress is not None:  # a big rig's Gram matrix, in the background
+            fraction = posing.progress  # read once: the worker may finish meanwhile
+            if fraction is not None:  # a big rig's Gram matrix, in the background
                 imgui.same_line()
-                fraction = posing.progress
                 imgui.progress_bar(fraction, (180, 0), f"preparing {100 * fraction:.0f}%")
                 app.remember_item("preparing", imgui)
             if app.files.warning:

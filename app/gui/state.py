@@ -65,6 +65,8 @@ def initial_state(model: BlendshapeModel) -> PoseState:
 
 def set_slider(state: PoseState, model: BlendshapeModel, index: int, value: float) -> PoseState:
     low, high = model.ranges[index]
+    if not np.isfinite(value):  # a typed "nan" or "inf": the slider keeps its value
+        return state
     sliders = state.sliders.copy()
     sliders[index] = min(max(float(value), low), high)
     return replace(state, sliders=sliders)
@@ -245,10 +247,14 @@ class Posing:
         try:
             self.solver.prepare(advance)
             self.clip.solver.prepare()
+        except (MemoryError, ValueError, np.linalg.LinAlgError) as error:
+            self.failure = f"preparing the rig for attenuation failed: {error}"
         finally:
             self.progress = None
             if self.on_ready is not None:
                 self.on_ready()
+
+    failure = ""  # why the background preparation failed (shown once), if it did
 
     on_ready = None  # called (in the worker) when the preparation ends: the window wakes
 
@@ -296,9 +302,10 @@ class Posing:
         start = time.perf_counter()
         self._result = None
         current = self.current
-        if not state.engaged or not self.ready:  # preparing: unattenuated until it is done
+        ready = self.ready  # read once: the worker may finish meanwhile
+        if not state.engaged or not ready:  # preparing: unattenuated until it is done
             self._applied = current.sliders
-            if not self.ready:
+            if not ready:
                 return self._applied  # solved again once ready
         elif state.animation is not None:
             self.clip.update(state.animation, self.clip_settings(state))

@@ -238,6 +238,8 @@ def run_window(
     host.app.error = error
     if session is not None:
         host.app.files.open_session(session)  # orphaned autosaves are still offered, over it
+    if frames is not None:
+        host.app.posing.wait_until_ready()  # a scripted run shows the corrected face
     try:
         count = 0
         while host.open:
