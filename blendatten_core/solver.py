@@ -349,13 +349,6 @@ class _Held:
         weighted = np.sqrt(selection.weights)[:, None] * rows
         return cls(model, selection, rows, weighted, selected, _ratio(selected, unselected))
 
-    def prepare(self, progress=None) -> None:
-        """Compute now what the first solve with every slider free would: the Gram matrix
-        (``progress(fraction)`` as it goes) and its eigendecomposition.  Seconds on a film rig;
-        a thread may run it while nothing else uses this solver."""
-        self._model.compute_gram(progress)
-        self._whitening(None, None)
-
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
         """Metrics of the requested move ``dw1`` and the applied ``dw2`` (O(k m + m^2))."""
         G = self.model.gram
