@@ -230,8 +230,8 @@ class Posing:
         self.state = initial_state(model) if state is None else state
         self.frame = 0  # the playhead, where the state has an animation
         self.solve_seconds = 0.0
-        self._solved_for: tuple | None = None  # (id(state), frame) of the applied weights
-        self._solved_state: PoseState | None = None
+        self._solved_for: tuple | None = None  # (state, frame) of the applied weights
+        self._metrics: tuple | None = None  # (state, frame, metrics) over a clip
         self._applied = self.state.sliders
         self._result: SolveResult | None = None  # the last solve, while engaged (single pose)
         self._current: tuple | None = None  # (state, frame, the state it shows, the base row)
@@ -297,7 +297,8 @@ class Posing:
         """The weights the face shows: the sliders, corrected while attenuation is engaged."""
         state = self.state
         frame = self.frame if state.animation is not None else 0
-        if self._solved_for is not None and self._solved_for == (id(state), frame):
+        solved = self._solved_for
+        if solved is not None and solved[0] is state and solved[1] == frame:
             return self._applied
         start = time.perf_counter()
         self._result = None
@@ -315,7 +316,7 @@ class Posing:
             self._result = self.solver.solve(state.sliders, state.reference)
             self._applied = self._result.weights
         self.solve_seconds = time.perf_counter() - start
-        self._solved_for, self._solved_state = (id(state), frame), state  # (kept: ids stay unique)
+        self._solved_for = (state, frame)
         return self._applied
 
     def solver_settings(self, state: PoseState) -> SolverSettings:
@@ -371,9 +372,14 @@ class Posing:
         return self.clip.applied_all()
 
     @property
+    def attenuating(self) -> bool:
+        """Engaged, and the solvers ready (a big rig's preparation done)."""
+        return self.state.engaged and self.ready
+
+    @property
     def status(self) -> SolveStatus | None:
-        """Why the last solve left the sliders as they are (None: not engaged)."""
-        if not self.state.engaged or not self.ready:
+        """Why the last solve left the sliders as they are (None: not attenuating)."""
+        if not self.attenuating:
             return None
         self.applied()
         if self.state.animation is not None:
@@ -391,8 +397,16 @@ class Posing:
         """The last solve's metrics while engaged and solved (computed on demand), else None."""
         if self.status is not SolveStatus.SOLVED:
             return None
-        if self.state.animation is not None:
-            return self.clip.metrics(self.state.animation.clamp(self.frame))
+        animation = self.state.animation
+        if animation is not None:  # kept per frame: the panel asks every frame
+            key = (self.state, animation.clamp(self.frame))
+            if (
+                self._metrics is None
+                or self._metrics[0] is not key[0]
+                or self._metrics[1] != key[1]
+            ):
+                self._metrics = (*key, self.clip.metrics(key[1]))
+            return self._metrics[2]
         return self._result.metrics
 
     @property

@@ -212,7 +212,7 @@ def _curves(app, imgui, animation: Animation, frame: int) -> None:
 
     posing = app.posing
     chosen = list(app.view.chosen_sliders)
-    engaged = posing.state.engaged and posing.ready  # the clip solver is busy until then
+    engaged = posing.attenuating  # while preparing, the clip solver is the worker's
     applied = posing.clip_applied() if engaged else animation.requested
     frames = app.cached("timeline frames", (animation.base,),
                         lambda: np.arange(animation.frame_count, dtype=np.float64))  # fmt: skip
