@@ -617,6 +617,9 @@ def animation_holds_the_eyelid_over_a_base_blink(driver, face):
         held = single.held_motion(applied[frame] - clip.base[frame])[0]
         assert held == pytest.approx(after[frame], rel=1e-12)
 
+    # The curves of the chosen slider and the held motion per frame are drawn.
+    assert "curves" in app.item_rects and "held motion plot" in app.item_rects
+
     # Scrubbing back over solved frames solves nothing.
     solved = app.posing.clip.solved_frames
     for frame in range(25):

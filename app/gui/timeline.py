@@ -244,6 +244,7 @@ def _curves(app, imgui, animation: Animation, frame: int) -> None:
                 )  # fmt: skip
         _playhead(app, implot, frame)
         implot.end_plot()
+        app.remember_item("curves", imgui)
     if engaged:
         imgui.same_line()
         before, after = app.cached("held motion", (animation, posing.clip_settings_now()),
@@ -256,6 +257,7 @@ def _curves(app, imgui, animation: Animation, frame: int) -> None:
             implot.plot_line("held", frames, after * scale)
             _playhead(app, implot, frame)
             implot.end_plot()
+            app.remember_item("held motion plot", imgui)
 
 
 def _line(implot, colour, weight: float):
