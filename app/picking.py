@@ -53,58 +53,138 @@ def pick(origin, direction, positions, faces) -> Hit | None:
     return Hit(triangle, float(distances[triangle]), point, int(nearest))
 
 
+#: Vertices per chunk of the picker's boxes: small enough that a ray crosses few triangles
+#: of the boxes it crosses, large enough that refitting the boxes stays a few array passes.
+CHUNK_VERTICES = 64
+
+
 class Picker:
     """:func:`pick` on a fixed set of triangles of a posable mesh, testing only the triangles
-    near the ray: a triangle the ray hits has its corners within its longest edge of the hit
-    point, so the corners within the pose's longest edge of the ray, and their triangles, are
-    all that can be hit: the same answer as testing every triangle, several times faster on
-    large meshes (the longest edge is measured once per pose: while the positions array stays
-    the same)."""
+    near the ray: the same answer as testing every triangle, a fraction of the time on large
+    meshes.
+
+    Vertices are grouped in chunks of neighbours (runs of a Morton curve through the rest pose)
+    and each triangle goes to the chunk of its first corner.  A chunk's box bounds its
+    triangles' corners.  A pose refits the boxes (once per positions array; the grouping
+    stays); a pick tests the triangles of the boxes the ray crosses, and :meth:`ranges_in`
+    gives the triangles whose boxes a view can see, as runs of :attr:`chunk_faces`, the faces
+    in chunk order (for an index buffer)."""
 
     def __init__(self, faces: np.ndarray, rest: np.ndarray):
-        self.faces = np.asarray(faces)
-        self._incidence = None
-        self._ends = (np.zeros(0, np.int64), np.zeros(0, np.int64))
-        if len(self.faces):
-            from blendatten_core.geometry import vertex_face_incidence
+        self.faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        self._boxes: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if not len(self.faces):
+            self.face_order, self.chunk_faces = np.zeros(0, np.int64), self.faces
+            return
+        used = np.unique(self.faces)
+        order = used[np.argsort(morton_codes(np.asarray(rest, np.float64)[used]), kind="stable")]
+        chunk_of = np.zeros(len(rest), np.int64)
+        chunk_of[order] = np.arange(len(order)) // CHUNK_VERTICES
+        home = chunk_of[self.faces[:, 0]]
+        #: triangle indices (into :attr:`faces`) in chunk order
+        self.face_order = np.argsort(home, kind="stable")
+        self.chunk_faces = self.faces[self.face_order]
+        #: the chunks with triangles, and where their triangles start and stop in chunk order
+        self._chunks = np.unique(home)
+        self._starts = np.searchsorted(home[self.face_order], self._chunks)
+        self._stops = np.searchsorted(home[self.face_order], self._chunks, side="right")
+        # The distinct corners of each chunk's triangles, grouped by chunk: what its box bounds.
+        n = len(rest)
+        corners = np.unique(np.concatenate([home * n + self.faces[:, k] for k in range(3)]))
+        self._corners = corners % n
+        self._corner_starts = np.searchsorted(corners // n, self._chunks)
 
-            self._incidence = vertex_face_incidence(self.faces, len(rest))
-            pairs = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]],
-                                            self.faces[:, [2, 0]]]), axis=1)  # fmt: skip
-            keys = np.unique(pairs[:, 0].astype(np.int64) * len(rest) + pairs[:, 1])
-            self._ends = (keys // len(rest), keys % len(rest))  # each edge once
-        self._longest: tuple[np.ndarray, float] | None = None  # (positions, longest edge)
+    def boxes(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high), (c, 3) float64 each: the boxes of the chunks with triangles at this
+        pose, padded for rounding; refitted when the positions array is another one."""
+        if self._boxes is None or self._boxes[0] is not positions:
+            # Coordinates as rows: reducing along rows is twice as fast.
+            points = np.asarray(positions).take(self._corners, axis=0).T.copy()
+            low = np.minimum.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
+            high = np.maximum.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
+            # Far below any triangle, far above the rounding of a hit point or a clip test.
+            margin = 1e-9 * max(float(np.abs(low).max()), float(np.abs(high).max()), 1e-30)
+            self._boxes = (positions, low - margin, high + margin)
+        return self._boxes[1], self._boxes[2]
 
-    def _reach(self, positions: np.ndarray) -> float:
-        if self._longest is None or self._longest[0] is not positions:
-            points = np.asarray(positions)
-            edges = points.take(self._ends[0], axis=0)
-            edges -= points.take(self._ends[1], axis=0)
-            longest = float(np.sqrt(np.einsum("ij,ij->i", edges, edges).max()))
-            # In the positions' own precision: a margin for its rounding.
-            self._longest = (positions, longest * (1.0 + 1e-5))
-        return self._longest[1]
+    def _triangles(self, chunks: np.ndarray) -> np.ndarray:
+        """The triangles (indices into :attr:`faces`, ascending) of the chosen chunks."""
+        if not chunks.size:
+            return np.zeros(0, np.int64)
+        starts, stops = self._starts[chunks], self._stops[chunks]
+        counts = stops - starts
+        offsets = np.repeat(starts - np.cumsum(counts) + counts, counts)
+        return np.sort(self.face_order[offsets + np.arange(counts.sum())])
 
     def pick(self, origin, direction, positions) -> Hit | None:
-        if self._incidence is None:
+        if not len(self.faces):
             return None
         origin = np.asarray(origin, dtype=np.float64)
         direction = np.asarray(direction, dtype=np.float64)
-        relative = np.asarray(positions, np.float64) - origin
-        along = relative @ (direction / np.linalg.norm(direction))
-        off = np.einsum("ij,ij->i", relative, relative) - along * along  # squared, to the ray
-        # A margin for the rounding of both (float64: far below any triangle's size).
-        reach = self._reach(positions) * (1.0 + 1e-9) + 1e-12 * float(along.max(initial=0.0))
-        near = np.flatnonzero(off <= reach * reach)
-        if not near.size:
+        low, high = self.boxes(positions)
+        candidates = self._triangles(np.flatnonzero(ray_crosses_boxes(origin, direction,
+                                                                      low, high)))  # fmt: skip
+        if not candidates.size:
             return None
-        mask = np.zeros(len(self.faces), dtype=bool)
-        mask[self._incidence[near].indices] = True
-        candidates = np.flatnonzero(mask)
         hit = pick(origin, direction, positions, self.faces[candidates])
         if hit is None:
             return None
         return Hit(int(candidates[hit.triangle]), hit.distance, hit.point, hit.vertex)
+
+    def ranges_in(self, clip_from_world: np.ndarray, positions) -> list[tuple[int, int]]:
+        """(first, count) runs of :attr:`chunk_faces` holding every triangle that may be seen
+        through ``clip_from_world`` (a (4, 4) projection times view) at this pose: those of the
+        boxes not wholly outside one plane of the view's frustum."""
+        if not len(self.faces):
+            return []
+        low, high = self.boxes(positions)
+        corners = np.stack(
+            [np.where(np.array(bits, bool), high, low) for bits in np.ndindex(2, 2, 2)], axis=1
+        )  # (c, 8, 3)
+        clip = corners @ clip_from_world[:3, :3].T + clip_from_world[:3, 3]
+        w = corners @ clip_from_world[3, :3] + clip_from_world[3, 3]
+        w = w + 1e-9 * np.abs(w).max(initial=0.0)  # a margin for rounding
+        outside = np.zeros(len(low), bool)
+        for axis in range(3):
+            outside |= (clip[:, :, axis] > w).all(axis=1) | (clip[:, :, axis] < -w).all(axis=1)
+        seen = np.flatnonzero(~outside)
+        if not seen.size:
+            return []
+        # Runs of consecutive chunks make one range each.
+        breaks = np.flatnonzero(np.diff(seen) > 1)
+        firsts = seen[np.concatenate([[0], breaks + 1])]
+        lasts = seen[np.concatenate([breaks, [len(seen) - 1]])]
+        return [(int(self._starts[a]), int(self._stops[b] - self._starts[a]))
+                for a, b in zip(firsts, lasts, strict=True)]  # fmt: skip
+
+
+def morton_codes(points: np.ndarray) -> np.ndarray:
+    """(k,) int64 Morton (Z-order) codes of points, 10 bits an axis over their bounds: nearby
+    points get nearby codes, so runs of codes are compact chunks of space."""
+    if not len(points):
+        return np.zeros(0, np.int64)
+    low = points.min(axis=0)
+    extent = np.maximum(points.max(axis=0) - low, 1e-300)
+    cells = np.clip(((points - low) / extent * 1023).astype(np.int64), 0, 1023)
+    codes = np.zeros(len(points), np.int64)
+    for bit in range(10):
+        for axis in range(3):
+            codes |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return codes
+
+
+def ray_crosses_boxes(origin, direction, low, high) -> np.ndarray:
+    """(c,) bool: the ray (t >= 0) crosses the box ``low[i]``..``high[i]`` (slab test)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (low - origin) / direction
+        t2 = (high - origin) / direction
+    near, far = np.fmin(t1, t2), np.fmax(t1, t2)
+    parallel = direction == 0  # inside the slab for all t, or never
+    if parallel.any():
+        inside = (low[:, parallel] <= origin[parallel]) & (origin[parallel] <= high[:, parallel])
+        near[:, parallel] = np.where(inside, -np.inf, np.inf)
+        far[:, parallel] = np.where(inside, np.inf, -np.inf)
+    return far.min(axis=1) >= np.maximum(near.max(axis=1), 0.0)
 
 
 def visible_vertices(

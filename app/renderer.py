@@ -347,7 +347,8 @@ class Renderer:
         self.face_count, self.pick_face_count, self.edge_count = (
             len(faces), len(self.pick_faces), len(edges)
         )  # fmt: skip
-        for buffer, data in ((self.ibo, faces), (self.pick_ibo, self.pick_faces),
+        # The picker's chunk order, so that a region's depth draws runs of it (ranges_in).
+        for buffer, data in ((self.ibo, faces), (self.pick_ibo, self.picker.chunk_faces),
                              (self.edge_ibo, edges)):  # fmt: skip
             if len(data):
                 buffer.write(data.astype("i4").tobytes())
@@ -476,11 +477,15 @@ class Renderer:
         """(height, width) float32 depth buffer (top row first) of the pickable parts of the
         mesh alone: what box selection tests visibility against.  With ``region`` ((x0, y0),
         (x1, y1), whole pixels of the ``size`` view), only that rectangle of it: the same
-        depths at the same pixels, rendered in a fraction of the time."""
+        depths at the same pixels, rendered in a fraction of the time (only the triangles
+        whose picker boxes that part of the view can see are drawn)."""
+        ranges = [(0, self.pick_face_count)]
         if region is not None:
             (x0, y0), (x1, y1) = region
             camera = camera.part(size, (x0, y0), (x1, y1))
             size = (int(x1 - x0), int(y1 - y0))
+            clip_from_world = camera.projection_matrix() @ camera.view_matrix()
+            ranges = self.picker.ranges_in(clip_from_world, self.positions)
         ctx = self.ctx
         depth = ctx.depth_texture(size)
         framebuffer = ctx.framebuffer(depth_attachment=depth)
@@ -490,8 +495,11 @@ class Renderer:
             ctx.enable_only(self._moderngl.DEPTH_TEST)
             framebuffer.clear(depth=1.0)
             set_camera(camera, self.mesh_program)
-            if self.pick_face_count:
-                self.pick_vao.render(self._moderngl.TRIANGLES, vertices=3 * self.pick_face_count)
+            for first, count in ranges:
+                if count:
+                    self.pick_vao.render(
+                        self._moderngl.TRIANGLES, vertices=3 * count, first=3 * first
+                    )
             data = np.frombuffer(depth.read(alignment=1), dtype=np.float32)
         finally:
             if previous is not None:

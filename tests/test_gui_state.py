@@ -354,3 +354,30 @@ def test_the_picker_finds_what_testing_every_triangle_finds(rng):
                 assert (found.triangle, found.vertex) == (expected.triangle, expected.vertex)
         far = picker.pick(np.array([100.0, 100.0, 100.0]), np.array([1.0, 0.0, 0.0]), positions)
         assert far is None and pick([100.0, 100, 100], [1.0, 0, 0], positions, model.faces) is None
+
+
+def test_the_picker_is_exact_on_a_flat_mesh_along_its_axes(rng):
+    """A flat grid (boxes of no thickness) and rays along an axis (a direction with zero
+    components), through vertices, edge midpoints and random points, from both sides: the
+    picker's boxes lose no hit that testing every triangle finds."""
+    from blendatten_app.picking import Picker
+
+    side = 23
+    y, x = np.mgrid[0:side, 0:side].astype(float)
+    rest = np.column_stack([x.ravel() * 0.01, y.ravel() * 0.01, np.zeros(side * side)])
+    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
+    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
+                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    picker = Picker(faces, rest)
+    positions = rest.astype(np.float32)
+    vertices = positions[rng.integers(len(rest), size=20)].astype(float)
+    edges = (positions[faces[:20, 0]] + positions[faces[:20, 1]]).astype(float) / 2
+    points = np.concatenate([vertices, edges, rng.uniform(0, 0.22, size=(20, 3)) * [1, 1, 0]])
+    for point in points:
+        for direction in ([0.0, 0.0, -1.0], [0.0, 0.0, 1.0]):
+            direction = np.array(direction)
+            origin = point - direction
+            expected = pick(origin, direction, positions, faces)
+            found = picker.pick(origin, direction, positions)
+            assert expected is not None and found is not None
+            assert (found.triangle, found.vertex) == (expected.triangle, expected.vertex)

@@ -303,10 +303,13 @@ def test_selection_markers_show_their_axes(ctx):
 
 def test_the_depth_of_part_of_a_view_is_that_part_of_the_whole(ctx, face):
     """Box selection renders the depth of the box alone: the same depths at the same pixels as
-    the whole view's, so the same vertices are visible; with an off-centre lens too."""
+    the whole view's, so the same vertices are visible; with an off-centre lens too, and on a
+    pose far from rest (the triangles drawn are those whose boxes the box's view can see)."""
     renderer = Renderer(ctx, face)
     size = (320, 200)
-    for shift in ((0.0, 0.0), (0.1, -0.2)):
+    for shift, weights in (((0.0, 0.0), None), ((0.1, -0.2), None), ((0.0, 0.1), 0.8)):
+        if weights is not None:
+            renderer.update_pose(np.full(face.n_targets, weights))
         camera = replace(Camera(aspect=1.6, yaw=30.0), shift=shift).framing_points(face.neutral)
         whole = renderer.depth_image(camera, size)
         for (x0, y0), (x1, y1) in (
@@ -317,4 +320,9 @@ def test_the_depth_of_part_of_a_view_is_that_part_of_the_whole(ctx, face):
             part = renderer.depth_image(camera, size, ((x0, y0), (x1, y1)))
             assert part.shape == (y1 - y0, x1 - x0)
             np.testing.assert_allclose(part, whole[y0:y1, x0:x1], atol=1e-6)
+        small = camera.part(size, (100, 50), (140, 80))
+        drawn = renderer.picker.ranges_in(
+            small.projection_matrix() @ small.view_matrix(), renderer.positions
+        )
+        assert 0 < sum(count for _, count in drawn) < renderer.pick_face_count / 2
     renderer.release()
