@@ -106,16 +106,21 @@ def measure(name, model, size, frames):
         host.frame()
     host.ctx.finish()
 
-    def frame():
+    def quiet_frame():  # not kept in the split
         host.frame()
         host.ctx.finish()
+
+    def frame():
+        quiet_frame()
         split.after_frame()
 
     split.reset()
     idle = median_ms(frame, frames)
     idle_split = split.medians("idle")
     slider = 0
-    values = itertools.cycle(np.linspace(0, 1, 30))
+    # Back and forth over the slider's range, a 60th of it a frame: a brisk drag (a second
+    # from end to end at 60 fps; 5 pixels a frame on a 300-pixel slider).
+    values = itertools.cycle([*np.linspace(0, 1, 61), *np.linspace(1, 0, 61)[1:-1]])
 
     def drag():
         app.edit(edits.set_slider, model, slider, next(values), merge="drag")
@@ -124,7 +129,7 @@ def measure(name, model, size, frames):
     # Slider drags and grabs alternate in rounds, so that the machine's drift between them (a
     # software renderer on two cores is noisy) falls on both alike; medians over all rounds.
     split.reset()
-    off, grab_off, grab_solve_off = compare_rounds(host, drag, frame, frames)
+    off, off_idle, grab_off, grab_solve_off = compare_rounds(host, drag, quiet_frame, frames)
     drag_split = split.medians("drag")
     held = Selection.from_vertices(held_vertices(model))
     app.edit(edits.set_selection, held)
@@ -135,7 +140,7 @@ def measure(name, model, size, frames):
     # The slider that moves the held points most: the interference the correction removes.
     slider = int(np.argmax(np.abs(model.selected_rows(held.coordinates)).sum(axis=0)))
     split.reset()
-    on, grab_on, grab_solve_on = compare_rounds(host, drag, frame, frames)
+    on, on_idle, grab_on, grab_solve_on = compare_rounds(host, drag, quiet_frame, frames)
     engaged_split = split.medians("drag_engaged")
     positions = app.scene.renderer.positions
     camera = app.camera
@@ -151,6 +156,7 @@ def measure(name, model, size, frames):
     return {
         "model": name, "vertices": model.n_vertices, "targets": model.n_targets,
         "nonzeros": int(deltas.nnz), "idle_ms": idle, "drag_ms": off, "drag_engaged_ms": on,
+        "drag_idle_ms": off_idle, "drag_engaged_idle_ms": on_idle,
         "grab_ms": grab_off, "grab_engaged_ms": grab_on,
         "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
         "box_depth_ms": depth, "open_to_first_frame_s": opened, "open_to_ready_s": ready,
@@ -196,15 +202,20 @@ def playback(name, model, size, seconds: float, rate: float = 30.0):
 ROUNDS = 4
 
 
-def compare_rounds(host, slider_frame, frame, frames: int) -> tuple[float, float, float]:
-    """(slider-drag frame, grab frame, grab solve) medians in ms over alternating rounds."""
-    sliders, grabs, solves = [], [], []
+def compare_rounds(host, slider_frame, frame, frames: int) -> tuple[float, float, float, float]:
+    """(slider-drag frame, idle frame at the drag's poses, grab frame, grab solve) medians in
+    ms over alternating rounds.  An idle frame follows each drag frame: the rasteriser's cost
+    depends on the pose, so what a drag frame adds is measured against the same pose drawn
+    with nothing changed."""
+    sliders, idles, grabs, solves = [], [], [], []
     for _ in range(ROUNDS):
-        sliders += frame_times(slider_frame, frames // ROUNDS)
+        for _ in range(frames // ROUNDS):
+            sliders += frame_times(slider_frame, 1)
+            idles += frame_times(frame, 1)
         times, solve = grab_frames(host, frame, frames // ROUNDS)
         grabs += times
         solves.append(solve)
-    return statistics.median(sliders), statistics.median(grabs), statistics.median(solves)
+    return tuple(statistics.median(times) for times in (sliders, idles, grabs, solves))
 
 
 def frame_times(function, repeat: int) -> list[float]:
@@ -258,7 +269,9 @@ COLUMNS = (
     ("targets", "targets", "d"),
     ("idle_ms", "idle", ".2f"),
     ("drag_ms", "drag", ".2f"),
+    ("drag_idle_ms", "(idle)", ".2f"),
     ("drag_engaged_ms", "drag eng.", ".2f"),
+    ("drag_engaged_idle_ms", "(idle)", ".2f"),
     ("grab_ms", "grab", ".2f"),
     ("grab_engaged_ms", "grab eng.", ".2f"),
     ("pick_ms", "pick", ".2f"),

@@ -60,7 +60,8 @@ def unit_normals(summed, dtype=np.float32, fallback=(0.0, 1.0, 0.0)) -> np.ndarr
     normals = np.array(summed, dtype=dtype)
     length = np.sqrt(np.einsum("ij,ij->i", normals, normals))  # np.linalg.norm is 4x slower
     tiny = np.finfo(normals.dtype).tiny ** 0.5
-    good = length > tiny
-    normals[good] /= length[good, None]
-    normals[~good] = fallback
+    bad = ~(length > tiny)  # a NaN length too
+    # Divide all at once (masked indexing is five times slower), then mend the few bad ones.
+    normals /= np.where(bad, 1.0, length)[:, None]
+    normals[bad] = fallback
     return normals

@@ -47,14 +47,21 @@ def buffer_vertices(renderer) -> np.ndarray:
     return data.reshape(renderer.vertices.shape)
 
 
-def test_incremental_poses_match_poses_from_scratch(ctx, rng):
+@pytest.mark.parametrize("in_halves", [False, True], ids=["one-thread", "two-threads"])
+def test_incremental_poses_match_poses_from_scratch(ctx, rng, monkeypatch, in_halves):
+    """Also with every pass over the rows in two halves at once (as on large meshes)."""
+    from blendatten_app import renderer as rendering
     from blendatten_app.renderer import Renderer
 
+    if in_halves:
+        monkeypatch.setattr(rendering, "PARALLEL_ROWS", 8)
     model = random_model(rng, n=300, m=24, sparsity=0.8, faces=True)
     renderer = Renderer(ctx, model)
     blender = renderer.blender
     span = np.ptp(model.neutral, axis=0).max()
     kinds = set()
+    along_quadratic = blender._along_quadratic
+    blender._along_quadratic = lambda: along_quadratic() and not kinds.add("quadratic")
     for weights in edits(rng, model.n_targets, 700):
         renderer.update_pose(weights)
         kinds.add("all" if blender.moved is None else "some")
@@ -64,7 +71,8 @@ def test_incremental_poses_match_poses_from_scratch(ctx, rng):
         np.testing.assert_allclose(vertices[:, :3], expected, atol=1e-6 * span)
         normals = vertex_normals(renderer.positions, model.faces)
         np.testing.assert_allclose(vertices[:, 3:6], normals, atol=1e-5)
-    assert kinds == {"all", "some"}  # both kinds of update were exercised
+    # Every kind of update was exercised: whole, partial, normals along a line's quadratic.
+    assert kinds == {"all", "some", "quadratic"}
 
 
 def test_an_engaged_slider_drag_moves_along_one_direction(ctx, rng):
@@ -81,6 +89,7 @@ def test_an_engaged_slider_drag_moves_along_one_direction(ctx, rng):
     for value in np.linspace(0.0, 0.8, 40):
         drag_to(renderer, solver, sliders, reference, value)
     assert blender._directions and blender._updates >= 30  # no blend from scratch
+    assert blender._face_normals is None  # the normals followed the line's quadratic
 
 
 def drag_to(renderer, solver, sliders, reference, value) -> None:
@@ -92,6 +101,8 @@ def drag_to(renderer, solver, sliders, reference, value) -> None:
     renderer.update_pose(applied)
     expected = model.neutral + (model.delta_rows @ applied).reshape(-1, 3)
     np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
+    normals = buffer_vertices(renderer)[:, 3:6]
+    np.testing.assert_allclose(normals, vertex_normals(renderer.positions, model.faces), atol=1e-5)
 
 
 def test_a_slider_dragged_back_and_forth_reuses_its_directions(ctx, rng):
@@ -133,3 +144,17 @@ def test_a_pose_of_non_finite_weights_does_not_stay(ctx, rng):
     renderer.update_pose(weights)
     expected = model.neutral + (model.delta_rows @ weights).reshape(-1, 3)
     np.testing.assert_allclose(renderer.positions, expected, atol=1e-6)
+
+
+def test_work_in_two_threads_keeps_errors_and_numpy_error_handling():
+    """The worker's half raises as the caller's would: an exception reaches the caller, and
+    numpy's error handling (per thread) is the caller's in the worker too."""
+    from blendatten_app.renderer import in_two
+
+    assert in_two(lambda: 1, lambda: 2) == (1, 2)
+    with pytest.raises(ZeroDivisionError):
+        in_two(lambda: 1 / 0, lambda: 2)
+    with pytest.raises(KeyError):
+        in_two(lambda: 1, lambda: {}["missing"])
+    with np.errstate(all="raise"), pytest.raises(FloatingPointError):
+        in_two(lambda: np.ones(3) / np.zeros(3), lambda: 2)
