@@ -63,8 +63,8 @@ class Picker:
     near the ray: the same answer as testing every triangle, a fraction of the time on large
     meshes.
 
-    Vertices are grouped in chunks of neighbours (runs of a Morton curve through the rest pose)
-    and each triangle goes to the chunk of its first corner.  A chunk's box bounds its
+    Vertices are grouped in chunks of neighbours (the cells of a k-d split of the rest pose) and
+    each triangle goes to the chunk of its first corner.  A chunk's box bounds its
     triangles' corners.  A pose refits the boxes (once per positions array; the grouping
     stays); a pick tests the triangles of the boxes the ray crosses, and :meth:`ranges_in`
     gives the triangles whose boxes a view can see, as runs of :attr:`chunk_faces`, the faces
@@ -77,9 +77,8 @@ class Picker:
             self.face_order, self.chunk_faces = np.zeros(0, np.int64), self.faces
             return
         used = np.unique(self.faces)
-        order = used[np.argsort(morton_codes(np.asarray(rest, np.float64)[used]), kind="stable")]
         chunk_of = np.zeros(len(rest), np.int64)
-        chunk_of[order] = np.arange(len(order)) // CHUNK_VERTICES
+        chunk_of[used] = spatial_chunks(np.asarray(rest, np.float64)[used], CHUNK_VERTICES)
         home = chunk_of[self.faces[:, 0]]
         #: triangle indices (into :attr:`faces`) in chunk order
         self.face_order = np.argsort(home, kind="stable")
@@ -158,19 +157,26 @@ class Picker:
                 for a, b in zip(firsts, lasts, strict=True)]  # fmt: skip
 
 
-def morton_codes(points: np.ndarray) -> np.ndarray:
-    """(k,) int64 Morton (Z-order) codes of points, 10 bits an axis over their bounds: nearby
-    points get nearby codes, so runs of codes are compact chunks of space."""
-    if not len(points):
-        return np.zeros(0, np.int64)
-    low = points.min(axis=0)
-    extent = np.maximum(points.max(axis=0) - low, 1e-300)
-    cells = np.clip(((points - low) / extent * 1023).astype(np.int64), 0, 1023)
-    codes = np.zeros(len(points), np.int64)
-    for bit in range(10):
-        for axis in range(3):
-            codes |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return codes
+def spatial_chunks(points: np.ndarray, size: int) -> np.ndarray:
+    """(k,) chunk of each point: the cells of a k-d split of the points (at the median of the
+    longest side, until a cell holds ``size`` or fewer), numbered so that neighbouring cells
+    tend to have neighbouring numbers (left before right)."""
+    order = np.arange(len(points))
+    chunks = np.zeros(len(points), np.int64)
+    cells, pending = 0, [(0, len(points))]
+    while pending:
+        low, high = pending.pop()
+        if high - low <= size:
+            chunks[order[low:high]] = cells
+            cells += 1
+            continue
+        cell = order[low:high]
+        coordinates = points[cell]
+        axis = int(np.argmax(np.ptp(coordinates, axis=0)))
+        middle = (high - low) // 2
+        order[low:high] = cell[np.argpartition(coordinates[:, axis], middle)]
+        pending += [(low + middle, high), (low, low + middle)]  # the left half first
+    return chunks
 
 
 def ray_crosses_boxes(origin, direction, low, high) -> np.ndarray:

@@ -74,7 +74,7 @@ def create_offscreen_context():
 #: Passes over at least this many rows (vertices, triangles) run in two halves, one in a worker
 #: thread: numpy's and scipy's loops release the GIL, so on two cores a 100,000-vertex pose
 #: blends from scratch in 14 ms instead of 23, and its normals in about half the time.
-PARALLEL_ROWS = 50_000
+PARALLEL_ROWS = 20_000
 _workers: list[ThreadPoolExecutor] = []
 
 
@@ -137,8 +137,14 @@ class _Direction:
 
     weights: np.ndarray  # (m,) unit
     motion: np.ndarray  # (3n,) D times it
-    moved: np.ndarray  # the vertices it moves
     uses: int = 0  # moves along it since it was kept (halved when one gives way)
+    _moved: np.ndarray | None = None
+
+    def moved(self) -> np.ndarray:
+        """The vertices it moves (found when first asked: most directions are never reused)."""
+        if self._moved is None:
+            self._moved = distinct(np.flatnonzero(self.motion) // 3, len(self.motion) // 3)
+        return self._moved
 
 
 class PoseBlender:
@@ -233,8 +239,8 @@ class PoseBlender:
         # A new direction: its motion, for the moves along it to come, from the difference of
         # the two poses (free; its rounding, ulp / length, is why tiny steps keep none).
         if length > MIN_DIRECTION_STEP * max(1.0, float(np.abs(weights).max())):
-            motion = (self._pose - old) / length
-            moved = distinct(np.flatnonzero(motion) // 3, self.model.n_vertices)
+            motion = np.subtract(self._pose, old, out=old)  # the old pose's memory
+            motion /= length
             if len(self._directions) >= DIRECTIONS_KEPT:
                 # The least used goes (a point drag's one-off directions before a slider's);
                 # the uses of the others halve, so that old favourites give way in time.
@@ -242,7 +248,7 @@ class PoseBlender:
                 del self._directions[len(uses) - 1 - int(np.argmin(uses[::-1]))]
                 for entry in self._directions:
                     entry.uses //= 2
-            self._directions.insert(0, _Direction(delta / length, motion, moved))
+            self._directions.insert(0, _Direction(delta / length, motion))
         self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
 
@@ -264,7 +270,7 @@ class PoseBlender:
             step = float(delta @ entry.weights)
             if np.abs(delta - step * entry.weights).max() <= PARALLEL_TOLERANCE * size:
                 self._pose += step * entry.motion
-                self.moved = entry.moved
+                self.moved = entry.moved()
                 entry.uses += 1
                 self._step = (entry, step, self._version - 1)
                 self._directions.insert(0, self._directions.pop(index))
@@ -433,6 +439,7 @@ class Renderer:
         self.mesh_program = build_program(ctx, "mesh")
         self.marker_program = build_program(ctx, "markers")
         self.wire_program = build_program(ctx, "wire")
+        self.depth_program = build_program(ctx, "depth")
         n = model.n_vertices
         self.vertices = np.zeros((n, VERTEX_FLOATS), dtype=np.float32)
         self.vbo = ctx.buffer(reserve=self.vertices.nbytes, dynamic=True)
@@ -443,7 +450,9 @@ class Renderer:
         self.edge_ibo = ctx.buffer(reserve=max(3 * faces.nbytes // 2, 8), dynamic=True)
         layout = (self.vbo, "3f 3f 1f", "in_position", "in_normal", "in_heat")
         self.mesh_vao = ctx.vertex_array(self.mesh_program, [layout], self.ibo)
-        self.pick_vao = ctx.vertex_array(self.mesh_program, [layout], self.pick_ibo)
+        self.pick_vao = ctx.vertex_array(
+            self.depth_program, [(self.vbo, "3f 16x", "in_position")], self.pick_ibo
+        )
         self.wire_vao = ctx.vertex_array(
             self.wire_program, [(self.vbo, "3f 16x", "in_position")], self.edge_ibo
         )
@@ -633,7 +642,7 @@ class Renderer:
             framebuffer.use()
             ctx.enable_only(self._moderngl.DEPTH_TEST)
             framebuffer.clear(depth=1.0)
-            set_camera(camera, self.mesh_program)
+            set_camera(camera, self.depth_program)
             for first, count in ranges:
                 if count:
                     self.pick_vao.render(
@@ -652,7 +661,8 @@ class Renderer:
     def release(self) -> None:
         for resource in (self.mesh_vao, self.pick_vao, self.wire_vao, self.marker_vao, self.vbo,
                          self.ibo, self.pick_ibo, self.edge_ibo, self.marker_vbo,
-                         self.mesh_program, self.wire_program, self.marker_program):  # fmt: skip
+                         self.mesh_program, self.wire_program, self.marker_program,
+                         self.depth_program):  # fmt: skip
             resource.release()
 
 

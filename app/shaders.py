@@ -11,7 +11,7 @@ from functools import cache
 from pathlib import Path
 
 #: Program name -> the shader stems it is built from (``<stem>.vert`` and ``<stem>.frag``).
-PROGRAMS = ("mesh", "markers", "wire")
+PROGRAMS = ("mesh", "markers", "wire", "depth")
 
 _PACKAGE = Path(__file__).resolve().parent
 

@@ -81,9 +81,13 @@ class Split:
 
     def after_frame(self) -> None:
         """Keep the frame just drawn (those drawn otherwise, the grabs', are not kept)."""
+        app = self.app
         self.parts["ui"].append(self._ui)
-        self.parts["solve"].append(1000 * self.app.posing.solve_seconds)
-        self.parts["scene"].append(1000 * self.app.scene.blend_seconds)
+        self.parts["solve"].append(1000 * app.posing.solve_seconds)
+        self.parts["scene"].append(1000 * app.scene.blend_seconds)
+        # They keep the last solve's and blend's times (the status bar shows them): a frame
+        # that does neither counts 0.
+        app.posing.solve_seconds = app.scene.blend_seconds = 0.0
 
     def medians(self, prefix: str) -> dict:
         return {f"{prefix}_{part}_ms": statistics.median(times) for part, times in

@@ -23,6 +23,10 @@ EXPECTED = {
         "attributes": {"in_position"},
         "uniforms": {"u_view", "u_projection", "u_colour"},
     },
+    "depth": {
+        "attributes": {"in_position"},
+        "uniforms": {"u_view", "u_projection"},
+    },
 }
 
 

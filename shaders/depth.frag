@@ -1,0 +1,5 @@
+#version 330 core
+// Depth alone: no colour to shade.
+
+void main() {
+}
