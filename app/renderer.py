@@ -199,6 +199,13 @@ class PoseBlender:
         #: vertices whose normals the last normals() computed again (None: all of them)
         self.renormalised: np.ndarray | None = None
 
+    def restart(self) -> None:
+        """Blend the next pose from scratch and forget the directions kept (the solve's policy
+        changed: the moves to come are of another kind)."""
+        self._weights, self._step = None, None
+        self._directions.clear()
+        self._quadratic = None
+
     def blend(self, weights) -> np.ndarray:
         """(n, 3) float32 positions at ``weights``, computed now (from scratch)."""
         weights = np.asarray(weights, dtype=np.float64)

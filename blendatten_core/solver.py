@@ -356,8 +356,15 @@ class _Held:
         deviation = dw2 - dw1
 
         def unselected_norm(x: np.ndarray) -> float:
-            # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.
-            return float(np.sqrt(max(x @ G @ x - (L * (S @ x) ** 2).sum(), 0.0)))
+            # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.  A move of
+            # a few sliders (a drag from the reference) needs only their block of G.
+            used = np.flatnonzero(x)
+            if used.size <= len(x) // 2:
+                x, G_used = x[used], G[np.ix_(used, used)]
+                S_x = S[:, used] @ x
+            else:
+                G_used, S_x = G, S @ x
+            return float(np.sqrt(max(x @ G_used @ x - (L * S_x**2).sum(), 0.0)))
 
         requested = unselected_norm(dw1)
         root = np.sqrt(L)

@@ -243,3 +243,33 @@ def test_a_typed_nan_leaves_the_slider_and_the_pose_as_they_were():
     state = edits.initial_state(face)
     assert edits.set_slider(state, face, 0, float("nan")) is state
     assert edits.set_slider(state, face, 0, float("inf")) is state
+
+
+def test_a_change_of_how_the_pose_is_corrected_blends_it_from_scratch(engaged):
+    """Slider drags update the pose shown by what changed; a change of the solve's policy
+    (ranges, a, the free sliders, few sliders, letting go) blends the next pose from scratch,
+    with no directions of the old policy kept, and shows the pose the new policy corrects."""
+    host, case = engaged
+    app = host.app
+    model = app.posing.model
+    blender = app.scene.renderer.blender
+    blends = []
+    from_scratch = blender._from_scratch
+    blender._from_scratch = lambda *args: blends.append(1) or from_scratch(*args)
+    slider = int(np.argmax(np.abs(case.w_slider - case.w_ref)))
+    values = (0.3, 0.31, 0.32, 0.33, 0.34)
+    for value in values:
+        app.edit(edits.set_slider, model, slider, value, merge="drag")
+        host.frame()
+    kept = len(blends)
+    assert kept < len(values)  # the drag's frames followed what changed
+    for change in (
+        dict(bounds=False), dict(alpha=0.5), dict(free_mode="used"), dict(sparse=0.05),
+        dict(reference=None),
+    ):  # fmt: skip
+        app.edit(lambda state, change=change: edits.replace(state, **change))
+        host.frame()
+        assert len(blends) == kept + 1 and not blender._directions, change
+        kept = len(blends)
+        expected = model.blend(app.posing.applied())
+        np.testing.assert_allclose(app.scene.renderer.positions, expected, atol=1e-6)

@@ -471,11 +471,16 @@ def test_solve_many_equals_solve_per_frame(rng, bounds, sparse, free):
         assert np.allclose(single.solve(frame, w_ref).weights, row, atol=1e-10)
 
 
-def test_metrics_match_their_definitions(rng):
+@pytest.mark.parametrize("moved", [7, 2], ids=["every-slider", "two-sliders"])
+def test_metrics_match_their_definitions(rng, moved):
+    """Also for a move of a few sliders from the reference (a drag), whose norms use only
+    their block of G."""
     model = random_model(rng)
     selection = Selection.from_vertices([0, 1, 2], "yz")
     solver = AttenuationSolver(model, selection)
-    w_slider, w_ref = rng.normal(size=7), rng.normal(size=7)
+    w_ref = rng.normal(size=7)
+    w_slider = w_ref.copy()
+    w_slider[:moved] += rng.normal(size=moved)
     result = solver.solve(w_slider, w_ref)
     D = model.deltas.toarray()
     S = D[selection.coordinates]

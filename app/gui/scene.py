@@ -49,6 +49,7 @@ class Scene:
         self._uncorrected_for: tuple | None = None  # the sliders and heat reference it shows
         self._uncorrected_scale = 0.0
         self._shown: tuple | None = None
+        self._policy: tuple | None = None  # how the pose shown was corrected
         self._rest = np.zeros(model.n_targets)  # the heat map's reference when not engaged
 
     def set_model(self, model: BlendshapeModel) -> None:
@@ -105,6 +106,12 @@ class Scene:
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
         start = time.perf_counter()
+        policy = (state.reference is not None, state.selection, state.alpha, state.free_mode,
+                  state.locked, state.bounds, state.sparse)  # fmt: skip
+        if policy != self._policy:
+            # Another way of correcting: the next pose from scratch, and no old directions.
+            self.renderer.blender.restart()
+            self._policy = policy
         self.renderer.update_pose(weights, reference_weights=heat_reference, heat_scale=heat_scale)
         if self._shown is None or state.selection is not self._shown[2]:
             self.renderer.set_selection(state.selection)
