@@ -185,6 +185,10 @@ class PoseBlender:
         #: (the direction the last change moved along, its step; the version it moved from)
         self._step: tuple[_Direction, float, int] | None = None
         self._previous_step: tuple[_Direction, float, int] | None = None
+        self._column_moves: tuple[bytes, np.ndarray] | None = None  # (sliders, vertices)
+        #: (moved, the triangles around them, those triangles, their corners, the corners'
+        #: incidence rows) of the last partial normals
+        self._around: tuple | None = None
         self._face_normals: np.ndarray | None = None  # of the last normals computed
         self._normals: np.ndarray | None = None
         #: float64 vertex normal sums of the pose of version `_summed_at` (quadratic updates)
@@ -266,7 +270,12 @@ class PoseBlender:
             rows = columns.indices[span]
             self._pose[rows] += columns.data[span] * amount  # rows are distinct in a column
             moved.append(rows // 3)
-        self.moved = distinct(np.concatenate(moved), self.model.n_vertices)
+        # The same array while the same sliders move (a drag), so that normals() can keep what
+        # it found around them.
+        key = sliders.tobytes()
+        if self._column_moves is None or self._column_moves[0] != key:
+            self._column_moves = (key, distinct(np.concatenate(moved), self.model.n_vertices))
+        self.moved = self._column_moves[1]
 
     def _along_direction(self, delta: np.ndarray) -> bool:
         """Move along one of the recent directions, if ``delta`` is; a slider dragged back and
@@ -321,12 +330,18 @@ class PoseBlender:
                 self._summed, self._summed_at = summed.astype(np.float64), self._version
                 self._prepare_quadratic()
             return self._normals
-        # The triangles around what moved, and their corners.
-        touched = distinct(incidence.matrix[moved].indices, len(faces))
-        self._face_normals[touched] = face_normals(positions, faces[touched])
-        corners = distinct(faces[touched].ravel(), len(positions))
+        # The triangles around what moved, their corners and the corners' rows of the
+        # incidence: the same for each frame of a drag (the same `moved` array).
+        around = self._around
+        if around is None or around[0] is not moved:
+            touched = distinct(incidence.matrix[moved].indices, len(faces))
+            corners = distinct(faces[touched].ravel(), len(positions))
+            around = (moved, touched, faces[touched], corners, incidence.matrix[corners])
+            self._around = around
+        _, touched, touched_faces, corners, corner_rows = around
+        self._face_normals[touched] = face_normals(positions, touched_faces)
         normals = self._normals.copy()
-        normals[corners] = unit_normals(incidence.matrix[corners] @ self._face_normals)
+        normals[corners] = unit_normals(corner_rows @ self._face_normals)
         self._normals = normals
         self.renormalised = corners
         return normals

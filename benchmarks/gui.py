@@ -154,7 +154,11 @@ def measure(name, model, size, frames):
     picking = median_ms(lambda: [picker.pick(o, d, positions) for o, d in rays[:1]], frames)
     # A box of a sixth of the window's width, as box selections go.
     box = ((size[0] * 5 // 12, size[1] * 5 // 12), (size[0] * 7 // 12, size[1] * 7 // 12))
-    depth = median_ms(lambda: app.scene.renderer.depth_image(camera, size, box), 10)
+    renderer = app.scene.renderer
+    depth = median_ms(lambda: renderer.depth_image(camera, size, box), 10)
+    part = camera.part(size, *box)
+    ranges = renderer.picker.ranges_in(part.projection_matrix() @ part.view_matrix(), positions)
+    drawn = sum(count for _, count in ranges) / max(renderer.pick_face_count, 1)
     host.close()
     deltas = model.deltas
     return {
@@ -163,7 +167,8 @@ def measure(name, model, size, frames):
         "drag_idle_ms": off_idle, "drag_engaged_idle_ms": on_idle,
         "grab_ms": grab_off, "grab_engaged_ms": grab_on,
         "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
-        "box_depth_ms": depth, "open_to_first_frame_s": opened, "open_to_ready_s": ready,
+        "box_depth_ms": depth, "box_triangles_drawn": drawn,
+        "open_to_first_frame_s": opened, "open_to_ready_s": ready,
         "engage_s": engaged,
         "deltas_mb": (deltas.data.nbytes + deltas.indices.nbytes + deltas.indptr.nbytes) / 2**20,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
