@@ -2,7 +2,10 @@
 """Posing-tool benchmark: frame times of the real UI (imgui + viewport) while dragging sliders,
 and while dragging a point of the face with the drag tool (mouse events through imgui, the
 sliders following), with attenuation off and on, and the cost of picking, on an offscreen EGL
-context; the CPU side of a frame split (solve, scene update, UI build); opening (to the first
+context.  Slider drags alternate with grabs in rounds; each drag frame is followed by an idle
+frame at the pose it made (the "(idle)" columns: what the drag adds is the difference); "eng.
+rest" is an engaged drag from the rest pose with no grabs in between.  The CPU side of a frame
+split (solve, scene update, UI build); opening (to the first
 frame, then engaging to the first corrected frame) and peak memory beside the size of the
 sparse deltas, each rig in a process of its own; then playback of a clip in real time
 (Timeline open, a selection held and engaged, the edit layer keyed): the frames drawn per
@@ -159,12 +162,22 @@ def measure(name, model, size, frames):
     part = camera.part(size, *box)
     ranges = renderer.picker.ranges_in(part.projection_matrix() @ part.view_matrix(), positions)
     drawn = sum(count for _, count in ranges) / max(renderer.pick_face_count, 1)
+    # An engaged drag from the rest pose with nothing in between (no grabs): the sliders that
+    # the correction holds at their limits seldom change, so the moves follow kept directions.
+    app.action_toggle_attenuation()  # let go, back to rest, engage there
+    app.edit(lambda state: edits.replace(state, sliders=edits.initial_state(model).sliders))
+    app.action_toggle_attenuation()
+    quiet_frame()
+    split.reset()
+    rest, rest_idle = (statistics.median(times) for times in alternating(drag, quiet_frame, frames))
+    rest_split = split.medians("drag_engaged_rest")
     host.close()
     deltas = model.deltas
     return {
         "model": name, "vertices": model.n_vertices, "targets": model.n_targets,
         "nonzeros": int(deltas.nnz), "idle_ms": idle, "drag_ms": off, "drag_engaged_ms": on,
         "drag_idle_ms": off_idle, "drag_engaged_idle_ms": on_idle,
+        "drag_engaged_rest_ms": rest, "drag_engaged_rest_idle_ms": rest_idle,
         "grab_ms": grab_off, "grab_engaged_ms": grab_on,
         "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
         "box_depth_ms": depth, "box_triangles_drawn": drawn,
@@ -172,7 +185,7 @@ def measure(name, model, size, frames):
         "engage_s": engaged,
         "deltas_mb": (deltas.data.nbytes + deltas.indices.nbytes + deltas.indptr.nbytes) / 2**20,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        **idle_split, **drag_split, **engaged_split,
+        **idle_split, **drag_split, **engaged_split, **rest_split,
     }  # fmt: skip
 
 
@@ -218,13 +231,23 @@ def compare_rounds(host, slider_frame, frame, frames: int) -> tuple[float, float
     with nothing changed."""
     sliders, idles, grabs, solves = [], [], [], []
     for _ in range(ROUNDS):
-        for _ in range(frames // ROUNDS):
-            sliders += frame_times(slider_frame, 1)
-            idles += frame_times(frame, 1)
+        drags, still = alternating(slider_frame, frame, frames // ROUNDS)
+        sliders += drags
+        idles += still
         times, solve = grab_frames(host, frame, frames // ROUNDS)
         grabs += times
         solves.append(solve)
     return tuple(statistics.median(times) for times in (sliders, idles, grabs, solves))
+
+
+def alternating(slider_frame, frame, count: int) -> tuple[list[float], list[float]]:
+    """(drag frame times, idle frame times) of ``count`` drag frames, each followed by an idle
+    one at the pose it made."""
+    drags, idles = [], []
+    for _ in range(count):
+        drags += frame_times(slider_frame, 1)
+        idles += frame_times(frame, 1)
+    return drags, idles
 
 
 def frame_times(function, repeat: int) -> list[float]:
@@ -281,6 +304,8 @@ COLUMNS = (
     ("drag_idle_ms", "(idle)", ".2f"),
     ("drag_engaged_ms", "drag eng.", ".2f"),
     ("drag_engaged_idle_ms", "(idle)", ".2f"),
+    ("drag_engaged_rest_ms", "eng. rest", ".2f"),
+    ("drag_engaged_rest_idle_ms", "(idle)", ".2f"),
     ("grab_ms", "grab", ".2f"),
     ("grab_engaged_ms", "grab eng.", ".2f"),
     ("pick_ms", "pick", ".2f"),
@@ -293,6 +318,8 @@ SPLIT = (
     ("drag_solve_ms", "drag solve"),
     ("drag_engaged_scene_ms", "eng. scene"),
     ("drag_engaged_solve_ms", "eng. solve"),
+    ("drag_engaged_rest_scene_ms", "rest scene"),
+    ("drag_engaged_rest_solve_ms", "rest solve"),
 )
 OPENING = (
     ("open_to_first_frame_s", "1st frame s"),
