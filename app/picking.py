@@ -30,7 +30,8 @@ def ray_triangle_distances(origin, direction, positions, faces) -> np.ndarray:
     t_vec = origin - a
     u = np.einsum("ij,ij->i", t_vec, p) / safe
     q = np.cross(t_vec, edge1)
-    v = (q @ direction) / safe
+    # Row by row (not a matrix product, whose rounding depends on how many rows it has).
+    v = np.einsum("ij,j->i", q, direction) / safe
     t = np.einsum("ij,ij->i", edge2, q) / safe
     inside = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
     return np.where(inside, t, np.inf)
@@ -99,10 +100,13 @@ class Picker:
         if self._boxes is None or self._boxes[0] is not positions:
             # Coordinates as rows: reducing along rows is twice as fast.
             points = np.asarray(positions).take(self._corners, axis=0).T.copy()
-            low = np.minimum.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
-            high = np.maximum.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
+            # fmin and fmax pass over NaN corners (a NaN weight's vertices), whose triangles
+            # nothing hits, so the other triangles of their chunks stay pickable.
+            low = np.fmin.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
+            high = np.fmax.reduceat(points, self._corner_starts, axis=1).T.astype(np.float64)
             # Far below any triangle, far above the rounding of a hit point or a clip test.
-            margin = 1e-9 * max(float(np.abs(low).max()), float(np.abs(high).max()), 1e-30)
+            size = np.fmax.reduce(np.abs(np.concatenate([low, high]).ravel()), initial=1e-30)
+            margin = 1e-9 * size if np.isfinite(size) else 0.0
             self._boxes = (positions, low - margin, high + margin)
         return self._boxes[1], self._boxes[2]
 
@@ -137,15 +141,19 @@ class Picker:
         if not len(self.faces):
             return []
         low, high = self.boxes(positions)
+        # Boxes that are not finite (a pose of infinite weights) are drawn, not tested.
+        finite = np.isfinite(low).all(axis=1) & np.isfinite(high).all(axis=1)
+        low, high = np.where(finite[:, None], low, 0.0), np.where(finite[:, None], high, 0.0)
         corners = np.stack(
             [np.where(np.array(bits, bool), high, low) for bits in np.ndindex(2, 2, 2)], axis=1
         )  # (c, 8, 3)
         clip = corners @ clip_from_world[:3, :3].T + clip_from_world[:3, 3]
         w = corners @ clip_from_world[3, :3] + clip_from_world[3, 3]
-        w = w + 1e-9 * np.abs(w).max(initial=0.0)  # a margin for rounding
+        w = w + 1e-6 * np.abs(w).max(initial=0.0)  # a margin for the GPU's float32 rounding
         outside = np.zeros(len(low), bool)
         for axis in range(3):
             outside |= (clip[:, :, axis] > w).all(axis=1) | (clip[:, :, axis] < -w).all(axis=1)
+        outside &= finite
         seen = np.flatnonzero(~outside)
         if not seen.size:
             return []

@@ -380,8 +380,12 @@ class PoseBlender:
         else:
             quadratic = incidence @ parallel_face_normals(motion, faces)
         # (e1 + f1) x (e2 + f2) = e1 x e2 + (e1 x f2 + f1 x e2) + f1 x f2: the linear term is
-        # what the sums one step ahead have beyond those two.
-        ahead = incidence @ parallel_face_normals(self._pose.reshape(-1, 3) + motion, faces)
+        # what the sums one step ahead have beyond those two.  All in float64 from the float32
+        # positions the sums were of (not from the float64 pose, nor with float32 sums): the
+        # line then stays within their rounding of the pose however far it goes.
+        start = self._positions.astype(np.float64)
+        self._summed = incidence @ parallel_face_normals(start, faces)
+        ahead = incidence @ parallel_face_normals(start + motion, faces)
         self._quadratic = (entry, ahead - self._summed - quadratic, quadratic)
         self._linear_at = self._version
 

@@ -356,6 +356,55 @@ def test_the_picker_finds_what_testing_every_triangle_finds(rng):
         assert far is None and pick([100.0, 100, 100], [1.0, 0, 0], positions, model.faces) is None
 
 
+def test_a_triangle_is_judged_alone_whatever_else_is_tested(rng):
+    """The picker tests fewer triangles than brute force, sometimes a single one: each
+    triangle's distance along the ray is the same, to the bit, alone or among others."""
+    from blendatten_app.picking import ray_triangle_distances
+
+    positions = rng.normal(size=(60, 3))
+    faces = rng.integers(60, size=(40, 3))
+    for _ in range(400):  # rays through a point of a triangle's first edge: v is about 0
+        a, b = positions[faces[rng.integers(len(faces)), :2]]
+        direction = rng.normal(size=3)
+        origin = a + rng.uniform() * (b - a) - 3.0 * direction
+        with np.errstate(divide="ignore", invalid="ignore"):
+            together = ray_triangle_distances(origin, direction, positions, faces)
+            alone = [ray_triangle_distances(origin, direction, positions, faces[[k]])[0]
+                     for k in range(len(faces))]  # fmt: skip
+        np.testing.assert_array_equal(together, alone)
+
+
+def test_the_picker_skips_non_finite_vertices_as_testing_every_triangle_does():
+    """A NaN or infinite weight makes the vertices its target moves non-finite: their
+    triangles cannot be hit, every other triangle still can (and the depth of part of the
+    view draws whatever may be seen)."""
+    from blendatten_app.picking import Picker
+
+    side = 10
+    y, x = np.mgrid[0:side, 0:side].astype(float)
+    rest = np.column_stack([x.ravel(), y.ravel(), np.zeros(side * side)])
+    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
+    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
+                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    picker = Picker(faces, rest)
+    camera = Camera(aspect=1.0).framing_points(rest)
+    clip_from_world = camera.projection_matrix() @ camera.view_matrix()
+    for bad in (np.nan, np.inf):
+        positions = rest.copy()
+        positions[99] = bad
+        # Away from the bad vertex, in its chunk, and in its own triangles.
+        for point in ([2.3, 2.6], [6.3, 7.6], [8.6, 8.8]):
+            origin, direction = np.array([*point, 5.0]), np.array([0.0, 0.0, -1.0])
+            with np.errstate(invalid="ignore"):
+                expected = pick(origin, direction, positions, faces)
+                found = picker.pick(origin, direction, positions)
+            assert (found is None) == (expected is None)
+            if expected is not None:
+                assert (found.triangle, found.vertex) == (expected.triangle, expected.vertex)
+        drawn = sum(count for _, count in picker.ranges_in(clip_from_world, positions))
+        assert drawn == len(faces)  # the whole grid is in view, the bad chunk drawn too
+
+
 def test_the_picker_is_exact_on_a_flat_mesh_along_its_axes(rng):
     """A flat grid (boxes of no thickness) and rays along an axis (a direction with zero
     components), through vertices, edge midpoints and random points, from both sides: the

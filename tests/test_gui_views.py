@@ -6,7 +6,7 @@ from blendatten_app.gui import state as edits
 from blendatten_app.gui.panels import selection_influence, target_overlap
 from gui_driver import Driver
 
-from blendatten_core import examples
+from blendatten_core import Selection, examples
 from blendatten_core.resources import default_model
 
 
@@ -273,3 +273,8 @@ def test_a_change_of_how_the_pose_is_corrected_blends_it_from_scratch(engaged):
         kept = len(blends)
         expected = model.blend(app.posing.applied())
         np.testing.assert_allclose(app.scene.renderer.positions, expected, atol=1e-6)
+    # Let go, selecting changes no pose: nothing is blended again.
+    for vertices in ([0, 1], [2, 3, 4]):
+        app.edit(edits.set_selection, Selection.from_vertices(vertices))
+        host.frame()
+    assert len(blends) == kept

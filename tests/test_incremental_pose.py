@@ -158,3 +158,36 @@ def test_work_in_two_threads_keeps_errors_and_numpy_error_handling():
         in_two(lambda: 1, lambda: {}["missing"])
     with np.errstate(all="raise"), pytest.raises(FloatingPointError):
         in_two(lambda: np.ones(3) / np.zeros(3), lambda: 2)
+
+
+def test_normals_along_a_long_swing_stay_within_float32_rounding(ctx, rng):
+    """Hundreds of moves along one line, far to both sides, on small triangles far from the
+    origin (where float32 rounding is coarsest): the normals following the line's quadratic
+    stay as close to those from scratch as the positions' own rounding allows."""
+    from blendatten_app.renderer import Renderer
+
+    from blendatten_core import BlendshapeModel
+
+    side = 20
+    y, x = np.mgrid[0:side, 0:side].astype(float)
+    rest = np.column_stack([x.ravel(), y.ravel(), np.sin(x.ravel()) * 0.3]) * 0.01
+    rest += [0.3, 1.5, 0.1]
+    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
+    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
+                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    m = 10
+    deltas = rng.normal(size=(m, side * side, 3)) * 0.003
+    model = BlendshapeModel(rest, deltas, [f"t{i}" for i in range(m)], faces=faces)
+    renderer = Renderer(ctx, model)
+    direction, start = rng.normal(size=m), rng.uniform(0, 1, m)
+    worst = rounding = 0.0
+    for step in range(200):
+        weights = start + 10.0 * np.sin(step * 0.37) * direction
+        renderer.update_pose(weights)
+        shown = buffer_vertices(renderer)[:, 3:6]
+        exact = model.neutral + (model.delta_rows @ weights).reshape(-1, 3)
+        from_scratch = vertex_normals(renderer.positions, faces)
+        worst = max(worst, float(np.abs(shown - from_scratch).max()))
+        rounding = max(rounding, float(np.abs(vertex_normals(exact, faces) - from_scratch).max()))
+    assert renderer.blender._face_normals is None  # it followed the quadratic
+    assert worst <= 3 * rounding

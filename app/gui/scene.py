@@ -106,8 +106,10 @@ class Scene:
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
         start = time.perf_counter()
-        policy = (state.reference is not None, state.selection, state.alpha, state.free_mode,
-                  state.locked, state.bounds, state.sparse)  # fmt: skip
+        policy = (False,)  # unengaged, the selection and the settings change no pose
+        if state.engaged:
+            policy = (True, state.selection, state.alpha, state.free_mode, state.locked,
+                      state.bounds, state.sparse)  # fmt: skip
         if policy != self._policy:
             # Another way of correcting: the next pose from scratch, and no old directions.
             self.renderer.blender.restart()
