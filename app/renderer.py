@@ -191,7 +191,8 @@ class PoseBlender:
         self._around: tuple | None = None
         self._face_normals: np.ndarray | None = None  # of the last normals computed
         self._normals: np.ndarray | None = None
-        #: float64 vertex normal sums of the pose of version `_summed_at` (quadratic updates)
+        #: float64 vertex normal sums of the pose of version `_summed_at` (set and kept up to
+        #: date only along a quadratic)
         self._summed: np.ndarray | None = None
         self._summed_at = -1
         #: Along a line of poses P + t M the area-weighted vertex normal sums S change as a
@@ -327,7 +328,6 @@ class PoseBlender:
             summed = incidence @ self._face_normals
             self._normals = unit_normals(summed)
             if ours:
-                self._summed, self._summed_at = summed.astype(np.float64), self._version
                 self._prepare_quadratic()
             return self._normals
         # The triangles around what moved, their corners and the corners' rows of the
@@ -384,7 +384,10 @@ class PoseBlender:
         # positions the sums were of (not from the float64 pose, nor with float32 sums): the
         # line then stays within their rounding of the pose however far it goes.
         start = self._positions.astype(np.float64)
-        self._summed = incidence @ parallel_face_normals(start, faces)
+        self._summed, self._summed_at = (
+            incidence @ parallel_face_normals(start, faces),
+            self._version,
+        )
         ahead = incidence @ parallel_face_normals(start + motion, faces)
         self._quadratic = (entry, ahead - self._summed - quadratic, quadratic)
         self._linear_at = self._version

@@ -104,7 +104,7 @@ class PosingApp:
         posing = self.posing
         self.scene.update(
             posing.current, self.applied, self.view.shown(self.show_uncorrected),
-            heat_reference=posing.heat_reference,
+            heat_reference=posing.heat_reference, policy=posing.policy,
         )  # fmt: skip
 
     def solve(self) -> None:

@@ -77,10 +77,12 @@ class Scene:
                 renderer.set_parts(*self._parts)
 
     def update(
-        self, state: PoseState, applied: np.ndarray, shown: Shown, *, heat_reference=None
-    ) -> None:
+        self, state: PoseState, applied: np.ndarray, shown: Shown, *, heat_reference=None,
+        policy=None,
+    ) -> None:  # fmt: skip
         """Re-blend and upload only when the pose (or what the view shows of it) changed.  The
-        heat map shows the motion since ``heat_reference`` (the neutral face when None)."""
+        heat map shows the motion since ``heat_reference`` (the neutral face when None);
+        ``policy`` is what ``applied`` was solved with (None: not corrected)."""
         weights = state.sliders if shown.uncorrected else applied
         if not shown.heat_map:
             heat_reference = None
@@ -106,10 +108,6 @@ class Scene:
         if self._shown is not None and all(a is b for a, b in zip(key, self._shown, strict=True)):
             return
         start = time.perf_counter()
-        policy = (False,)  # unengaged, the selection and the settings change no pose
-        if state.engaged:
-            policy = (True, state.selection, state.alpha, state.free_mode, state.locked,
-                      state.bounds, state.sparse)  # fmt: skip
         if policy != self._policy:
             # Another way of correcting: the next pose from scratch, and no old directions.
             self.renderer.blender.restart()

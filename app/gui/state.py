@@ -233,6 +233,8 @@ class Posing:
         self._solved_for: tuple | None = None  # (state, frame) of the applied weights
         self._metrics: tuple | None = None  # (state, frame, metrics) over a clip
         self._applied = self.state.sliders
+        #: The settings the applied weights were solved with (None: not corrected)
+        self.policy: SolverSettings | None = None
         self._result: SolveResult | None = None  # the last solve, while engaged (single pose)
         self._current: tuple | None = None  # (state, frame, the state it shows, the base row)
         self._clip_settings: tuple | None = None  # (what they follow from, SolverSettings)
@@ -305,14 +307,15 @@ class Posing:
         current = self.current
         ready = self.ready  # read once: the worker may finish meanwhile
         if not state.engaged or not ready:  # preparing: unattenuated until it is done
-            self._applied = current.sliders
+            self._applied, self.policy = current.sliders, None
             if not ready:
                 return self._applied  # solved again once ready
         elif state.animation is not None:
-            self.clip.update(state.animation, self.clip_settings(state))
+            self.policy = self.clip_settings(state)
+            self.clip.update(state.animation, self.policy)
             self._applied = self.clip.applied(state.animation.clamp(self.frame))
         else:
-            self.solver.configure(self.solver_settings(state))
+            self.policy = self.solver.configure(self.solver_settings(state))
             self._result = self.solver.solve(state.sliders, state.reference)
             self._applied = self._result.weights
         self.solve_seconds = time.perf_counter() - start
