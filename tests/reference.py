@@ -22,6 +22,17 @@ def random_model(rng, n=40, m=7, *, names=None, sparsity=0.0, faces=False) -> Bl
     )
 
 
+def grid_mesh(side: int, spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A flat ``side`` x ``side`` grid in the xy plane (row by row, ``spacing`` apart) and its
+    triangles, two a square."""
+    y, x = np.mgrid[0:side, 0:side].astype(float)
+    rest = np.column_stack([x.ravel(), y.ravel(), np.zeros(side * side)]) * spacing
+    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
+    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
+                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    return rest, faces
+
+
 def selection_weights(model: BlendshapeModel, selection: Selection) -> np.ndarray:
     weights = np.zeros(3 * model.n_vertices)
     weights[selection.coordinates] = selection.weights

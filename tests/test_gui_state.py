@@ -10,6 +10,7 @@ from blendatten_app.gui.panels import slider_groups
 from blendatten_app.gui.shortcuts import SHORTCUTS
 from blendatten_app.gui.state import History, Posing
 from blendatten_app.picking import brush_weights, in_rectangle, pick, visible_vertices
+from reference import grid_mesh
 
 from blendatten_core import AttenuationSolver, BlendshapeModel, Selection, examples
 from blendatten_core.resources import default_model
@@ -380,12 +381,7 @@ def test_the_picker_skips_non_finite_vertices_as_testing_every_triangle_does():
     view draws whatever may be seen)."""
     from blendatten_app.picking import Picker
 
-    side = 10
-    y, x = np.mgrid[0:side, 0:side].astype(float)
-    rest = np.column_stack([x.ravel(), y.ravel(), np.zeros(side * side)])
-    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
-    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
-                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    rest, faces = grid_mesh(10)
     picker = Picker(faces, rest)
     camera = Camera(aspect=1.0).framing_points(rest)
     clip_from_world = camera.projection_matrix() @ camera.view_matrix()
@@ -411,12 +407,7 @@ def test_the_picker_is_exact_on_a_flat_mesh_along_its_axes(rng):
     picker's boxes lose no hit that testing every triangle finds."""
     from blendatten_app.picking import Picker
 
-    side = 23
-    y, x = np.mgrid[0:side, 0:side].astype(float)
-    rest = np.column_stack([x.ravel() * 0.01, y.ravel() * 0.01, np.zeros(side * side)])
-    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
-    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
-                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
+    rest, faces = grid_mesh(23, 0.01)
     picker = Picker(faces, rest)
     positions = rest.astype(np.float32)
     vertices = positions[rng.integers(len(rest), size=20)].astype(float)

@@ -4,7 +4,7 @@ blended from scratch, after long random sequences of edits of every kind."""
 
 import numpy as np
 import pytest
-from reference import random_model
+from reference import grid_mesh, random_model
 
 from blendatten_core import AttenuationSolver, Selection
 from blendatten_core.geometry import vertex_normals
@@ -169,12 +169,9 @@ def test_normals_along_a_long_swing_stay_within_float32_rounding(ctx, rng):
     from blendatten_core import BlendshapeModel
 
     side = 20
-    y, x = np.mgrid[0:side, 0:side].astype(float)
-    rest = np.column_stack([x.ravel(), y.ravel(), np.sin(x.ravel()) * 0.3]) * 0.01
+    rest, faces = grid_mesh(side, 0.01)
+    rest[:, 2] = np.sin(rest[:, 0] * 100) * 0.003  # rippled
     rest += [0.3, 1.5, 0.1]
-    a = (np.arange(side - 1)[:, None] * side + np.arange(side - 1)).ravel()
-    faces = np.concatenate([np.column_stack([a, a + 1, a + side + 1]),
-                            np.column_stack([a, a + side + 1, a + side])])  # fmt: skip
     m = 10
     deltas = rng.normal(size=(m, side * side, 3)) * 0.003
     model = BlendshapeModel(rest, deltas, [f"t{i}" for i in range(m)], faces=faces)
