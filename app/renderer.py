@@ -6,8 +6,9 @@ motion relative to a reference pose, a wireframe overlay and the selection as ax
 markers.  The pose is blended on the CPU (:class:`PoseBlender`, from the sparse deltas, by what
 changed) only when the weights change (:meth:`Renderer.update_pose`; :meth:`Renderer.update`
 takes positions from elsewhere, such as the demo's frozen pose); normals follow each pose (or are
-taken from the model's normal targets), and a change costs one vertex-buffer write.  Each draw
-sets its own GL state (imgui leaves blending and scissoring on).
+taken from the model's normal targets) as area-weighted sums that the vertex shader normalises,
+and a change costs a write of the position and normal buffers over the span that moved.  Each
+draw sets its own GL state (imgui leaves blending and scissoring on).
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import blas
 
 from blendatten_core.errors import SetupError
 from blendatten_core.geometry import (
     face_normals,
-    unit_normals,
     vertex_face_incidence,
     vertex_normals,
 )
@@ -49,9 +50,6 @@ def heat_colour(t: float) -> tuple[float, float, float]:
         (HEAT_RAMP[0], HEAT_RAMP[1], 2 * t) if t < 0.5 else (HEAT_RAMP[1], HEAT_RAMP[2], 2 * t - 1)
     )
     return tuple(((1 - s) * a + s * b) ** (1 / GAMMA) for a, b in zip(low, high, strict=True))
-
-
-VERTEX_FLOATS = 7  # position (3), normal (3), heat (1)
 
 
 def create_offscreen_context():
@@ -94,6 +92,35 @@ def in_two(first, second):
     finally:
         first_result = future.result()
     return first_result, second_result
+
+
+def in_halves(rows: int, work) -> None:
+    """``work(part)`` over the slice of ``rows`` rows, in two halves at once (:func:`in_two`)
+    from :data:`PARALLEL_ROWS` rows: for passes over whole arrays that write in place."""
+    if rows < PARALLEL_ROWS:
+        work(slice(0, rows))
+        return
+    middle = rows // 2
+    in_two(lambda: work(slice(0, middle)), lambda: work(slice(middle, rows)))
+
+
+def add_scaled(target: np.ndarray, scale: float, values: np.ndarray) -> None:
+    """``target += scale * values`` in place (contiguous float64): BLAS's axpy, one pass with
+    no temporary, several times faster than numpy's two at 300,000 values."""
+    flat = target.reshape(-1)
+    if blas.daxpy(values.reshape(-1), flat, a=scale) is not flat:
+        raise ValueError("add_scaled needs a contiguous float64 target")  # BLAS wrote a copy
+
+
+def float32_rows(values: np.ndarray) -> np.ndarray:
+    """A float32 copy of ``values``, in halves (:func:`in_halves`)."""
+    copy = np.empty(values.shape, np.float32)
+
+    def work(part):
+        copy[part] = values[part]
+
+    in_halves(len(values), work)
+    return copy
 
 
 class RowHalves:
@@ -240,7 +267,7 @@ class PoseBlender:
         else:
             return self._from_scratch(weights, delta)
         self._updates += 1
-        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
+        self._positions = float32_rows(self._pose.reshape(-1, 3))
         return self._positions
 
     def _from_scratch(self, weights: np.ndarray, delta: np.ndarray | None) -> np.ndarray:
@@ -261,7 +288,7 @@ class PoseBlender:
                 for entry in self._directions:
                     entry.uses //= 2
             self._directions.insert(0, _Direction(delta / length, motion))
-        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
+        self._positions = float32_rows(self._pose.reshape(-1, 3))
         return self._positions
 
     def _add_columns(self, sliders: np.ndarray, amounts: np.ndarray) -> None:
@@ -286,13 +313,22 @@ class PoseBlender:
         for index, entry in enumerate(self._directions):
             step = float(delta @ entry.weights)
             if np.abs(delta - step * entry.weights).max() <= PARALLEL_TOLERANCE * size:
-                self._pose += step * entry.motion
+                self._move(step, entry.motion)
                 self.moved = entry.moved()
                 entry.uses += 1
                 self._step = (entry, step, self._version - 1)
                 self._directions.insert(0, self._directions.pop(index))
                 return True
         return False
+
+    def _move(self, step: float, motion: np.ndarray) -> None:
+        """The pose plus ``step`` times ``motion``, in place (in halves)."""
+        pose, motion = self._pose.reshape(-1, 3), motion.reshape(-1, 3)
+
+        def work(part):
+            add_scaled(pose[part], step, motion[part])
+
+        in_halves(len(pose), work)
 
     def reference(self, weights) -> np.ndarray:
         """The reference pose of a heat map (from scratch, kept while its weights stay)."""
@@ -302,15 +338,15 @@ class PoseBlender:
         return self._reference[1]
 
     def normals(self, positions: np.ndarray, weights=None, moved=None) -> np.ndarray:
-        """Normals of a pose: from the normal targets when the model has them (and the pose is
-        a pure blend), else from the triangles; with ``moved`` (the vertices that moved since
+        """(n, 3) float32 normal directions of a pose, not of unit length (the shader
+        normalises them; ``unit_normals`` makes unit ones): the blend of the normal targets
+        when the model has them (and the pose is a pure blend), else the area-weighted sums of
+        the triangle normals around each vertex; with ``moved`` (the vertices that moved since
         the last normals of this blender), only the triangles around them are recomputed."""
         if self._normal_rows is not None and weights is not None:
-            normals = self._neutral_normals + (
+            return self._neutral_normals + (
                 self._normal_rows @ np.asarray(weights, np.float32)
             ).reshape(-1, 3)
-            length = np.linalg.norm(normals, axis=1, keepdims=True)
-            return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
         faces, incidence = self.model.faces, self._incidence
         self.renormalised = None  # every vertex's normal was computed
         if incidence is None:
@@ -325,8 +361,7 @@ class PoseBlender:
             if ours and self._along_quadratic():
                 return self._normals
             self._face_normals = parallel_face_normals(positions, faces)
-            summed = incidence @ self._face_normals
-            self._normals = unit_normals(summed)
+            self._normals = incidence @ self._face_normals
             if ours:
                 self._prepare_quadratic()
             return self._normals
@@ -341,7 +376,7 @@ class PoseBlender:
         _, touched, touched_faces, corners, corner_rows = around
         self._face_normals[touched] = face_normals(positions, touched_faces)
         normals = self._normals.copy()
-        normals[corners] = unit_normals(corner_rows @ self._face_normals)
+        normals[corners] = corner_rows @ self._face_normals
         self._normals = normals
         self.renormalised = corners
         return normals
@@ -356,14 +391,18 @@ class PoseBlender:
         direction, linear, quadratic = self._quadratic
         if direction is not entry or self._linear_at != start or self._summed_at != start:
             return False
-        summed = self._summed
-        with np.errstate(under="ignore"):  # terms below the smallest double do not matter
-            summed += step * linear
-            summed += (step * step) * quadratic
-            linear += (2.0 * step) * quadratic  # the linear term at the new pose
+        summed, normals = self._summed, np.empty(self._summed.shape, np.float32)
+
+        def work(part):
+            add_scaled(summed[part], step, linear[part])
+            add_scaled(summed[part], step * step, quadratic[part])
+            add_scaled(linear[part], 2.0 * step, quadratic[part])  # the linear term at the new pose
+            normals[part] = summed[part]
+
+        in_halves(len(summed), work)
         self._linear_at = self._summed_at = self._version
         self._face_normals = None  # not kept along the quadratic (a partial update starts over)
-        self._normals = unit_normals(summed)
+        self._normals = normals
         return True
 
     def _prepare_quadratic(self) -> None:
@@ -470,21 +509,28 @@ class Renderer:
         self.wire_program = build_program(ctx, "wire")
         self.depth_program = build_program(ctx, "depth")
         n = model.n_vertices
-        self.vertices = np.zeros((n, VERTEX_FLOATS), dtype=np.float32)
-        self.vbo = ctx.buffer(reserve=self.vertices.nbytes, dynamic=True)
+        # A buffer per attribute: a pose writes its positions and normals as they are (no
+        # interleaving copy), and the heat only while a heat map is shown or cleared.
+        self.position_vbo = ctx.buffer(reserve=max(12 * n, 12), dynamic=True)
+        self.normal_vbo = ctx.buffer(reserve=max(12 * n, 12), dynamic=True)
+        #: (n,) float32 heat values in the heat buffer (0..1; zeros without a heat map)
+        self.heat = np.zeros(n, dtype=np.float32)
+        self.heat_vbo = ctx.buffer(reserve=max(4 * n, 4), dynamic=True)
+        if n:
+            self.heat_vbo.write(self.heat)
         faces = model.faces if model.faces is not None else np.zeros((0, 3), np.int64)
         self._all_faces = faces
         self.ibo = ctx.buffer(reserve=max(faces.nbytes // 2, 12), dynamic=True)
         self.pick_ibo = ctx.buffer(reserve=max(faces.nbytes // 2, 12), dynamic=True)
         self.edge_ibo = ctx.buffer(reserve=max(3 * faces.nbytes // 2, 8), dynamic=True)
-        layout = (self.vbo, "3f 3f 1f", "in_position", "in_normal", "in_heat")
-        self.mesh_vao = ctx.vertex_array(self.mesh_program, [layout], self.ibo)
-        self.pick_vao = ctx.vertex_array(
-            self.depth_program, [(self.vbo, "3f 16x", "in_position")], self.pick_ibo
+        position = (self.position_vbo, "3f", "in_position")
+        self.mesh_vao = ctx.vertex_array(
+            self.mesh_program,
+            [position, (self.normal_vbo, "3f", "in_normal"), (self.heat_vbo, "1f", "in_heat")],
+            self.ibo,
         )
-        self.wire_vao = ctx.vertex_array(
-            self.wire_program, [(self.vbo, "3f 16x", "in_position")], self.edge_ibo
-        )
+        self.pick_vao = ctx.vertex_array(self.depth_program, [position], self.pick_ibo)
+        self.wire_vao = ctx.vertex_array(self.wire_program, [position], self.edge_ibo)
         self.set_parts()
         self.marker_vbo = ctx.buffer(reserve=4 * 7 * 16, dynamic=True)
         self.marker_vao = ctx.vertex_array(
@@ -562,25 +608,29 @@ class Renderer:
         return 0.0 if heat is None else heat_scale
 
     def update(self, positions: np.ndarray, *, normals=None, heat=None, moved=None) -> None:
-        """Upload arbitrary positions (e.g. a frozen-vertices pose): one buffer write, of the
-        span of vertices ``moved`` when given (the rest as last uploaded)."""
-        positions = np.asarray(positions, dtype=np.float32)
+        """Upload arbitrary positions (e.g. a frozen-vertices pose) with their normals (any
+        length: the shader normalises them): of the span of vertices ``moved`` when given (the
+        rest as last uploaded), else of all, and the heat when it is shown or cleared."""
+        positions = np.ascontiguousarray(positions, dtype=np.float32)
         self.positions = positions
         self._shown_by_blender = False
+        if normals is None:
+            normals = self.blender.normals(positions)
+        normals = np.ascontiguousarray(normals, dtype=np.float32)
         if moved is not None and heat is None and not self._heat_shown:
             if moved.size:
                 low, high = int(moved.min()), int(moved.max()) + 1
-                self.vertices[low:high, 0:3] = positions[low:high]
-                self.vertices[low:high, 3:6] = normals[low:high]
-                offset = low * self.vertices.itemsize * self.vertices.shape[1]
-                self.vbo.write(self.vertices[low:high], offset=offset)
+                self.position_vbo.write(positions[low:high], offset=low * positions.itemsize * 3)
+                self.normal_vbo.write(normals[low:high], offset=low * normals.itemsize * 3)
             self._upload_markers()
             return
-        self.vertices[:, 0:3] = positions
-        self.vertices[:, 3:6] = self.blender.normals(positions) if normals is None else normals
-        self.vertices[:, 6] = 0.0 if heat is None else heat
+        self.position_vbo.write(positions)
+        self.normal_vbo.write(normals)
+        if heat is not None or self._heat_shown:
+            self.heat = np.zeros(len(positions), np.float32) if heat is None else (
+                np.ascontiguousarray(heat, dtype=np.float32))  # fmt: skip
+            self.heat_vbo.write(self.heat)
         self._heat_shown = heat is not None
-        self.vbo.write(self.vertices)
         self._upload_markers()
 
     def set_selection(self, selection: Selection) -> None:
@@ -688,8 +738,9 @@ class Renderer:
         return data.reshape(size[1], size[0])[::-1].copy()
 
     def release(self) -> None:
-        for resource in (self.mesh_vao, self.pick_vao, self.wire_vao, self.marker_vao, self.vbo,
-                         self.ibo, self.pick_ibo, self.edge_ibo, self.marker_vbo,
+        for resource in (self.mesh_vao, self.pick_vao, self.wire_vao, self.marker_vao,
+                         self.position_vbo, self.normal_vbo, self.heat_vbo, self.ibo,
+                         self.pick_ibo, self.edge_ibo, self.marker_vbo,
                          self.mesh_program, self.wire_program, self.marker_program,
                          self.depth_program):  # fmt: skip
             resource.release()

@@ -7,8 +7,8 @@ For the embedded face and a 50k-vertex synthetic rig (a 224 x 224 grid, 52 targe
 changes the weights and times, with the GL pipeline drained between steps (ctx.finish):
 
   blend     f0 + D w on the CPU (float32, sparse)
-  normals   smooth vertex normals of the pose (vectorized)
-  upload    the one vertex-buffer write
+  normals   smooth vertex normals of the pose (area-weighted sums; the shader normalises)
+  upload    the position and normal buffer writes
   draw      mesh and selection markers into a 4x multisampled framebuffer
   readback  resolve and read the pixels (offscreen renders and screenshots only)
 

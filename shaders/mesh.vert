@@ -2,7 +2,7 @@
 // Posed mesh: positions and smooth normals blended on the CPU (float32), per-vertex heat value.
 
 in vec3 in_position;
-in vec3 in_normal;
+in vec3 in_normal;  // any length: area-weighted sums of the triangle normals around the vertex
 in float in_heat;  // motion relative to the reference pose, normalised to 0..1 (heat map only)
 
 uniform mat4 u_view;        // world -> camera
@@ -12,10 +12,21 @@ out vec3 v_position;  // camera space
 out vec3 v_normal;    // camera space
 out float v_heat;
 
+// Unit length, up where the sums cancel out or are not finite (as unit_normals on the CPU);
+// scaled by the largest component first, so that no length overflows or underflows.
+vec3 unit_normal(vec3 summed) {
+    float largest = max(max(abs(summed.x), abs(summed.y)), abs(summed.z));
+    if (any(isnan(summed)) || any(isinf(summed)) || !(largest > 0.0)) {
+        return vec3(0.0, 1.0, 0.0);
+    }
+    vec3 scaled = summed / largest;
+    return scaled / length(scaled);
+}
+
 void main() {
     vec4 position = u_view * vec4(in_position, 1.0);
     v_position = position.xyz;
-    v_normal = mat3(u_view) * in_normal;  // the view matrix is a rigid motion
+    v_normal = mat3(u_view) * unit_normal(in_normal);  // the view matrix is a rigid motion
     v_heat = in_heat;
     gl_Position = u_projection * position;
 }

@@ -7,7 +7,7 @@ import pytest
 from reference import grid_mesh, random_model
 
 from blendatten_core import AttenuationSolver, Selection
-from blendatten_core.geometry import vertex_normals
+from blendatten_core.geometry import unit_normals, vertex_normals
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +43,10 @@ def edits(rng, m, steps):
 
 
 def buffer_vertices(renderer) -> np.ndarray:
-    data = np.frombuffer(renderer.vbo.read(), dtype=np.float32)
-    return data.reshape(renderer.vertices.shape)
+    """(n, 6): the positions and the unit normals the GPU draws (it normalises the sums sent)."""
+    positions, normals = (np.frombuffer(buffer.read(), dtype=np.float32).reshape(-1, 3)
+                          for buffer in (renderer.position_vbo, renderer.normal_vbo))  # fmt: skip
+    return np.hstack([positions, unit_normals(normals)])
 
 
 @pytest.mark.parametrize("in_halves", [False, True], ids=["one-thread", "two-threads"])

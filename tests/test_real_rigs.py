@@ -424,11 +424,11 @@ def test_split_view_shows_heat_on_both_halves(tmp_path):
         app.set_view(split=True)
         app.action_toggle("heat_map")
         host.frame()
-        heat = app.scene.uncorrected.vertices[:, 6]
+        heat = app.scene.uncorrected.heat
         assert heat.max() > 0.9  # the uncorrected half has its heat (it had none)
         # ...on the same scale as the corrected half, which moved less where held.
         held = case.selection.vertices
-        assert app.scene.renderer.vertices[held, 6].max() < heat[held].max()
+        assert app.scene.renderer.heat[held].max() < heat[held].max()
     finally:
         host.close()
 

@@ -53,6 +53,30 @@ def test_a_trivial_render_is_exact(ctx):
     renderer.release()
 
 
+def test_the_shader_lights_normal_sums_of_any_length_as_their_directions(ctx):
+    """The renderer sends area-weighted normal sums, not unit normals: sums of any size light
+    the surface as their direction does, and sums that cancel out or are not finite light it as
+    facing up (unit_normals' fallback), never as NaN."""
+    neutral = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]])
+    renderer = Renderer(ctx, model)
+    camera = Camera(target=(0.0, 0.0, 0.0), distance=6.0, fov_y=30.0)
+    tilted = np.tile([0.3, -0.2, 1.0], (4, 1))
+
+    def lit(normals):
+        renderer.update(neutral, normals=normals)
+        return render(ctx, renderer, camera, (24, 24), samples=0).astype(int)
+
+    unit = lit(tilted / np.linalg.norm(tilted[0]))
+    for scale in (1e-30, 1e-6, 1e6, 1e30):
+        assert np.abs(lit(tilted * scale) - unit).max() <= 1
+    up = lit(np.tile([0.0, 1.0, 0.0], (4, 1)))
+    assert np.abs(up - unit).max() > 10  # the lighting tells the two directions apart
+    for bad in (0.0, np.nan, np.inf):
+        assert np.abs(lit(np.full((4, 3), bad)) - up).max() <= 1
+    renderer.release()
+
+
 def test_heat_map_colours_follow_the_motion(ctx):
     neutral = np.array([[-1, -1, 0], [1, -1, 0], [0, 1, 0]], float)
     model = BlendshapeModel(neutral, np.zeros((1, 3, 3)), ["t"], faces=[[0, 1, 2]])
