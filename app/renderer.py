@@ -105,11 +105,12 @@ def in_halves(rows: int, work) -> None:
 
 
 def add_scaled(target: np.ndarray, scale: float, values: np.ndarray) -> None:
-    """``target += scale * values`` in place (contiguous float64): BLAS's axpy, one pass with
-    no temporary, several times faster than numpy's two at 300,000 values."""
-    flat = target.reshape(-1)
-    if blas.daxpy(values.reshape(-1), flat, a=scale) is not flat:
-        raise ValueError("add_scaled needs a contiguous float64 target")  # BLAS wrote a copy
+    """``target += scale * values`` in place (a contiguous float64 target): BLAS's axpy, one
+    pass with no temporary, several times faster than numpy's two at 300,000 values."""
+    if target.dtype != np.float64 or not target.flags.c_contiguous:
+        raise ValueError("add_scaled needs a contiguous float64 target")  # BLAS would copy it
+    flat = target.reshape(-1)  # a view
+    blas.daxpy(values.reshape(-1), flat, a=scale)
 
 
 def float32_rows(values: np.ndarray) -> np.ndarray:

@@ -190,3 +190,16 @@ def test_normals_along_a_long_swing_stay_within_float32_rounding(ctx, rng):
         rounding = max(rounding, float(np.abs(vertex_normals(exact, faces) - from_scratch).max()))
     assert renderer.blender._face_normals is None  # it followed the quadratic
     assert worst <= 3 * rounding
+
+
+def test_add_scaled_adds_in_place_and_refuses_what_it_would_copy(rng):
+    from blendatten_app.renderer import add_scaled
+
+    target, values = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    before = target.copy()
+    add_scaled(target[10:40], 0.25, values[10:40])  # a block of rows: contiguous, a view
+    np.testing.assert_allclose(target[10:40], before[10:40] + 0.25 * values[10:40], rtol=1e-15)
+    assert np.array_equal(target[:10], before[:10]) and np.array_equal(target[40:], before[40:])
+    for unusable in (target[:, 0], target.astype(np.float32)):
+        with pytest.raises(ValueError, match="contiguous float64"):
+            add_scaled(unusable, 0.25, values[:, 0] if unusable.ndim == 1 else values)
