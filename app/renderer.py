@@ -94,34 +94,15 @@ def in_two(first, second):
     return first_result, second_result
 
 
-def in_halves(rows: int, work) -> None:
-    """``work(part)`` over the slice of ``rows`` rows, in two halves at once (:func:`in_two`)
-    from :data:`PARALLEL_ROWS` rows: for passes over whole arrays that write in place."""
-    if rows < PARALLEL_ROWS:
-        work(slice(0, rows))
-        return
-    middle = rows // 2
-    in_two(lambda: work(slice(0, middle)), lambda: work(slice(middle, rows)))
-
-
 def add_scaled(target: np.ndarray, scale: float, values: np.ndarray) -> None:
     """``target += scale * values`` in place (a contiguous float64 target): BLAS's axpy, one
     pass with no temporary, several times faster than numpy's two at 300,000 values."""
     if target.dtype != np.float64 or not target.flags.c_contiguous:
         raise ValueError("add_scaled needs a contiguous float64 target")  # BLAS would copy it
+    if values.shape != target.shape:
+        raise ValueError(f"add_scaled: values of shape {values.shape} for {target.shape}")
     flat = target.reshape(-1)  # a view
-    blas.daxpy(values.reshape(-1), flat, a=scale)
-
-
-def float32_rows(values: np.ndarray) -> np.ndarray:
-    """A float32 copy of ``values``, in halves (:func:`in_halves`)."""
-    copy = np.empty(values.shape, np.float32)
-
-    def work(part):
-        copy[part] = values[part]
-
-    in_halves(len(values), work)
-    return copy
+    blas.daxpy(values.reshape(-1), flat, a=scale)  # holds the GIL: no gain from halves
 
 
 class RowHalves:
@@ -268,7 +249,7 @@ class PoseBlender:
         else:
             return self._from_scratch(weights, delta)
         self._updates += 1
-        self._positions = float32_rows(self._pose.reshape(-1, 3))
+        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
 
     def _from_scratch(self, weights: np.ndarray, delta: np.ndarray | None) -> np.ndarray:
@@ -289,7 +270,7 @@ class PoseBlender:
                 for entry in self._directions:
                     entry.uses //= 2
             self._directions.insert(0, _Direction(delta / length, motion))
-        self._positions = float32_rows(self._pose.reshape(-1, 3))
+        self._positions = self._pose.reshape(-1, 3).astype(np.float32)
         return self._positions
 
     def _add_columns(self, sliders: np.ndarray, amounts: np.ndarray) -> None:
@@ -314,22 +295,13 @@ class PoseBlender:
         for index, entry in enumerate(self._directions):
             step = float(delta @ entry.weights)
             if np.abs(delta - step * entry.weights).max() <= PARALLEL_TOLERANCE * size:
-                self._move(step, entry.motion)
+                add_scaled(self._pose, step, entry.motion)
                 self.moved = entry.moved()
                 entry.uses += 1
                 self._step = (entry, step, self._version - 1)
                 self._directions.insert(0, self._directions.pop(index))
                 return True
         return False
-
-    def _move(self, step: float, motion: np.ndarray) -> None:
-        """The pose plus ``step`` times ``motion``, in place (in halves)."""
-        pose, motion = self._pose.reshape(-1, 3), motion.reshape(-1, 3)
-
-        def work(part):
-            add_scaled(pose[part], step, motion[part])
-
-        in_halves(len(pose), work)
 
     def reference(self, weights) -> np.ndarray:
         """The reference pose of a heat map (from scratch, kept while its weights stay)."""
@@ -392,18 +364,13 @@ class PoseBlender:
         direction, linear, quadratic = self._quadratic
         if direction is not entry or self._linear_at != start or self._summed_at != start:
             return False
-        summed, normals = self._summed, np.empty(self._summed.shape, np.float32)
-
-        def work(part):
-            add_scaled(summed[part], step, linear[part])
-            add_scaled(summed[part], step * step, quadratic[part])
-            add_scaled(linear[part], 2.0 * step, quadratic[part])  # the linear term at the new pose
-            normals[part] = summed[part]
-
-        in_halves(len(summed), work)
+        summed = self._summed
+        add_scaled(summed, step, linear)
+        add_scaled(summed, step * step, quadratic)
+        add_scaled(linear, 2.0 * step, quadratic)  # the linear term at the new pose
         self._linear_at = self._summed_at = self._version
         self._face_normals = None  # not kept along the quadratic (a partial update starts over)
-        self._normals = normals
+        self._normals = summed.astype(np.float32)
         return True
 
     def _prepare_quadratic(self) -> None:
@@ -545,7 +512,10 @@ class Renderer:
         self._selected_weights = np.zeros(0, np.float32)
         self._heat_shown = False  # the buffer holds a heat map
         self._shown_by_blender = False  # the buffer holds the blender's pose (else update()'s)
-        self.update(self.blender.positions(np.zeros(model.n_targets)))
+        self.positions: np.ndarray | None = None  # (n, 3) float32, as uploaded
+        # The rest pose as any other (its normals from the normal targets when the model has
+        # them: they are the file's, not the triangles').
+        self.update_pose(np.zeros(model.n_targets))
 
     # -- parts -----------------------------------------------------------------------------------
 

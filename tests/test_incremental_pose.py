@@ -203,3 +203,5 @@ def test_add_scaled_adds_in_place_and_refuses_what_it_would_copy(rng):
     for unusable in (target[:, 0], target.astype(np.float32)):
         with pytest.raises(ValueError, match="contiguous float64"):
             add_scaled(unusable, 0.25, values[:, 0] if unusable.ndim == 1 else values)
+    with pytest.raises(ValueError, match="shape"):  # BLAS would add into the first rows only
+        add_scaled(target, 0.25, values[:20])

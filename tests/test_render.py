@@ -77,6 +77,26 @@ def test_the_shader_lights_normal_sums_of_any_length_as_their_directions(ctx):
     renderer.release()
 
 
+def test_a_model_with_normal_targets_shows_its_own_normals_from_the_first_frame(ctx):
+    """The file's normals, not ones recomputed from the triangles, at rest and after a move."""
+    from blendatten_core.geometry import unit_normals
+
+    neutral = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    tilted = np.tile([0.6, 0.0, 0.8], (4, 1))  # the triangles say (0, 0, 1)
+    turned = np.tile([-0.4, 0.1, 0.0], (1, 4, 1))
+    model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]],
+                            normals=tilted, normal_deltas=turned)  # fmt: skip
+    renderer = Renderer(ctx, model)
+
+    def shown():
+        return unit_normals(np.frombuffer(renderer.normal_vbo.read(), np.float32).reshape(-1, 3))
+
+    np.testing.assert_allclose(shown(), tilted, atol=1e-6)
+    renderer.update_pose(np.ones(1))
+    np.testing.assert_allclose(shown(), unit_normals(tilted + turned[0]), atol=1e-6)
+    renderer.release()
+
+
 def test_heat_map_colours_follow_the_motion(ctx):
     neutral = np.array([[-1, -1, 0], [1, -1, 0], [0, 1, 0]], float)
     model = BlendshapeModel(neutral, np.zeros((1, 3, 3)), ["t"], faces=[[0, 1, 2]])
