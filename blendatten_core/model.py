@@ -359,6 +359,11 @@ class BlendshapeModel:
         return active
 
     @cached_property
+    def active_coordinate_count(self) -> int:
+        """How many coordinates are active (kept: the default ``a`` asks every frame)."""
+        return int(np.count_nonzero(self.active_coordinates))
+
+    @cached_property
     def moved_vertex_mask(self) -> np.ndarray:
         """(n,) bool: vertices some target moves (an active coordinate on any axis)."""
         return self.active_coordinates.reshape(-1, 3).any(axis=1)

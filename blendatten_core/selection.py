@@ -55,7 +55,7 @@ def _check_weight(weight: float) -> float:
 class Selection:
     """Selected coordinates (``3 * vertex + axis``) with weights in (0, 1]."""
 
-    __slots__ = ("_coordinates", "_weights")
+    __slots__ = ("_coordinates", "_vertices", "_weights")
 
     def __init__(self, coordinates=(), weights=None):
         c = np.asarray(coordinates, dtype=np.int64).ravel()
@@ -76,6 +76,7 @@ class Selection:
         w.setflags(write=False)
         self._coordinates = c
         self._weights = w
+        self._vertices: np.ndarray | None = None  # found when first asked (panels ask per frame)
 
     # -- construction ---------------------------------------------------------------------------
 
@@ -98,8 +99,12 @@ class Selection:
 
     @property
     def vertices(self) -> np.ndarray:
-        """Sorted unique vertices with at least one selected axis."""
-        return np.unique(self._coordinates // 3)
+        """Sorted unique vertices with at least one selected axis (read-only)."""
+        if self._vertices is None:
+            vertices = np.unique(self._coordinates // 3)
+            vertices.setflags(write=False)
+            self._vertices = vertices
+        return self._vertices
 
     @property
     def is_soft(self) -> bool:

@@ -81,6 +81,7 @@ After a selection change the first guess of the active set is where ``c*`` leave
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -207,7 +208,7 @@ def _masses(model: BlendshapeModel, selection: Selection) -> tuple[float, float]
     """The selected and unselected active coordinates, soft weights counted as fractions."""
     active = model.active_coordinates
     selected = float(selection.weights[active[selection.coordinates]].sum())
-    return selected, float(active.sum()) - selected
+    return selected, model.active_coordinate_count - selected
 
 
 def _ratio(selected: float, unselected: float) -> float:
@@ -328,6 +329,54 @@ class _Modes:
         return cls(columns, rows, np.minimum(mu, 1.0))
 
 
+class _GramTimes:
+    """``G x`` for a sequence of vectors, each from the one before by a step along the direction
+    the step before it took, where it does: the corrections of a slider drag while the same
+    sliders stay at their limits lie on a line, so their metrics cost O(m) a frame instead of a
+    pass over the m^2 entries of ``G`` (8 MB at m = 1000).  Every :attr:`exact_every` steps,
+    and at any other step, the product is formed again."""
+
+    #: steps taken along a direction before the product is formed again (rounding adds up)
+    exact_every = 64
+    #: how far from the direction a step may stray, relative to its largest entry
+    parallel_tolerance = 1e-9
+
+    def __init__(self, model: BlendshapeModel):
+        self._model = model  # its Gram matrix when first needed (it may be on its way)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x, G x)
+        self._direction: tuple[np.ndarray, np.ndarray] | None = None  # (unit u, G u)
+        self._steps = 0
+        self._lock = threading.Lock()  # results may ask for their metrics from any thread
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        with self._lock:
+            return self._times(x)
+
+    def _times(self, x: np.ndarray) -> np.ndarray:
+        last, direction = self._last, self._direction
+        if last is not None and np.array_equal(x, last[0]):
+            return last[1]
+        if last is not None and direction is not None and self._steps < self.exact_every:
+            step = x - last[0]
+            unit, image = direction
+            along = float(step @ unit)
+            if np.abs(step - along * unit).max() <= self.parallel_tolerance * np.abs(step).max():
+                product = last[1] + along * image
+                self._last = (x.copy(), product)
+                self._steps += 1
+                return product
+        product = self._model.gram @ x
+        if last is not None:
+            # The step's direction and image for the steps to come, from the two products (free;
+            # their rounding over a tiny step is why tiny steps keep none).
+            step = x - last[0]
+            length = float(np.linalg.norm(step))
+            if length > 1e-6 * max(1.0, float(np.abs(x).max())):
+                self._direction = (step / length, (product - last[1]) / length)
+        self._last, self._steps = (x.copy(), product), 0
+        return product
+
+
 @dataclass(frozen=True, eq=False)
 class _Held:
     """The selection and what follows from it and the model alone: its rows of ``D`` and how many
@@ -340,6 +389,8 @@ class _Held:
     weighted_rows: np.ndarray  # L^1/2 S
     selected_mass: float
     default_alpha: float
+    #: G times the corrections whose metrics are asked, frame after frame (a cache)
+    gram_times: _GramTimes
 
     @classmethod
     def of(cls, model: BlendshapeModel, selection: Selection) -> _Held:
@@ -347,31 +398,37 @@ class _Held:
         rows = model.selected_rows(selection.coordinates)
         selected, unselected = _masses(model, selection)
         weighted = np.sqrt(selection.weights)[:, None] * rows
-        return cls(model, selection, rows, weighted, selected, _ratio(selected, unselected))
+        return cls(
+            model, selection, rows, weighted, selected, _ratio(selected, unselected),
+            _GramTimes(model),
+        )  # fmt: skip
 
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
-        """Metrics of the requested move ``dw1`` and the applied ``dw2`` (O(k m + m^2))."""
+        """Metrics of the requested move ``dw1`` and the applied ``dw2`` (O(k m + m^2); O(k m)
+        for a drag's frames along a line of corrections)."""
         G = self.model.gram
         S, L = self.rows, self.selection.weights
         deviation = dw2 - dw1
 
-        def unselected_norm(x: np.ndarray) -> float:
+        def unselected_norm(x: np.ndarray, gram_times) -> float:
             # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.  A move of
             # a few sliders (a drag from the reference) needs only their block of G.
             used = np.flatnonzero(x)
             if used.size <= len(x) // 2:
-                x, G_used = x[used], G[np.ix_(used, used)]
-                S_x = S[:, used] @ x
+                x_used = x[used]
+                x_G_x = x_used @ G[np.ix_(used, used)] @ x_used
+                S_x = S[:, used] @ x_used
             else:
-                G_used, S_x = G, S @ x
-            return float(np.sqrt(max(x @ G_used @ x - (L * S_x**2).sum(), 0.0)))
+                x_G_x, S_x = x @ gram_times(x), S @ x
+            return float(np.sqrt(max(x_G_x - (L * S_x**2).sum(), 0.0)))
 
-        requested = unselected_norm(dw1)
+        requested = unselected_norm(dw1, G.__matmul__)
+        deviates = unselected_norm(deviation, self.gram_times)
         root = np.sqrt(L)
         return SolveMetrics(
             selected_motion_before=float(np.linalg.norm(S @ dw1)),
             selected_motion_after=float(np.linalg.norm(S @ dw2)),
-            unselected_deviation=unselected_norm(deviation) / requested if requested > 0 else 0.0,
+            unselected_deviation=deviates / requested if requested > 0 else 0.0,
             weighted_selected_motion_before=float(np.linalg.norm(root * (S @ dw1))),
             weighted_selected_motion_after=float(np.linalg.norm(root * (S @ dw2))),
         )
