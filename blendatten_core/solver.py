@@ -366,9 +366,10 @@ class _GramTimes:
                 self._steps += 1
                 return product
         product = self._model.gram @ x
-        if last is not None:
+        if last is not None and self._steps == 0:
             # The step's direction and image for the steps to come, from the two products (free;
-            # their rounding over a tiny step is why tiny steps keep none).
+            # their rounding over a tiny step is why tiny steps keep none, and a product stepped
+            # to would tilt it by its rounding over the step).
             step = x - last[0]
             length = float(np.linalg.norm(step))
             if length > 1e-6 * max(1.0, float(np.abs(x).max())):

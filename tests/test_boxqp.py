@@ -153,6 +153,42 @@ def test_nonsingular_answers_are_unique_and_warm_equals_cold(rng):
             state = warm.state
 
 
+@pytest.mark.parametrize("lam", [0.0, 0.3])
+@pytest.mark.parametrize("duplicate", [False, True], ids=["nonsingular", "duplicate-column"])
+def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
+    rng, monkeypatch, lam, duplicate
+):
+    """The data moving along a line (a slider dragged: the linear term and one bound move, in
+    proportion) while the same variables stay held: the answers equal cold solves, and most
+    frames step along the face's line instead of solving it (no pass over the factor)."""
+    D = rng.normal(size=(40, 14))
+    if duplicate:
+        D[:, 9] = D[:, 4]  # singular: the ridge and its refinement
+    H = D.T @ D
+    faces = QuadraticFaces(H)
+    solved = []
+    face_solution = QuadraticFaces._face_solution
+    monkeypatch.setattr(
+        QuadraticFaces, "_face_solution",
+        lambda self, *args: solved.append(self is faces) or face_solution(self, *args),
+    )  # fmt: skip
+    g0, direction = D.T @ rng.normal(size=40), D.T @ rng.normal(size=40) * 0.05
+    lower, upper = np.full(14, -0.3), np.full(14, 0.4)
+    shift = np.zeros(14)
+    shift[2] = -0.01  # the dragged slider's range moves with it
+    state, frames = None, 120
+    for t in np.linspace(0.0, 1.0, frames):
+        g, box = g0 + t * direction, Box(lower + t * shift, upper + t * shift, lam)
+        warm = solve_box_qp(faces, g, box, state=state)
+        state = warm.state
+        cold = solve_box_qp(QuadraticFaces(H), g, box)
+        assert kkt_violation(H, g, box.lower, box.upper, lam, warm.x) < 1e-9
+        if not duplicate:  # a singular problem's minimisers are many; both are optimal
+            np.testing.assert_allclose(warm.x, cold.x, atol=1e-11)
+    if not duplicate:
+        assert sum(solved) < frames // 3
+
+
 def test_large_problem_with_many_held_variables_matches_a_cold_solve(rng):
     """Far more variables than the base may differ by: rebases and Schur updates both happen."""
     m = 160

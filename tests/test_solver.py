@@ -540,8 +540,10 @@ def test_gram_products_along_a_line_skip_the_gram_matrix(rng):
     assert np.allclose(times(elsewhere), G @ elsewhere)
     assert len(passes) == 3
     times.exact_every = 5
+    other = rng.normal(size=9)
     for t in steps[40:52]:
-        times(elsewhere + t * direction)
+        x = elsewhere + t * other
+        assert np.allclose(times(x), G @ x, rtol=0, atol=1e-12 * np.abs(G).max() * np.abs(x).max())
     assert len(passes) == 3 + 2  # the step onto the new line, then one after 5 steps along it
 
 
