@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import blas, lapack
 
+from .lines import LinearSteps
 from .tolerances import TOL
 
 #: Variable states: held at the lower bound, at the kink 0, at the upper bound; free below or
@@ -251,56 +252,6 @@ class _Base:
         return stacked
 
 
-@dataclass(eq=False)
-class _FaceLine:
-    """The last face solve (its state, data and solution) and, when the solve before it had the
-    same state, the line through the two: the unit step of the data and the solution's step
-    per unit of it."""
-
-    #: steps taken along a line before a face is solved again (rounding adds up)
-    exact_every = 64
-    #: how far from the line a step of the data may stray, relative to its largest entry: the
-    #: caller's rounding, never a real change of direction
-    parallel_tolerance = 1e-9
-
-    key: bytes
-    data: np.ndarray
-    x: np.ndarray
-    q: np.ndarray
-    direction: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (unit, dx, dq)
-    steps: int = 0
-
-    @classmethod
-    def after(cls, last: _FaceLine | None, key, data, x, q) -> _FaceLine:
-        """The line after a face solve: through the last solve's solution if it had this state,
-        was solved (not stepped to: its rounding over the step would tilt the line) and the
-        step is not too small to carry a direction (its rounding, ulp / length)."""
-        line = cls(key, data, x, q)
-        if last is not None and last.key == key and last.steps == 0:
-            step = data - last.data
-            length = float(np.linalg.norm(step))
-            if length > 1e-6 * max(1.0, float(np.abs(data).max())):
-                line.direction = (step / length, (x - last.x) / length, (q - last.q) / length)
-        return line
-
-    def along(self, data: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """The solution for ``data`` (and this line moved to it), or None where ``data`` is off
-        the line or the steps along it are due a solve."""
-        if np.array_equal(data, self.data):
-            return self.x.copy(), self.q.copy()
-        if self.direction is None or self.steps >= self.exact_every:
-            return None
-        unit, dx, dq = self.direction
-        step = data - self.data
-        distance = float(step @ unit)
-        if np.abs(step - distance * unit).max() > self.parallel_tolerance * np.abs(step).max():
-            return None
-        self.x = self.x + distance * dx
-        self.q = self.q + distance * dq
-        self.data, self.steps = data, self.steps + 1
-        return self.x.copy(), self.q.copy()
-
-
 class QuadraticFaces:
     """Face solves for one ``H``: base Cholesky factorisations plus Schur complement updates.
 
@@ -331,8 +282,8 @@ class QuadraticFaces:
         #: Recent optimal states, most recent last: first guesses after a jump.
         self.recent: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self.factorisations = 0
-        #: The last face solve, and the line its solutions follow: see :meth:`solve`.
-        self._line: _FaceLine | None = None
+        #: Face solutions along a line of data: see :meth:`solve`.
+        self._line = LinearSteps()
 
     def remember(self, state: np.ndarray) -> None:
         """Keep an optimal state, and the base it was solved with, for later jumps."""
@@ -454,17 +405,15 @@ class QuadraticFaces:
         triangular solves over the factor (8 MB at m = 1000)."""
         b = box.held_values(state)
         sigma = box.slopes(state)
-        data = np.concatenate([g, b, sigma])
-        key = state.tobytes() + np.float64(self.eps).tobytes()  # a ridge makes another problem
-        line = self._line
-        if line is not None and line.key == key:
-            along = line.along(data)
-            if along is not None:
-                return along
-        x, q = self._face_solution(state, g, b, sigma)  # may take up a ridge
-        key = state.tobytes() + np.float64(self.eps).tobytes()
-        self._line = _FaceLine.after(line, key, data, x, q)
-        return x.copy(), q.copy()
+        eps = self.eps
+        x, q = self._line(
+            state.tobytes() + np.float64(eps).tobytes(),
+            np.concatenate([g, b, sigma]),
+            lambda: self._face_solution(state, g, b, sigma),
+        )
+        if self.eps != eps:  # the solve took up a ridge: another problem from now on
+            self._line.forget()
+        return x, q
 
     def _face_solution(self, state, g, b, sigma) -> tuple[np.ndarray, np.ndarray]:
         held = state <= HI

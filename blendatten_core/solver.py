@@ -92,6 +92,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .boxqp import Box, QuadraticFaces, solve_box_qp
+from .lines import LinearSteps
 from .model import BlendshapeModel, check_weight_values
 from .selection import Selection
 from .tolerances import TOL
@@ -330,52 +331,19 @@ class _Modes:
 
 
 class _GramTimes:
-    """``G x`` for a sequence of vectors, each from the one before by a step along the direction
-    the step before it took, where it does: the corrections of a slider drag while the same
-    sliders stay at their limits lie on a line, so their metrics cost O(m) a frame instead of a
-    pass over the m^2 entries of ``G`` (8 MB at m = 1000).  Every :attr:`exact_every` steps,
-    and at any other step, the product is formed again."""
-
-    #: steps taken along a direction before the product is formed again (rounding adds up)
-    exact_every = 64
-    #: how far from the direction a step may stray, relative to its largest entry
-    parallel_tolerance = 1e-9
+    """``G x`` for the corrections whose metrics are asked, frame after frame: those of a slider
+    drag while the same sliders stay at their limits lie on a line, so their metrics cost O(m)
+    a frame (:class:`LinearSteps`) instead of a pass over the m^2 entries of ``G`` (8 MB at
+    m = 1000)."""
 
     def __init__(self, model: BlendshapeModel):
         self._model = model  # its Gram matrix when first needed (it may be on its way)
-        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x, G x)
-        self._direction: tuple[np.ndarray, np.ndarray] | None = None  # (unit u, G u)
-        self._steps = 0
+        self._line = LinearSteps()
         self._lock = threading.Lock()  # results may ask for their metrics from any thread
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         with self._lock:
-            return self._times(x)
-
-    def _times(self, x: np.ndarray) -> np.ndarray:
-        last, direction = self._last, self._direction
-        if last is not None and np.array_equal(x, last[0]):
-            return last[1]
-        if last is not None and direction is not None and self._steps < self.exact_every:
-            step = x - last[0]
-            unit, image = direction
-            along = float(step @ unit)
-            if np.abs(step - along * unit).max() <= self.parallel_tolerance * np.abs(step).max():
-                product = last[1] + along * image
-                self._last = (x.copy(), product)
-                self._steps += 1
-                return product
-        product = self._model.gram @ x
-        if last is not None and self._steps == 0:
-            # The step's direction and image for the steps to come, from the two products (free;
-            # their rounding over a tiny step is why tiny steps keep none, and a product stepped
-            # to would tilt it by its rounding over the step).
-            step = x - last[0]
-            length = float(np.linalg.norm(step))
-            if length > 1e-6 * max(1.0, float(np.abs(x).max())):
-                self._direction = (step / length, (product - last[1]) / length)
-        self._last, self._steps = (x.copy(), product), 0
-        return product
+            return self._line(None, x, lambda: (self._model.gram @ x,))[0]
 
 
 @dataclass(frozen=True, eq=False)

@@ -513,40 +513,6 @@ def test_metrics_along_a_bounded_drag_match_their_definitions_every_frame(rng):
         assert result.metrics.unselected_deviation == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
-def test_gram_products_along_a_line_skip_the_gram_matrix(rng):
-    """Vectors on a line cost one pass over G for the first two, then none until the line
-    changes or the steps reach ``exact_every``; every product equals G x."""
-    model = random_model(rng, m=9)
-    G = model.gram
-    passes = []
-
-    class CountingModel:
-        class gram:  # noqa: N801 (stands in for the array)
-            @staticmethod
-            def __matmul__(x):
-                passes.append(1)
-                return G @ x
-
-        gram = gram()
-
-    times = solver_module._GramTimes(CountingModel)
-    start, direction = rng.normal(size=9), rng.normal(size=9)
-    steps = np.cumsum(rng.uniform(-0.3, 0.5, 80))
-    for count, t in enumerate(steps[:40], start=1):
-        x = start + t * direction
-        assert np.allclose(times(x), G @ x, rtol=0, atol=1e-12 * np.abs(G).max() * np.abs(x).max())
-        assert len(passes) == min(count, 2)
-    elsewhere = rng.normal(size=9)  # off the line: formed again
-    assert np.allclose(times(elsewhere), G @ elsewhere)
-    assert len(passes) == 3
-    times.exact_every = 5
-    other = rng.normal(size=9)
-    for t in steps[40:52]:
-        x = elsewhere + t * other
-        assert np.allclose(times(x), G @ x, rtol=0, atol=1e-12 * np.abs(G).max() * np.abs(x).max())
-    assert len(passes) == 3 + 2  # the step onto the new line, then one after 5 steps along it
-
-
 @pytest.mark.parametrize("bounds, sparse", [(False, 0.0), (True, 0.0), (False, 0.1), (True, 0.1)])
 def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch, bounds, sparse):
     """After a selection change, slider and a changes use only k x m and m x m quantities."""
