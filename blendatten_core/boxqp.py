@@ -40,7 +40,10 @@ and one product with ``H[W0, F0]``, cached until the next base) and the unknowns
 symmetric quasi-definite system (a Schur complement).  When more than a few variables differ, or
 the base is ill-conditioned (Schur updates lose digits that a fresh, backward-stable Cholesky
 keeps), the base is refactorised for the current free set.  A solve with an unchanged state is
-two triangular solves and one matrix-vector product on blocks of ``H``, never ``H`` itself.
+two triangular solves and one matrix-vector product on blocks of ``H``, never ``H`` itself; and
+where its data (``g``, the held values, the slopes) moved along the line through the last two
+solves of that state (a slider dragged while the same variables stay held), it is a step along
+the line of their solutions, O(m) (:class:`~blendatten_core.lines.LinearSteps`).
 
 Singular ``H`` and exactness
 ----------------------------
@@ -398,11 +401,9 @@ class QuadraticFaces:
     # -- solves -----------------------------------------------------------------------------
 
     def solve(self, state: np.ndarray, g: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
-        """The face solution ``(x, q)`` for ``state``.  For one state it is linear in the
-        problem's data (``g``, the held values, the slopes), so when these moved from the last
-        solve's along the line the two solves before it took (a slider dragged while the same
-        sliders stay held), it is the last one plus the step times that line's: O(m) instead of
-        triangular solves over the factor (8 MB at m = 1000)."""
+        """The face solution ``(x, q)`` for ``state``: linear in the problem's data for one
+        state, so stepped along a line of data instead of solved where it can be (see the
+        module text; at m = 1000 that saves two triangular solves over an 8 MB factor)."""
         b = box.held_values(state)
         sigma = box.slopes(state)
         eps = self.eps

@@ -643,7 +643,9 @@ def animation_holds_the_eyelid_over_a_base_blink(driver, face):
     assert app.posing.frame == 7 and app.posing.state.engaged
     np.testing.assert_array_equal(restored.base, clip.base)
     np.testing.assert_array_equal(restored.requested, clip.requested)
-    np.testing.assert_array_equal(app.posing.clip_applied(), applied)
+    # Solved again: the same curve up to rounding (warm starts and steps along a line of
+    # data depend on what the solver met before).
+    np.testing.assert_allclose(app.posing.clip_applied(), applied, rtol=0, atol=1e-12)
 
 
 SCENARIOS = {
