@@ -118,11 +118,12 @@ class RowHalves:
             indptr = matrix.indptr
             for low, high in ((0, self.middle), (self.middle, rows)):
                 start, stop = indptr[low], indptr[high]
-                self.halves.append(sp.csr_matrix(
-                    (matrix.data[start:stop], matrix.indices[start:stop],
-                     indptr[low : high + 1] - start), shape=(high - low, matrix.shape[1]),
-                    copy=False,
-                ))  # fmt: skip
+                # Its arrays set as they are: built from them, scipy would copy a view that
+                # holds less than half of its base (the top half of a 216 MB matrix, at 100k).
+                half = sp.csr_matrix((high - low, matrix.shape[1]), dtype=matrix.dtype)
+                half.data, half.indices = matrix.data[start:stop], matrix.indices[start:stop]
+                half.indptr = indptr[low : high + 1] - start
+                self.halves.append(half)
 
     def __matmul__(self, other: np.ndarray) -> np.ndarray:
         if not self.middle:
@@ -425,8 +426,16 @@ PARALLEL_TOLERANCE = 1e-9
 
 
 def unique_edges(faces: np.ndarray) -> np.ndarray:
+    """(e, 2) distinct edges of the triangles, each (low, high), in ascending order."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if not len(faces):
+        return np.zeros((0, 2), np.int64)
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    return np.unique(np.sort(edges, axis=1), axis=0)
+    edges.sort(axis=1)
+    # One integer per edge: a sort of integers, several times faster than of rows.
+    size = int(edges.max()) + 1
+    keys = np.unique(edges[:, 0] * size + edges[:, 1])
+    return np.column_stack(np.divmod(keys, size))
 
 
 #: The heat map is logarithmic over this ratio: motion from scale / HEAT_RANGE (the coldest
@@ -499,6 +508,7 @@ class Renderer:
         )
         self.pick_vao = ctx.vertex_array(self.depth_program, [position], self.pick_ibo)
         self.wire_vao = ctx.vertex_array(self.wire_program, [position], self.edge_ibo)
+        self._parts: tuple[np.ndarray, np.ndarray] | None = None  # (visible, pickable)
         self.set_parts()
         self.marker_vbo = ctx.buffer(reserve=4 * 7 * 16, dynamic=True)
         self.marker_vao = ctx.vertex_array(
@@ -521,31 +531,40 @@ class Renderer:
 
     def set_parts(self, visible=None, pickable=None) -> None:
         """Which mesh parts are drawn and which ones picking and box selection see (one bool per
-        part of the model; default all).  A hidden part is never picked."""
+        part of the model; default all).  A hidden part is never picked.  Only what changed is
+        built again (the edges of what is drawn, the picker of what is picked: a second each at
+        100k vertices)."""
         parts = self.model.parts
         visible = np.ones(len(parts), bool) if visible is None else np.asarray(visible, bool)
         pickable = np.ones(len(parts), bool) if pickable is None else np.asarray(pickable, bool)
         pickable = pickable & visible
-        drawn_faces = np.zeros(len(self._all_faces), bool)
-        picked_faces = np.zeros(len(self._all_faces), bool)
-        self.pick_vertices = np.zeros(self.model.n_vertices, bool)
-        for part, shown, picked in zip(parts, visible, pickable, strict=True):
-            drawn_faces[part.face_start : part.face_stop] = shown
-            picked_faces[part.face_start : part.face_stop] = picked
-            self.pick_vertices[part.vertex_start : part.vertex_stop] = picked
-        faces = self._all_faces[drawn_faces]
-        #: (f, 3) triangles that picking and box selection test against.
-        self.pick_faces = self._all_faces[picked_faces]
-        self.picker = Picker(self.pick_faces, self.model.neutral)
-        edges = unique_edges(faces) if len(faces) else np.zeros((0, 2), np.int64)
-        self.face_count, self.pick_face_count, self.edge_count = (
-            len(faces), len(self.pick_faces), len(edges)
-        )  # fmt: skip
-        # The picker's chunk order, so that a region's depth draws runs of it (ranges_in).
-        for buffer, data in ((self.ibo, faces), (self.pick_ibo, self.picker.chunk_faces),
-                             (self.edge_ibo, edges)):  # fmt: skip
-            if len(data):
-                buffer.write(data.astype("i4").tobytes())
+        shown = self._parts
+        self._parts = (visible, pickable)
+        if shown is None or not np.array_equal(visible, shown[0]):
+            faces = self._all_faces[self._part_faces(visible)]
+            edges = unique_edges(faces)
+            self.face_count, self.edge_count = len(faces), len(edges)
+            for buffer, data in ((self.ibo, faces), (self.edge_ibo, edges)):
+                if len(data):
+                    buffer.write(data.astype("i4").tobytes())
+        if shown is None or not np.array_equal(pickable, shown[1]):
+            self.pick_vertices = np.zeros(self.model.n_vertices, bool)
+            for part, picked in zip(parts, pickable, strict=True):
+                self.pick_vertices[part.vertex_start : part.vertex_stop] = picked
+            #: (f, 3) triangles that picking and box selection test against.
+            self.pick_faces = self._all_faces[self._part_faces(pickable)]
+            self.picker = Picker(self.pick_faces, self.model.neutral)
+            self.pick_face_count = len(self.pick_faces)
+            # The picker's chunk order, so that a region's depth draws runs of it (ranges_in).
+            if self.pick_face_count:
+                self.pick_ibo.write(self.picker.chunk_faces.astype("i4").tobytes())
+
+    def _part_faces(self, chosen: np.ndarray) -> np.ndarray:
+        """(f,) bool: the triangles of the chosen parts."""
+        faces = np.zeros(len(self._all_faces), bool)
+        for part, taken in zip(self.model.parts, chosen, strict=True):
+            faces[part.face_start : part.face_stop] = taken
+        return faces
 
     # -- pose ------------------------------------------------------------------------------------
 

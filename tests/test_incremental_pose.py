@@ -205,3 +205,21 @@ def test_add_scaled_adds_in_place_and_refuses_what_it_would_copy(rng):
             add_scaled(unusable, 0.25, values[:, 0] if unusable.ndim == 1 else values)
     with pytest.raises(ValueError, match="shape"):  # BLAS would add into the first rows only
         add_scaled(target, 0.25, values[:20])
+
+
+def test_row_halves_are_views_of_the_matrix_and_multiply_as_it_does(rng, monkeypatch):
+    """Also when the top half holds far fewer entries than the bottom one (which scipy would
+    copy, built from them: 108 MB more at 100k)."""
+    import scipy.sparse as sp
+    from blendatten_app import renderer as rendering
+
+    monkeypatch.setattr(rendering, "PARALLEL_ROWS", 8)
+    top = sp.random(400, 30, density=0.05, format="csr", random_state=1)
+    bottom = sp.random(400, 30, density=0.6, format="csr", random_state=2)
+    matrix = sp.vstack([top, bottom]).tocsr()
+    halves = rendering.RowHalves(matrix)
+    for half in halves.halves:
+        assert np.shares_memory(half.data, matrix.data)
+        assert np.shares_memory(half.indices, matrix.indices)
+    x = rng.normal(size=30)
+    np.testing.assert_allclose(halves @ x, matrix @ x, rtol=1e-14, atol=1e-14)

@@ -366,10 +366,16 @@ def test_lash_shells_are_parts_that_clicks_pass_through(cm_host):
     # ...but the tool picks on the skin behind it.
     hit = pick(origin, direction, model.neutral, app.scene.renderer.pick_faces)
     assert hit.vertex < model.parts[0].vertex_stop
+    renderer = app.scene.renderer
+    picker, edges = renderer.picker, renderer.edge_count
     app.set_part(1, visible=False)
-    assert app.scene.renderer.face_count == model.parts[0].face_stop + (
+    assert renderer.face_count == model.parts[0].face_stop + (
         lashes.face_stop - lashes.face_start
     ) * 0 + (model.parts[2].face_stop - model.parts[2].face_start)
+    assert renderer.edge_count < edges
+    assert renderer.picker is picker  # what is picked stayed the same: not built again
+    app.set_part(2, pickable=True)
+    assert renderer.picker is not picker and renderer.pick_vertices[model.parts[2].vertex_start]
 
 
 def test_sessions_keep_units_up_axis_and_parts(cm_host, tmp_path):
