@@ -26,7 +26,7 @@ from blendatten_core.geometry import (
     vertex_face_incidence,
     vertex_normals,
 )
-from blendatten_core.model import BlendshapeModel
+from blendatten_core.model import BlendshapeModel, csr_rows
 from blendatten_core.selection import Selection
 
 from .camera import Camera
@@ -115,15 +115,7 @@ class RowHalves:
         self.middle = rows // 2 if rows >= PARALLEL_ROWS else 0
         self.halves = []
         if self.middle:
-            indptr = matrix.indptr
-            for low, high in ((0, self.middle), (self.middle, rows)):
-                start, stop = indptr[low], indptr[high]
-                # Its arrays set as they are: built from them, scipy would copy a view that
-                # holds less than half of its base (the top half of a 216 MB matrix, at 100k).
-                half = sp.csr_matrix((high - low, matrix.shape[1]), dtype=matrix.dtype)
-                half.data, half.indices = matrix.data[start:stop], matrix.indices[start:stop]
-                half.indptr = indptr[low : high + 1] - start
-                self.halves.append(half)
+            self.halves = [csr_rows(matrix, 0, self.middle), csr_rows(matrix, self.middle, rows)]
 
     def __matmul__(self, other: np.ndarray) -> np.ndarray:
         if not self.middle:

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import copy
 import difflib
+import os
+import threading
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -25,11 +28,24 @@ from .tolerances import LIMITS, TOL
 from .units import check_units, check_up, from_mm, to_mm
 
 AXES = "xyz"
+#: Threads that compute the Gram matrix (each a block of its columns at a time).
+GRAM_THREADS = 4
 
 
 def coordinate_index(vertices: np.ndarray | Sequence[int], axis: int) -> np.ndarray:
     """Row of ``D`` for the given axis (0, 1, 2) of each vertex."""
     return 3 * np.asarray(vertices, dtype=np.int64) + axis
+
+
+def csr_rows(matrix: sp.csr_matrix, low: int, high: int) -> sp.csr_matrix:
+    """Rows ``low:high`` of a CSR matrix as a matrix whose value and index arrays are views of
+    its own (scipy's slicing copies them, and so does building a matrix from views that hold
+    less than half of their arrays: hundreds of MB on a film rig)."""
+    start, stop = matrix.indptr[low], matrix.indptr[high]
+    rows = sp.csr_matrix((high - low, matrix.shape[1]), dtype=matrix.dtype)
+    rows.data, rows.indices = matrix.data[start:stop], matrix.indices[start:stop]
+    rows.indptr = matrix.indptr[low : high + 1] - start
+    return rows
 
 
 @dataclass(frozen=True)
@@ -319,24 +335,36 @@ class BlendshapeModel:
         return gram if gram is not None else self.compute_gram()
 
     def compute_gram(self, progress=None) -> np.ndarray:
-        """:attr:`gram`, computed now if it was not, a block of columns at a time, telling
-        ``progress(fraction)`` after each (seconds on a 1000-target film rig; the sparse
-        products release the GIL, so a thread can do it while a window stays responsive)."""
+        """:attr:`gram`, computed now if it was not, a block of columns at a time on up to
+        :data:`GRAM_THREADS` threads, telling ``progress(fraction)`` as blocks finish (seconds
+        on a 1000-target film rig; the sparse products release the GIL, so a thread can do it
+        while a window stays responsive)."""
         gram = self.__dict__.get("_gram")
         if gram is not None:
             return gram
         D = self._deltas
         m = D.shape[1]
-        rows = D.T.tocsr()
-        G = np.empty((m, m))
+        rows = D.T.tocsr()  # D^T, a target a row
+        G = np.zeros((m, m))
         step = max(1, m // 20)
-        for start in range(0, m, step):
-            stop = min(start + step, m)
-            G[:, start:stop] = (rows @ D[:, start:stop]).toarray()
+        blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
+        # Only the upper triangle: the block of columns start:stop against the targets before
+        # stop (half the work), then mirrored, so G is exactly symmetric.
+        total, done, lock = sum(stop for _, stop in blocks), [0], threading.Lock()
+
+        def upper_block(block: tuple[int, int]) -> None:
+            start, stop = block
+            G[:stop, start:stop] = (csr_rows(rows, 0, stop) @ D[:, start:stop]).toarray()
             if progress is not None:
-                progress(stop / m)
-        # Symmetric by construction; remove rounding asymmetry so eigh sees a symmetric input.
-        G = 0.5 * (G + G.T)
+                with lock:
+                    done[0] += stop
+                    progress(done[0] / total)
+
+        threads = max(1, min(GRAM_THREADS, os.cpu_count() or 1, len(blocks)))
+        with ThreadPoolExecutor(threads, thread_name_prefix="gram") as pool:
+            list(pool.map(upper_block, blocks[::-1]))  # the largest first: the threads even out
+        lower = np.tril_indices(m, -1)
+        G[lower] = G.T[lower]
         self.__dict__["_gram"] = G
         return G
 

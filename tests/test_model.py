@@ -47,6 +47,24 @@ def test_gram_is_dt_d(rng):
     assert model.gram is model.gram  # computed once
 
 
+@pytest.mark.parametrize("threads", [1, 3])
+def test_gram_in_blocks_on_threads_is_exact_symmetric_and_tells_its_progress(
+    rng, monkeypatch, threads
+):
+    """Blocks of columns against the targets before them, on several threads at once: the same
+    values as the product of the dense matrices, mirrored exactly, progress rising to 1."""
+    from blendatten_core import model as model_module
+
+    monkeypatch.setattr(model_module, "GRAM_THREADS", threads)
+    model = random_model(rng, n=300, m=61, sparsity=0.7)
+    D = model.deltas.toarray()
+    fractions = []
+    G = model.compute_gram(fractions.append)
+    np.testing.assert_allclose(G, D.T @ D, rtol=1e-12, atol=1e-12 * np.abs(D.T @ D).max())
+    assert np.array_equal(G, G.T)
+    assert len(fractions) == 21 and np.all(np.diff(fractions) > 0) and fractions[-1] == 1.0
+
+
 def test_ranges_default_and_custom(rng):
     model = random_model(rng, m=3)
     assert np.array_equal(model.ranges, [[0, 1]] * 3)
