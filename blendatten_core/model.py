@@ -334,11 +334,11 @@ class BlendshapeModel:
         gram = self.__dict__.get("_gram")
         return gram if gram is not None else self.compute_gram()
 
-    def compute_gram(self, progress=None) -> np.ndarray:
-        """:attr:`gram`, computed now if it was not, a block of columns at a time on up to
-        :data:`GRAM_THREADS` threads, telling ``progress(fraction)`` as blocks finish (seconds
-        on a 1000-target film rig; the sparse products release the GIL, so a thread can do it
-        while a window stays responsive)."""
+    def compute_gram(self, progress=None, threads: int | None = None) -> np.ndarray:
+        """:attr:`gram`, computed now if it was not, a block of columns at a time on ``threads``
+        threads (default: one a core, up to :data:`GRAM_THREADS`), telling
+        ``progress(fraction)`` as blocks finish (seconds on a 1000-target film rig; the sparse
+        products release the GIL, so a thread can do it while a window stays responsive)."""
         gram = self.__dict__.get("_gram")
         if gram is not None:
             return gram
@@ -360,7 +360,9 @@ class BlendshapeModel:
                     done[0] += stop
                     progress(done[0] / total)
 
-        threads = max(1, min(GRAM_THREADS, os.cpu_count() or 1, len(blocks)))
+        if threads is None:
+            threads = min(GRAM_THREADS, os.cpu_count() or 1)
+        threads = max(1, min(threads, len(blocks)))
         with ThreadPoolExecutor(threads, thread_name_prefix="gram") as pool:
             list(pool.map(upper_block, blocks[::-1]))  # the largest first: the threads even out
         lower = np.tril_indices(m, -1)

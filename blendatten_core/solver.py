@@ -602,11 +602,12 @@ class AttenuationSolver:
         free = self._free_mask(frames, w_ref)
         return CurveResult(*self._solve_frames(frames, frames - w_ref, free))
 
-    def prepare(self, progress=None) -> None:
+    def prepare(self, progress=None, threads: int | None = None) -> None:
         """Compute now what the first solve with every slider free would: the Gram matrix
-        (``progress(fraction)`` as it goes) and its eigendecomposition.  Seconds on a film rig;
-        a thread may run it while nothing else uses this solver."""
-        self._model.compute_gram(progress)
+        (``progress(fraction)`` as it goes, on ``threads`` threads: see
+        :meth:`BlendshapeModel.compute_gram`) and its eigendecomposition.  Seconds on a film
+        rig; a thread may run it while nothing else uses this solver."""
+        self._model.compute_gram(progress, threads)
         self._whitening(None, None)
 
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:

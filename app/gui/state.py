@@ -10,6 +10,7 @@ changed.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -247,7 +248,8 @@ class Posing:
             self.progress = 0.9 * fraction  # the eigendecompositions take the rest
 
         try:
-            self.solver.prepare(advance)
+            # A core left to the window (and its software rasteriser), which stays responsive.
+            self.solver.prepare(advance, threads=max(1, (os.cpu_count() or 1) - 1))
             self.clip.solver.prepare()
         except (MemoryError, ValueError, np.linalg.LinAlgError) as error:
             self.failure = f"preparing the rig for attenuation failed: {error}"
