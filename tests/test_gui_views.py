@@ -172,9 +172,9 @@ def test_a_big_rig_is_prepared_in_the_background_while_the_sliders_work(monkeypa
     gate = threading.Event()
     prepare = AttenuationSolver.prepare
 
-    def held_prepare(self, progress=None):
+    def held_prepare(self, progress=None, threads=None):
         gate.wait(30)  # the test decides when the "long" preparation ends
-        prepare(self, progress)
+        prepare(self, progress, threads)
 
     monkeypatch.setattr(AttenuationSolver, "prepare", held_prepare)
     monkeypatch.setattr(posing_module, "BACKGROUND_NONZEROS", 0)
