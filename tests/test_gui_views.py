@@ -221,7 +221,7 @@ def test_a_failed_preparation_is_one_line_in_the_window(monkeypatch):
     from blendatten_core import AttenuationSolver
     from blendatten_core.resources import default_model
 
-    def failing(self, progress=None):
+    def failing(self, progress=None, threads=None):
         raise MemoryError("out of memory for the Gram matrix")
 
     monkeypatch.setattr(AttenuationSolver, "prepare", failing)
