@@ -144,15 +144,22 @@ class Picker:
         # Boxes that are not finite (a pose of infinite weights) are drawn, not tested.
         finite = np.isfinite(low).all(axis=1) & np.isfinite(high).all(axis=1)
         low, high = np.where(finite[:, None], low, 0.0), np.where(finite[:, None], high, 0.0)
-        corners = np.stack(
-            [np.where(np.array(bits, bool), high, low) for bits in np.ndindex(2, 2, 2)], axis=1
-        )  # (c, 8, 3)
-        clip = corners @ clip_from_world[:3, :3].T + clip_from_world[:3, 3]
-        w = corners @ clip_from_world[3, :3] + clip_from_world[3, 3]
-        w = w + 1e-6 * np.abs(w).max(initial=0.0)  # a margin for the GPU's float32 rounding
+        centre, extent = 0.5 * (high + low), 0.5 * (high - low)
+        matrix = np.asarray(clip_from_world, dtype=np.float64)
+
+        def largest(row: np.ndarray) -> np.ndarray:
+            # Of a linear function over each box: at the corner its gradient points to.
+            return centre @ row[:3] + extent @ np.abs(row[:3]) + row[3]
+
+        w = matrix[3]
+        # A margin for the GPU's float32 rounding: a millionth of the largest |w| of a corner.
+        w_range = np.concatenate([largest(w), -largest(-w)])
+        w = w + np.array([0.0, 0.0, 0.0, 1e-6 * np.abs(w_range).max(initial=0.0)])
         outside = np.zeros(len(low), bool)
         for axis in range(3):
-            outside |= (clip[:, :, axis] > w).all(axis=1) | (clip[:, :, axis] < -w).all(axis=1)
+            # Every corner beyond the plane x = w (or x = -w): w - x (or w + x) below 0 at all
+            # eight, so at the largest.
+            outside |= (largest(w - matrix[axis]) < 0.0) | (largest(w + matrix[axis]) < 0.0)
         outside &= finite
         seen = np.flatnonzero(~outside)
         if not seen.size:

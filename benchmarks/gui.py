@@ -158,7 +158,7 @@ def measure(name, model, size, frames):
     # A box of a sixth of the window's width, as box selections go.
     box = ((size[0] * 5 // 12, size[1] * 5 // 12), (size[0] * 7 // 12, size[1] * 7 // 12))
     renderer = app.scene.renderer
-    depth = median_ms(lambda: renderer.depth_image(camera, size, box), 10)
+    depth = median_ms(lambda: renderer.depth_image(camera, size, box), frames)
     part = camera.part(size, *box)
     ranges = renderer.picker.ranges_in(part.projection_matrix() @ part.view_matrix(), positions)
     drawn = sum(count for _, count in ranges) / max(renderer.pick_face_count, 1)
