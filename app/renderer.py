@@ -500,7 +500,8 @@ class Renderer:
         )
         self.pick_vao = ctx.vertex_array(self.depth_program, [position], self.pick_ibo)
         self.wire_vao = ctx.vertex_array(self.wire_program, [position], self.edge_ibo)
-        self._parts: tuple[np.ndarray, np.ndarray] | None = None  # (visible, pickable)
+        self._visible_parts: np.ndarray | None = None  # what the drawn buffers were built for
+        self._picked_parts: np.ndarray | None = None  # and the picker
         self.set_parts()
         self.marker_vbo = ctx.buffer(reserve=4 * 7 * 16, dynamic=True)
         self.marker_vao = ctx.vertex_array(
@@ -527,19 +528,19 @@ class Renderer:
         built again (the edges of what is drawn, the picker of what is picked: a second each at
         100k vertices)."""
         parts = self.model.parts
-        visible = np.ones(len(parts), bool) if visible is None else np.asarray(visible, bool)
-        pickable = np.ones(len(parts), bool) if pickable is None else np.asarray(pickable, bool)
+        visible = np.ones(len(parts), bool) if visible is None else np.array(visible, bool)
+        pickable = np.ones(len(parts), bool) if pickable is None else np.array(pickable, bool)
         pickable = pickable & visible
-        shown = self._parts
-        self._parts = (visible, pickable)
-        if shown is None or not np.array_equal(visible, shown[0]):
+        # Each kept once built (a failed build is built again by the next call).
+        if self._visible_parts is None or not np.array_equal(visible, self._visible_parts):
             faces = self._all_faces[self._part_faces(visible)]
             edges = unique_edges(faces)
             self.face_count, self.edge_count = len(faces), len(edges)
             for buffer, data in ((self.ibo, faces), (self.edge_ibo, edges)):
                 if len(data):
                     buffer.write(data.astype("i4").tobytes())
-        if shown is None or not np.array_equal(pickable, shown[1]):
+            self._visible_parts = visible
+        if self._picked_parts is None or not np.array_equal(pickable, self._picked_parts):
             self.pick_vertices = np.zeros(self.model.n_vertices, bool)
             for part, picked in zip(parts, pickable, strict=True):
                 self.pick_vertices[part.vertex_start : part.vertex_stop] = picked
@@ -550,6 +551,7 @@ class Renderer:
             # The picker's chunk order, so that a region's depth draws runs of it (ranges_in).
             if self.pick_face_count:
                 self.pick_ibo.write(self.picker.chunk_faces.astype("i4").tobytes())
+            self._picked_parts = pickable
 
     def _part_faces(self, chosen: np.ndarray) -> np.ndarray:
         """(f,) bool: the triangles of the chosen parts."""

@@ -43,7 +43,8 @@ keeps), the base is refactorised for the current free set.  A solve with an unch
 two triangular solves and one matrix-vector product on blocks of ``H``, never ``H`` itself; and
 where its data (``g``, the held values, the slopes) moved along the line through the last two
 solves of that state (a slider dragged while the same variables stay held), it is a step along
-the line of their solutions, O(m) (:class:`~blendatten_core.lines.LinearSteps`).
+the line of their solutions, O(m) (:class:`~blendatten_core.lines.LinearSteps`; not with a
+ridge, see below).
 
 Singular ``H`` and exactness
 ----------------------------
@@ -406,13 +407,16 @@ class QuadraticFaces:
         module text; at m = 1000 that saves two triangular solves over an 8 MB factor)."""
         b = box.held_values(state)
         sigma = box.slopes(state)
-        eps = self.eps
+        if self.eps > 0.0:
+            # With a ridge the face solution is (H + eps I)^-1 times the data: a part of a step
+            # off the line as small as rounding, in the null space of H, would move x by
+            # 1 / eps times it; and the refinement's centre moves the data off the line anyway.
+            return self._face_solution(state, g, b, sigma)
         x, q = self._line(
-            state.tobytes() + np.float64(eps).tobytes(),
-            np.concatenate([g, b, sigma]),
+            state.tobytes(), np.concatenate([g, b, sigma]),
             lambda: self._face_solution(state, g, b, sigma),
-        )
-        if self.eps != eps:  # the solve took up a ridge: another problem from now on
+        )  # fmt: skip
+        if self.eps > 0.0:  # the solve took up a ridge: another problem from now on
             self._line.forget()
         return x, q
 

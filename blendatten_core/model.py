@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import difflib
-import os
 import threading
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +23,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from .threads import usable_cores
 from .tolerances import LIMITS, TOL
 from .units import check_units, check_up, from_mm, to_mm
 
@@ -336,9 +336,10 @@ class BlendshapeModel:
 
     def compute_gram(self, progress=None, threads: int | None = None) -> np.ndarray:
         """:attr:`gram`, computed now if it was not, a block of columns at a time on ``threads``
-        threads (default: one a core, up to :data:`GRAM_THREADS`), telling
-        ``progress(fraction)`` as blocks finish (seconds on a 1000-target film rig; the sparse
-        products release the GIL, so a thread can do it while a window stays responsive)."""
+        threads (default: one a usable core; at most :data:`GRAM_THREADS`, since each holds a
+        block's copy of ``D``), telling ``progress(fraction)`` as blocks finish, from those
+        threads one at a time (seconds on a 1000-target film rig; the sparse products release
+        the GIL, so a thread can do it while a window stays responsive)."""
         gram = self.__dict__.get("_gram")
         if gram is not None:
             return gram
@@ -360,11 +361,13 @@ class BlendshapeModel:
                     done[0] += stop
                     progress(done[0] / total)
 
-        if threads is None:
-            threads = min(GRAM_THREADS, os.cpu_count() or 1)
-        threads = max(1, min(threads, len(blocks)))
-        with ThreadPoolExecutor(threads, thread_name_prefix="gram") as pool:
+        threads = usable_cores() if threads is None else threads
+        threads = max(1, min(threads, GRAM_THREADS, len(blocks)))
+        pool = ThreadPoolExecutor(threads, thread_name_prefix="gram")
+        try:
             list(pool.map(upper_block, blocks[::-1]))  # the largest first: the threads even out
+        finally:  # on an error (memory, a progress that raised) the blocks not begun are not
+            pool.shutdown(cancel_futures=True)
         lower = np.tril_indices(m, -1)
         G[lower] = G.T[lower]
         self.__dict__["_gram"] = G

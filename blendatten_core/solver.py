@@ -392,12 +392,12 @@ class _Held:
             return float(np.sqrt(max(x_G_x - (L * S_x**2).sum(), 0.0)))
 
         requested = unselected_norm(dw1, G.__matmul__)
-        deviates = unselected_norm(deviation, self.gram_times)
+        deviates = unselected_norm(deviation, self.gram_times) / requested if requested > 0 else 0.0
         root = np.sqrt(L)
         return SolveMetrics(
             selected_motion_before=float(np.linalg.norm(S @ dw1)),
             selected_motion_after=float(np.linalg.norm(S @ dw2)),
-            unselected_deviation=deviates / requested if requested > 0 else 0.0,
+            unselected_deviation=deviates,
             weighted_selected_motion_before=float(np.linalg.norm(root * (S @ dw1))),
             weighted_selected_motion_after=float(np.linalg.norm(root * (S @ dw2))),
         )

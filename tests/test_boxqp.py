@@ -177,14 +177,21 @@ def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
     shift = np.zeros(14)
     shift[2] = -0.01  # the dragged slider's range moves with it
     state, frames = None, 120
+    unstepped, unstepped_state = QuadraticFaces(H), None  # the same drag, every face solved
+    unstepped._line.exact_every = 0
     for t in np.linspace(0.0, 1.0, frames):
         g, box = g0 + t * direction, Box(lower + t * shift, upper + t * shift, lam)
         warm = solve_box_qp(faces, g, box, state=state)
         state = warm.state
-        cold = solve_box_qp(QuadraticFaces(H), g, box)
         assert kkt_violation(H, g, box.lower, box.upper, lam, warm.x) < 1e-9
-        if not duplicate:  # a singular problem's minimisers are many; both are optimal
-            np.testing.assert_allclose(warm.x, cold.x, atol=1e-11)
+        # A singular problem's minimisers are many: the drag's are those of the same drag
+        # solved face by face (no drift along the null space), a cold solve's may be others.
+        reference = solve_box_qp(unstepped, g, box, state=unstepped_state)
+        unstepped_state = reference.state
+        np.testing.assert_allclose(warm.x, reference.x, atol=1e-11)
+        if not duplicate:
+            np.testing.assert_allclose(warm.x, solve_box_qp(QuadraticFaces(H), g, box).x,
+                                       atol=1e-11)  # fmt: skip
     if not duplicate:
         assert sum(solved) < frames // 3
 

@@ -47,7 +47,7 @@ def test_gram_is_dt_d(rng):
     assert model.gram is model.gram  # computed once
 
 
-@pytest.mark.parametrize("threads", [1, 3])
+@pytest.mark.parametrize("threads", [1, 3, 50], ids=["one", "three", "more-than-blocks"])
 def test_gram_in_blocks_on_threads_is_exact_symmetric_and_tells_its_progress(
     rng, monkeypatch, threads
 ):
@@ -55,14 +55,29 @@ def test_gram_in_blocks_on_threads_is_exact_symmetric_and_tells_its_progress(
     values as the product of the dense matrices, mirrored exactly, progress rising to 1."""
     from blendatten_core import model as model_module
 
-    monkeypatch.setattr(model_module, "GRAM_THREADS", threads)
+    monkeypatch.setattr(model_module, "GRAM_THREADS", 64)
     model = random_model(rng, n=300, m=61, sparsity=0.7)
     D = model.deltas.toarray()
     fractions = []
-    G = model.compute_gram(fractions.append)
+    G = model.compute_gram(fractions.append, threads=threads)
     np.testing.assert_allclose(G, D.T @ D, rtol=1e-12, atol=1e-12 * np.abs(D.T @ D).max())
     assert np.array_equal(G, G.T)
     assert len(fractions) == 21 and np.all(np.diff(fractions) > 0) and fractions[-1] == 1.0
+
+
+def test_a_gram_whose_progress_fails_stops_and_keeps_nothing(rng):
+    model = random_model(rng, n=300, m=61, sparsity=0.7)
+    calls = []
+
+    def failing(fraction):
+        calls.append(fraction)
+        raise MemoryError("no room")
+
+    with pytest.raises(MemoryError, match="no room"):
+        model.compute_gram(failing, threads=2)
+    assert len(calls) < 21  # the blocks not begun were cancelled
+    assert "_gram" not in model.__dict__
+    assert np.allclose(model.gram, model.deltas.toarray().T @ model.deltas.toarray())
 
 
 def test_ranges_default_and_custom(rng):

@@ -10,7 +10,6 @@ changed.
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -26,6 +25,7 @@ from blendatten_core.solver import (
     SolveStatus,
     default_alpha,
 )
+from blendatten_core.threads import usable_cores
 from blendatten_core.timeline import Animation, ClipSolve, EditLayer
 
 FREE_MODES = ("all", "used")
@@ -249,7 +249,7 @@ class Posing:
 
         try:
             # A core left to the window (and its software rasteriser), which stays responsive.
-            self.solver.prepare(advance, threads=max(1, (os.cpu_count() or 1) - 1))
+            self.solver.prepare(advance, threads=max(1, usable_cores() - 1))
             self.clip.solver.prepare()
         except (MemoryError, ValueError, np.linalg.LinAlgError) as error:
             self.failure = f"preparing the rig for attenuation failed: {error}"
