@@ -366,7 +366,7 @@ class BlendshapeModel:
         pool = ThreadPoolExecutor(threads, thread_name_prefix="gram")
         try:
             list(pool.map(upper_block, blocks[::-1]))  # the largest first: the threads even out
-        finally:  # on an error (memory, a progress that raised) the blocks not begun are not
+        finally:  # on an error (memory, a progress that raised) the blocks not yet begun go
             pool.shutdown(cancel_futures=True)
         lower = np.tril_indices(m, -1)
         G[lower] = G.T[lower]

@@ -349,8 +349,8 @@ class _GramTimes:
 @dataclass(frozen=True, eq=False)
 class _Held:
     """The selection and what follows from it and the model alone: its rows of ``D`` and how many
-    active coordinates it holds.  Built once per selection and never changed, so results can
-    keep it."""
+    active coordinates it holds.  Built once per selection and never changed (but for the cache
+    of Gram products its metrics use, which changes no answer), so results can keep it."""
 
     model: BlendshapeModel
     selection: Selection
