@@ -75,10 +75,11 @@ class LinearSteps:
         unit, rates, length = self._line
         step = point - self._point
         distance = float(step @ unit)
-        if abs(distance) > self.reach * length:
+        # Written so that a point that is not finite fails both tests (and is evaluated).
+        if not abs(distance) <= self.reach * length:
             return None
         scale = max(float(np.abs(point).max()), float(np.abs(self._point).max()))
-        if np.abs(step - distance * unit).max() > self.parallel_tolerance * scale:
+        if not np.abs(step - distance * unit).max() <= self.parallel_tolerance * scale:
             return None
         return tuple(
             value + distance * rate for value, rate in zip(self._values, rates, strict=True)

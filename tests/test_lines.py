@@ -113,3 +113,19 @@ def test_the_values_returned_are_the_callers_to_change(rng):
         values = steps("f", x, lambda x=x: (matrix @ x,))
         assert np.allclose(values[0], matrix @ x)
         values[0][:] = 0.0
+
+
+def test_a_point_that_is_not_finite_is_evaluated_not_stepped_to(rng):
+    matrix = rng.normal(size=(4, 4))
+    evaluations = []
+    evaluate = counting(matrix, evaluations)
+    steps = LinearSteps()
+    a, d = rng.normal(size=4), rng.normal(size=4)
+    for t in (0.0, 1.0):
+        steps("f", a + t * d, lambda t=t: evaluate(a + t * d))
+    for bad in (np.nan, np.inf):
+        x = a + 2.0 * d
+        x[1] = bad
+        with np.errstate(invalid="ignore", over="ignore"):
+            steps("f", x, lambda x=x: evaluate(x))
+    assert len(evaluations) == 4
