@@ -183,3 +183,12 @@ def region_of(name: str) -> str | None:
         if base.startswith(prefix):
             return title
     return None
+
+
+def natural_key(name: str) -> tuple:
+    """A sort key that reads the numbers in a name as numbers and ignores case, as a person
+    would order them: ``corrective_2`` before ``corrective_10``, ``Jaw`` beside ``jaw``."""
+    parts = re.split(r"(\d+)", name)
+    # Text at even places, digits at odd ones, in every name: items at one place compare alike.
+    words = tuple(int(part) if index % 2 else part.casefold() for index, part in enumerate(parts))
+    return words, name

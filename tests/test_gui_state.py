@@ -272,6 +272,12 @@ def test_slider_groups():
     )
     assert list(groups) == ["Brow", "Eyes", "Mouth", "Jaw", "Tongue", "Other"]
     assert slider_groups(["b", "a"]) == [("Sliders", [1, 0])]
+    # Numbers as numbers and case aside, as a person sorts them.
+    names = ["target10", "target2", "Target1", "target1", "target02b", "target", "3", "x"]
+    order = slider_groups(names)[0][1]
+    assert [names[i] for i in order] == [
+        "3", "target", "Target1", "target1", "target2", "target02b", "target10", "x",
+    ]  # fmt: skip
 
 
 def test_shortcut_table_is_unambiguous():

@@ -14,7 +14,7 @@ import numpy as np
 
 from blendatten_core.examples import sliders_changed
 from blendatten_core.model import AXES
-from blendatten_core.names import REGIONS, region_of
+from blendatten_core.names import REGIONS, natural_key, region_of
 from blendatten_core.solver import FEW_SLIDERS
 from blendatten_core.units import UNIT_NAMES, UNITS, format_mm
 
@@ -37,8 +37,8 @@ CHANGED_COLOUR = (1.0, 0.75, 0.25, 1.0)
 
 
 def slider_groups(names) -> list[tuple[str, list[int]]]:
-    """Targets grouped by facial region, whatever the naming convention (else one alphabetical
-    group)."""
+    """Targets grouped by facial region, whatever the naming convention (else one group), each
+    group in the order a person would sort the names (:func:`natural_key`)."""
     groups: dict[str, list[int]] = {title: [] for _, title in REGIONS}
     other = []
     for index, name in enumerate(names):
@@ -48,14 +48,14 @@ def slider_groups(names) -> list[tuple[str, list[int]]]:
         else:
             groups[region].append(index)
     regional = [
-        (title, sorted(members, key=lambda i: names[i]))
+        (title, sorted(members, key=lambda i: natural_key(names[i])))
         for title, members in groups.items()
         if members
     ]
     if len(other) == len(names):
-        return [("Sliders", sorted(other, key=lambda i: names[i]))]
+        return [("Sliders", sorted(other, key=lambda i: natural_key(names[i])))]
     if other:
-        regional.append(("Other", sorted(other, key=lambda i: names[i])))
+        regional.append(("Other", sorted(other, key=lambda i: natural_key(names[i]))))
     return regional
 
 
