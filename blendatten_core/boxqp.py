@@ -270,6 +270,8 @@ class QuadraticFaces:
     #: as their factors and couplings together hold at most this many times ``H``'s entries.
     kept_bases = 4
     kept_memory = 2.0
+    #: Lines of face solutions kept (each about 10 m floats).
+    kept_lines = 32
 
     def __init__(self, H: np.ndarray):
         self.H = np.ascontiguousarray(H, dtype=np.float64)
@@ -286,8 +288,9 @@ class QuadraticFaces:
         #: Recent optimal states, most recent last: first guesses after a jump.
         self.recent: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self.factorisations = 0
-        #: Face solutions along a line of data: see :meth:`solve`.
-        self._line = LinearSteps()
+        #: Face solutions along a line of data, per state (the last :attr:`kept_lines`): a
+        #: slider dragged back and forth meets the same states again, on the same lines.
+        self._lines: OrderedDict[bytes, LinearSteps] = OrderedDict()
 
     def remember(self, state: np.ndarray) -> None:
         """Keep an optimal state, and the base it was solved with, for later jumps."""
@@ -412,12 +415,16 @@ class QuadraticFaces:
             # off the line as small as rounding, in the null space of H, would move x by
             # 1 / eps times it; and the refinement's centre moves the data off the line anyway.
             return self._face_solution(state, g, b, sigma)
-        x, q = self._line(
-            state.tobytes(), np.concatenate([g, b, sigma]),
-            lambda: self._face_solution(state, g, b, sigma),
-        )  # fmt: skip
+        key = state.tobytes()
+        line = self._lines.pop(key, None) or LinearSteps()
+        self._lines[key] = line  # the most recent last
+        while len(self._lines) > self.kept_lines:
+            self._lines.popitem(last=False)
+        x, q = line(
+            key, np.concatenate([g, b, sigma]), lambda: self._face_solution(state, g, b, sigma)
+        )
         if self.eps > 0.0:  # the solve took up a ridge: another problem from now on
-            self._line.forget()
+            self._lines.clear()
         return x, q
 
     def _face_solution(self, state, g, b, sigma) -> tuple[np.ndarray, np.ndarray]:

@@ -178,7 +178,7 @@ def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
     shift[2] = -0.01  # the dragged slider's range moves with it
     state, frames = None, 120
     unstepped, unstepped_state = QuadraticFaces(H), None  # the same drag, every face solved
-    unstepped._line.exact_every = 0
+    unstepped.kept_lines = 0  # no line kept: every face solved
     for t in np.linspace(0.0, 1.0, frames):
         g, box = g0 + t * direction, Box(lower + t * shift, upper + t * shift, lam)
         warm = solve_box_qp(faces, g, box, state=state)
@@ -194,6 +194,36 @@ def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
                                        atol=1e-11)  # fmt: skip
     if not duplicate:
         assert sum(solved) < frames // 3
+
+
+def test_a_drag_back_and_forth_meets_its_states_again_on_their_lines(rng, monkeypatch):
+    """A drag that changes the active set as it goes, then comes back over the same data: the
+    way back finds each state's line kept and steps along it, and every answer is a cold one."""
+    D = rng.normal(size=(60, 16))
+    H = D.T @ D
+    faces = QuadraticFaces(H)
+    solved = []
+    face_solution = QuadraticFaces._face_solution
+    monkeypatch.setattr(
+        QuadraticFaces, "_face_solution",
+        lambda self, *args: solved.append(self is faces) or face_solution(self, *args),
+    )  # fmt: skip
+    g0, direction = D.T @ rng.normal(size=60), D.T @ rng.normal(size=60)
+    box = Box(np.full(16, -0.2), np.full(16, 0.2))
+    sweep = np.linspace(0.0, 1.0, 60)
+    state, states, counts = None, set(), []
+    for values in (sweep, sweep[::-1]):
+        before = sum(solved)
+        for t in values:
+            g = g0 + t * direction
+            warm = solve_box_qp(faces, g, box, state=state)
+            state = warm.state
+            states.add(state.tobytes())
+            np.testing.assert_allclose(warm.x, solve_box_qp(QuadraticFaces(H), g, box).x,
+                                       atol=1e-11)  # fmt: skip
+        counts.append(sum(solved) - before)
+    assert len(states) >= 4  # the drag crossed several active sets
+    assert counts[1] < counts[0] / 3  # the way back stepped along the lines kept
 
 
 def test_large_problem_with_many_held_variables_matches_a_cold_solve(rng):
