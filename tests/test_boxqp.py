@@ -153,6 +153,17 @@ def test_nonsingular_answers_are_unique_and_warm_equals_cold(rng):
             state = warm.state
 
 
+def counted_face_solutions(monkeypatch, faces: QuadraticFaces) -> list[bool]:
+    """A list that grows by one for each face that ``faces`` solves (not steps to)."""
+    solved = []
+    face_solution = QuadraticFaces._face_solution
+    monkeypatch.setattr(
+        QuadraticFaces, "_face_solution",
+        lambda self, *args: solved.append(self is faces) or face_solution(self, *args),
+    )  # fmt: skip
+    return solved
+
+
 @pytest.mark.parametrize("lam", [0.0, 0.3])
 @pytest.mark.parametrize("duplicate", [False, True], ids=["nonsingular", "duplicate-column"])
 def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
@@ -166,12 +177,7 @@ def test_a_drag_along_a_line_steps_along_its_face_as_exactly_as_it_solves(
         D[:, 9] = D[:, 4]  # singular: the ridge and its refinement
     H = D.T @ D
     faces = QuadraticFaces(H)
-    solved = []
-    face_solution = QuadraticFaces._face_solution
-    monkeypatch.setattr(
-        QuadraticFaces, "_face_solution",
-        lambda self, *args: solved.append(self is faces) or face_solution(self, *args),
-    )  # fmt: skip
+    solved = counted_face_solutions(monkeypatch, faces)
     g0, direction = D.T @ rng.normal(size=40), D.T @ rng.normal(size=40) * 0.05
     lower, upper = np.full(14, -0.3), np.full(14, 0.4)
     shift = np.zeros(14)
@@ -202,12 +208,7 @@ def test_a_drag_back_and_forth_meets_its_states_again_on_their_lines(rng, monkey
     D = rng.normal(size=(60, 16))
     H = D.T @ D
     faces = QuadraticFaces(H)
-    solved = []
-    face_solution = QuadraticFaces._face_solution
-    monkeypatch.setattr(
-        QuadraticFaces, "_face_solution",
-        lambda self, *args: solved.append(self is faces) or face_solution(self, *args),
-    )  # fmt: skip
+    solved = counted_face_solutions(monkeypatch, faces)
     g0, direction = D.T @ rng.normal(size=60), D.T @ rng.normal(size=60)
     box = Box(np.full(16, -0.2), np.full(16, 0.2))
     sweep = np.linspace(0.0, 1.0, 60)
