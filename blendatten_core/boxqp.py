@@ -420,9 +420,7 @@ class QuadraticFaces:
         self._lines[key] = line  # the most recent last
         while len(self._lines) > self.kept_lines:
             self._lines.popitem(last=False)
-        x, q = line(
-            key, np.concatenate([g, b, sigma]), lambda: self._face_solution(state, g, b, sigma)
-        )
+        x, q = line(np.concatenate([g, b, sigma]), lambda: self._face_solution(state, g, b, sigma))
         if self.eps > 0.0:  # the solve took up a ridge: another problem from now on
             self._lines.clear()
         return x, q

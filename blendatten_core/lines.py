@@ -10,21 +10,21 @@ function's own cost (triangular solves over a factor, a pass over an m x m matri
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 
 import numpy as np
 
 
 class LinearSteps:
-    """Values of one linear function (per ``key``) at a sequence of inputs.
+    """Values of one linear function at a sequence of inputs (one instance per function).
 
-    ``steps(key, point, evaluate)`` returns ``evaluate()`` (a tuple of arrays) or, where the
-    point lies on the line through the last two points evaluated for this key, the values there
+    ``steps(point, evaluate)`` returns ``evaluate()`` (a tuple of arrays) or, where the point
+    lies on the line through the last two points evaluated, the values there
     along that line: the last evaluated values plus the distance from them times the line's
     rate.  Both ends of a line are evaluated (never stepped to), and a point farther from the
     last evaluated one than :attr:`reach` times the line's length, or :attr:`exact_every` steps
     on, is evaluated again (and makes a longer line), so a stepped value is within a few times
-    the rounding of an evaluated one however far the line goes.  Another key forgets the line.
+    the rounding of an evaluated one however far the line goes.
     """
 
     #: steps taken from one evaluated point before the function is evaluated again
@@ -39,7 +39,6 @@ class LinearSteps:
     min_step = 1e-6
 
     def __init__(self):
-        self._key: Hashable | None = None
         self._point: np.ndarray | None = None  # the last point evaluated
         self._values: tuple[np.ndarray, ...] = ()  # its values
         #: (unit direction, values per unit, length) of the line ending at the last point
@@ -47,20 +46,17 @@ class LinearSteps:
         self._steps = 0  # taken since the last evaluation
 
     def __call__(
-        self, key: Hashable, point: np.ndarray, evaluate: Callable[[], tuple[np.ndarray, ...]]
+        self, point: np.ndarray, evaluate: Callable[[], tuple[np.ndarray, ...]]
     ) -> tuple[np.ndarray, ...]:
-        same = self._point is not None and key == self._key
-        if same and np.array_equal(point, self._point):
+        if self._point is not None and np.array_equal(point, self._point):
             return tuple(value.copy() for value in self._values)
-        if same and self._line is not None and self._steps < self.exact_every:
+        if self._line is not None and self._steps < self.exact_every:
             stepped = self._along(point)
             if stepped is not None:
                 self._steps += 1
                 return stepped
         values = tuple(evaluate())
-        if not same:
-            self._line = None
-        else:
+        if self._point is not None:
             step = point - self._point
             length = float(np.linalg.norm(step))
             if length > self.min_step * max(1.0, float(np.abs(point).max())):
@@ -68,7 +64,7 @@ class LinearSteps:
                 self._line = (step / length, tuple((new - old) / length for new, old in changes),
                               length)  # fmt: skip
             # (else the line kept stays: it is the function's, at any point)
-        self._key, self._point, self._values, self._steps = key, point.copy(), values, 0
+        self._point, self._values, self._steps = point.copy(), values, 0
         return tuple(value.copy() for value in values)
 
     def _along(self, point: np.ndarray) -> tuple[np.ndarray, ...] | None:
@@ -84,7 +80,3 @@ class LinearSteps:
         return tuple(
             value + distance * rate for value, rate in zip(self._values, rates, strict=True)
         )
-
-    def forget(self) -> None:
-        """Drop the points and the line (the function changed under the same key)."""
-        self._key, self._point, self._values, self._line = None, None, (), None

@@ -343,7 +343,7 @@ class _GramTimes:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         with self._lock:
-            return self._line(None, x, lambda: (self._model.gram @ x,))[0]
+            return self._line(x, lambda: (self._model.gram @ x,))[0]
 
 
 @dataclass(frozen=True, eq=False)
