@@ -193,15 +193,14 @@ class PoseBlender:
         self._around: tuple | None = None
         self._face_normals: np.ndarray | None = None  # of the last normals computed
         self._normals: np.ndarray | None = None
-        #: float64 vertex normal sums of the pose of version `_summed_at` (set and kept up to
-        #: date only along a quadratic)
+        #: float64 vertex normal sums of the pose of version `_quadratic_at` (set and kept up
+        #: to date only along a quadratic)
         self._summed: np.ndarray | None = None
-        self._summed_at = -1
         #: Along a line of poses P + t M the area-weighted vertex normal sums S change as a
         #: quadratic, S + t L + t^2 Q: (the direction of M, L at the pose of version
-        #: `_linear_at`, Q), for the direction moved along last (float64)
+        #: `_quadratic_at`, Q), for the direction moved along last (float64)
         self._quadratic: tuple[_Direction, np.ndarray, np.ndarray] | None = None
-        self._linear_at = -1
+        self._quadratic_at = -1
         self.moved: np.ndarray | None = None  # vertices the last update moved (None: any)
         #: vertices whose normals the last normals() computed again (None: all of them)
         self.renormalised: np.ndarray | None = None
@@ -355,13 +354,13 @@ class PoseBlender:
             return False
         entry, step, start = self._step
         direction, linear, quadratic = self._quadratic
-        if direction is not entry or self._linear_at != start or self._summed_at != start:
+        if direction is not entry or self._quadratic_at != start:
             return False
         summed = self._summed
         add_scaled(summed, step, linear)
         add_scaled(summed, step * step, quadratic)
         add_scaled(linear, 2.0 * step, quadratic)  # the linear term at the new pose
-        self._linear_at = self._summed_at = self._version
+        self._quadratic_at = self._version
         self._face_normals = None  # not kept along the quadratic (a partial update starts over)
         self._normals = summed.astype(np.float32)
         return True
@@ -384,13 +383,10 @@ class PoseBlender:
         # positions the sums were of (not from the float64 pose, nor with float32 sums): the
         # line then stays within their rounding of the pose however far it goes.
         start = self._positions.astype(np.float64)
-        self._summed, self._summed_at = (
-            incidence @ parallel_face_normals(start, faces),
-            self._version,
-        )
+        self._summed = incidence @ parallel_face_normals(start, faces)
         ahead = incidence @ parallel_face_normals(start + motion, faces)
         self._quadratic = (entry, ahead - self._summed - quadratic, quadratic)
-        self._linear_at = self._version
+        self._quadratic_at = self._version
 
 
 def distinct(indices: np.ndarray, size: int) -> np.ndarray:
