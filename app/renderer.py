@@ -3,12 +3,13 @@
 Given a moderngl context (a glfw window's, or an EGL one from :func:`create_offscreen_context`),
 a :class:`Renderer` draws the model at given positions with lighting, an optional heat map of
 motion relative to a reference pose, a wireframe overlay and the selection as axis-coloured
-markers.  The pose is blended on the CPU (:class:`PoseBlender`, from the sparse deltas, by what
-changed) only when the weights change (:meth:`Renderer.update_pose`; :meth:`Renderer.update`
-takes positions from elsewhere, such as the demo's frozen pose); normals follow each pose (or are
-taken from the model's normal targets) as area-weighted sums that the vertex shader normalises,
-and a change costs a write of the position and normal buffers over the span that moved.  Each
-draw sets its own GL state (imgui leaves blending and scissoring on).
+markers.  The pose is blended only when the weights change (:meth:`Renderer.update_pose`), on
+the CPU (:class:`PoseBlender`, from the sparse deltas, by what changed) or, with a hardware GPU,
+by compute shaders straight into the vertex buffers (:mod:`app.gpu_pose`);
+:meth:`Renderer.update` takes positions from elsewhere, such as the demo's frozen pose.  Normals
+follow each pose (or are taken from the model's normal targets) as area-weighted sums that the
+vertex shader normalises, and a change costs a write of the position and normal buffers over
+the span that moved.  Each draw sets its own GL state (imgui leaves blending and scissoring on).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from blendatten_core.model import BlendshapeModel, csr_rows
 from blendatten_core.selection import Selection
 
 from .camera import Camera
+from .gpu_pose import GpuPose, pose_device
 from .picking import Picker
 from .shaders import build_program
 
@@ -462,7 +464,9 @@ class RenderOptions:
 class Renderer:
     """Draws one model; call :meth:`update` when the pose changes, :meth:`draw` every frame."""
 
-    def __init__(self, ctx, model: BlendshapeModel):
+    def __init__(self, ctx, model: BlendshapeModel, *, pose_on: str | None = None):
+        """``pose_on``: where poses are blended, "auto" (the default; see
+        :func:`~app.gpu_pose.pose_device`), "gpu" or "cpu"."""
         import moderngl
 
         self.ctx = ctx
@@ -511,7 +515,16 @@ class Renderer:
         self._selected_weights = np.zeros(0, np.float32)
         self._heat_shown = False  # the buffer holds a heat map
         self._shown_by_blender = False  # the buffer holds the blender's pose (else update()'s)
-        self.positions: np.ndarray | None = None  # (n, 3) float32, as uploaded
+        self._positions: np.ndarray | None = None  # (n, 3) float32, as uploaded
+        #: Where poses are blended ("gpu" or "cpu") and why.
+        self.pose_device, self.pose_device_reason = pose_device(ctx, model, pose_on)
+        self.gpu_pose: GpuPose | None = None
+        if self.pose_device == "gpu":
+            try:
+                self.gpu_pose = GpuPose(ctx, model, self.position_vbo, self.normal_vbo)
+            except moderngl.Error as error:  # out of GPU memory, a driver that fails to build
+                self.pose_device, self.pose_device_reason = "cpu", f"the GPU failed: {error}"
+        self._gpu_weights: np.ndarray | None = None  # of the GPU's pose in the buffers
         # The rest pose as any other (its normals from the normal targets when the model has
         # them: they are the file's, not the triangles').
         self.update_pose(np.zeros(model.n_targets))
@@ -564,9 +577,12 @@ class Renderer:
         """Blend and upload the pose at ``weights``, with heat relative to ``reference_weights``
         when given.  ``heat_scale`` (metres) is the hottest motion, by default the largest one
         in the pose; returns the scale used (0 without a reference)."""
+        if self.gpu_pose is not None and reference_weights is None:
+            self._pose_on_gpu(np.array(weights, dtype=np.float64))
+            return 0.0
         blender = self.blender
         positions = blender.positions(weights)
-        if positions is self.positions and reference_weights is None and not self._heat_shown:
+        if positions is self._positions and reference_weights is None and not self._heat_shown:
             return 0.0  # the same pose, already uploaded
         moved = blender.moved if self._shown_by_blender else None
         heat = None
@@ -587,12 +603,46 @@ class Renderer:
         self._shown_by_blender = True
         return 0.0 if heat is None else heat_scale
 
+    def _pose_on_gpu(self, weights: np.ndarray) -> None:
+        """The pose at ``weights`` blended into the buffers by the GPU (the heat cleared)."""
+        if self._gpu_weights is not None and np.array_equal(weights, self._gpu_weights):
+            return  # the same pose, already there
+        self.gpu_pose.pose(weights)
+        self._gpu_weights = weights
+        self._positions = None  # read back when asked for
+        self._shown_by_blender = False
+        if self._heat_shown:
+            self.heat = np.zeros(self.model.n_vertices, np.float32)
+            self.heat_vbo.write(self.heat)
+            self._heat_shown = False
+        self._upload_markers()
+
+    @property
+    def positions(self) -> np.ndarray | None:
+        """(n, 3) float32 positions of the pose in the buffers (a GPU's pose read back when first
+        asked for)."""
+        if self._positions is None and self._gpu_weights is not None:
+            self._positions = self.gpu_pose.read_positions()
+        return self._positions
+
+    def vertex_positions(self, vertices) -> np.ndarray:
+        """(k, 3) float32 positions of some vertices of the pose in the buffers: blended from
+        their rows of the deltas when the GPU's pose has not been read back (markers and pins
+        each frame without a readback)."""
+        vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
+        if self._positions is not None or self._gpu_weights is None:
+            return self.positions[vertices]
+        rows = (3 * vertices[:, None] + np.arange(3)).reshape(-1)
+        moved = self.model.delta_rows[rows] @ self._gpu_weights
+        return (self.model.neutral.reshape(-1)[rows] + moved).reshape(-1, 3).astype(np.float32)
+
     def update(self, positions: np.ndarray, *, normals=None, heat=None, moved=None) -> None:
         """Upload arbitrary positions (e.g. a frozen-vertices pose) with their normals (any
         length: the shader normalises them): of the span of vertices ``moved`` when given (the
         rest as last uploaded), else of all, and the heat when it is shown or cleared."""
         positions = np.ascontiguousarray(positions, dtype=np.float32)
-        self.positions = positions
+        self._positions = positions
+        self._gpu_weights = None  # the buffers hold these positions now
         self._shown_by_blender = False
         if normals is None:
             normals = self.blender.normals(positions)
@@ -631,9 +681,10 @@ class Renderer:
         self.marker_count = count
         if not count:
             return
-        data = np.column_stack(
-            [self.positions[self._selected_vertices], self._selected_axes, self._selected_weights]
-        ).astype(np.float32)
+        data = np.column_stack([
+            self.vertex_positions(self._selected_vertices), self._selected_axes,
+            self._selected_weights,
+        ]).astype(np.float32)  # fmt: skip
         if data.nbytes > self.marker_vbo.size:
             self.marker_vbo.orphan(data.nbytes * 2)
         self.marker_vbo.write(data)
@@ -724,6 +775,8 @@ class Renderer:
                          self.mesh_program, self.wire_program, self.marker_program,
                          self.depth_program):  # fmt: skip
             resource.release()
+        if self.gpu_pose is not None:
+            self.gpu_pose.release()
 
 
 def set_camera(camera: Camera, *programs) -> None:

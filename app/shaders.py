@@ -12,6 +12,8 @@ from pathlib import Path
 
 #: Program name -> the shader stems it is built from (``<stem>.vert`` and ``<stem>.frag``).
 PROGRAMS = ("mesh", "markers", "wire", "depth")
+#: Compute shaders (``<name>.comp``, OpenGL 4.3): the pose blended on the GPU (gpu_pose.py).
+COMPUTE_SHADERS = ("blend", "face_normals", "vertex_normals")
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -34,7 +36,8 @@ def shader_source(filename: str) -> str:
 
 def shader_files() -> list[str]:
     folder = shaders_dir()
-    return sorted(path.name for path in folder.iterdir() if path.suffix in (".vert", ".frag"))
+    stages = (".vert", ".frag", ".comp")
+    return sorted(path.name for path in folder.iterdir() if path.suffix in stages)
 
 
 def build_program(ctx, name: str):
@@ -43,3 +46,8 @@ def build_program(ctx, name: str):
         vertex_shader=shader_source(f"{name}.vert"),
         fragment_shader=shader_source(f"{name}.frag"),
     )
+
+
+def build_compute_shader(ctx, name: str):
+    """A moderngl compute shader from ``<name>.comp``."""
+    return ctx.compute_shader(shader_source(f"{name}.comp"))

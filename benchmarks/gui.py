@@ -182,7 +182,7 @@ def measure(name, model, size, frames):
         "grab_solve_ms": max(grab_solve_off, grab_solve_on), "pick_ms": picking,
         "box_depth_ms": depth, "box_triangles_drawn": drawn,
         "open_to_first_frame_s": opened, "open_to_ready_s": ready,
-        "engage_s": engaged,
+        "engage_s": engaged, "pose_device": renderer.pose_device,
         "deltas_mb": (deltas.data.nbytes + deltas.indices.nbytes + deltas.indptr.nbytes) / 2**20,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         **idle_split, **drag_split, **engaged_split, **rest_split,
@@ -327,6 +327,7 @@ OPENING = (
     ("engage_s", "engage s"),
     ("deltas_mb", "deltas MB"),
     ("peak_rss_mb", "peak RSS MB"),
+    ("pose_device", "pose on", "s"),
 )
 
 

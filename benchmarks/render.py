@@ -12,6 +12,11 @@ changes the weights and times, with the GL pipeline drained between steps (ctx.f
   draw      mesh and selection markers into a 4x multisampled framebuffer
   readback  resolve and read the pixels (offscreen renders and screenshots only)
 
+Then a pose from scratch (every weight new, as an engaged slider drag makes them), blended with
+its normals and uploaded, on the CPU (PoseBlender) and on the GPU (compute shaders,
+app/gpu_pose.py), for the embedded face and rigs of 24,000 x 669 and 100,000 x 1000: "auto" is
+where the posing tool blends on this machine.
+
 Medians over the frames.  The GL renderer and version are printed: llvmpipe on machines with no
 GPU, the vendor's driver where one is present.
 """
@@ -33,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from blendatten_app.camera import Camera  # noqa: E402
+from blendatten_app.gpu_pose import pose_device  # noqa: E402
 from blendatten_app.renderer import (  # noqa: E402
     OffscreenTarget,
     Renderer,
@@ -93,6 +99,31 @@ def measure(ctx, name: str, model: BlendshapeModel, size, frames: int) -> dict:
     return {"model": name, "vertices": model.n_vertices, "triangles": len(model.faces), **medians}
 
 
+def pose_times(ctx, name: str, model: BlendshapeModel, frames: int) -> dict:
+    """ms per pose from scratch, blended, with normals, uploaded and drawable, on each device."""
+    row = {"model": name, "vertices": model.n_vertices, "targets": model.n_targets,
+           "nonzeros": int(model.deltas.nnz)}  # fmt: skip
+    for device in ("cpu", "gpu"):
+        renderer = Renderer(ctx, model, pose_on=device)
+        if renderer.pose_device != device:  # no compute shaders here
+            row[f"{device}_pose"] = float("nan")
+            renderer.release()
+            continue
+        rng = np.random.default_rng(0)
+        times = []
+        for frame in range(frames + 3):
+            weights = rng.uniform(0, 1, model.n_targets)
+            start = time.perf_counter()
+            renderer.update_pose(weights)
+            ctx.finish()
+            if frame >= 3:
+                times.append(1000 * (time.perf_counter() - start))
+        row[f"{device}_pose"] = statistics.median(times)
+        renderer.release()
+    row["auto"] = pose_device(ctx, model, "auto")[0]
+    return row
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="800x800")
@@ -109,8 +140,13 @@ def main() -> int:
         measure(ctx, "embedded face", default_model(), size, args.frames),
         measure(ctx, "synthetic 50k", grid_rig(50_176, 52), size, args.frames),
     ]
+    poses = [
+        pose_times(ctx, "embedded face", default_model(), args.frames),
+        pose_times(ctx, "synthetic 24k", grid_rig(24_000, 669), args.frames),
+        pose_times(ctx, "synthetic 100k", grid_rig(100_000, 1000), args.frames),
+    ]
     if args.json:
-        print(json.dumps({"renderer": info, "rows": rows}, indent=2))
+        print(json.dumps({"renderer": info, "rows": rows, "poses": poses}, indent=2))
         return 0
     print(f"# {info}; medians of {args.frames} frames, ms")
     print(
@@ -120,6 +156,13 @@ def main() -> int:
         print(
             f"{row['model']:<16}{row['vertices']:>9}{row['blend']:>8.2f}{row['normals']:>9.2f}"
             f"{row['upload']:>8.2f}{row['draw']:>8.2f}{row['readback']:>10.2f}{row['total']:>8.2f}"
+        )
+    print(f"\n# a pose from scratch with its normals, uploaded; medians of {args.frames}, ms")
+    print(f"{'model':<16}{'vertices':>9}{'targets':>8}{'cpu':>8}{'gpu':>8}{'auto':>6}")
+    for row in poses:
+        print(
+            f"{row['model']:<16}{row['vertices']:>9}{row['targets']:>8}{row['cpu_pose']:>8.2f}"
+            f"{row['gpu_pose']:>8.2f}{row['auto']:>6}"
         )
     return 0
 

@@ -1,7 +1,13 @@
 """Every shader compiles on the pinned software renderer and exposes what the renderer sets."""
 
 import pytest
-from blendatten_app.shaders import PROGRAMS, build_program, shader_files
+from blendatten_app.shaders import (
+    COMPUTE_SHADERS,
+    PROGRAMS,
+    build_compute_shader,
+    build_program,
+    shader_files,
+)
 
 EXPECTED = {
     "mesh": {
@@ -29,12 +35,20 @@ EXPECTED = {
     },
 }
 
+#: The uniforms of each compute shader (gpu_pose.py sets them).
+COMPUTE_EXPECTED = {
+    "blend": {"u_rows"},
+    "face_normals": {"u_faces"},
+    "vertex_normals": {"u_vertices"},
+}
+
 
 def test_every_shader_file_belongs_to_a_program():
     assert set(shader_files()) == {
         f"{name}.{stage}" for name in PROGRAMS for stage in ("vert", "frag")
-    }
+    } | {f"{name}.comp" for name in COMPUTE_SHADERS}
     assert set(EXPECTED) == set(PROGRAMS)
+    assert set(COMPUTE_EXPECTED) == set(COMPUTE_SHADERS)
 
 
 @pytest.mark.parametrize("name", PROGRAMS)
@@ -50,3 +64,15 @@ def test_program_compiles_with_its_interface(ctx, name):
         assert uniforms == EXPECTED[name]["uniforms"]
     finally:
         program.release()
+
+
+@pytest.mark.parametrize("name", COMPUTE_SHADERS)
+def test_compute_shader_compiles_with_its_uniforms(ctx, name):
+    import moderngl
+
+    shader = build_compute_shader(ctx, name)
+    try:
+        uniforms = {key for key in shader if isinstance(shader[key], moderngl.Uniform)}
+        assert uniforms == COMPUTE_EXPECTED[name]
+    finally:
+        shader.release()

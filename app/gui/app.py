@@ -160,7 +160,7 @@ class PosingApp:
         elif selecting and (not io.want_capture_mouse or viewport.box is not None):
             view = self.view
             picked = viewport.select(
-                io, imgui, self.camera, self.size, scene.positions, scene.renderer.picker,
+                io, imgui, self.camera, self.size, lambda: scene.positions, scene.renderer.picker,
                 state.selection, state.new_axes, scene.renderer.depth_image,
                 pickable=scene.renderer.pick_vertices,
                 brush=(view.brush_radius, view.brush_strength) if view.brush else None,

@@ -503,7 +503,7 @@ def pins_overlay(app, imgui) -> None:
         return
     draw = imgui.get_foreground_draw_list()
     colour, rim = imgui.get_color_u32(PIN_COLOUR), imgui.get_color_u32((0.1, 0.05, 0.0, 1.0))
-    points = app.scene.positions[list(pins)].astype(np.float64)
+    points = app.scene.renderer.vertex_positions(sorted(pins)).astype(np.float64)
     for x, y in app.camera.project(points, *app.size):
         draw.add_rect_filled((x - 4, y - 4), (x + 4, y + 4), colour)
         draw.add_rect((x - 5, y - 5), (x + 5, y + 5), rim)

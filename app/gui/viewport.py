@@ -97,7 +97,7 @@ class Viewport:
         imgui,
         camera: Camera,
         size,
-        positions,
+        positions_of,
         picker,
         selection: Selection,
         axes: str,
@@ -108,6 +108,8 @@ class Viewport:
     ):
         """Click, box and brush selection.  Returns the new selection, or None if unchanged.
 
+        ``positions_of()`` gives the (n, 3) positions of the pose on screen (asked for only when
+        a click, a brush or a box needs them: a GPU's pose is read back then);
         ``picker`` (:class:`~app.picking.Picker`) finds what clicks and the brush hit;
         ``pickable`` ((n,) bool, default all) the vertices that a box or a brush may select;
         ``brush`` (radius in model units, strength), when the brush tool is on;
@@ -123,6 +125,7 @@ class Viewport:
             radius, strength = brush
             if not io.mouse_down[LEFT]:
                 return None
+            positions = positions_of()
             hit = picker.pick(*self.ray(io, camera, size), positions)
             if hit is None:
                 return None
@@ -148,6 +151,7 @@ class Viewport:
         if self.box is not None and imgui.is_mouse_released(LEFT):
             box, self.box = self.box, None
             dragged = math.dist(box.start, box.end) >= DRAG_THRESHOLD
+            positions = positions_of()
             if not dragged:
                 hit = picker.pick(
                     *camera.ray(box.start[0], box.start[1], size[0], size[1]), positions

@@ -1,0 +1,191 @@
+"""The pose blended on the GPU: compute shaders write ``f0 + D w`` and its normals straight into
+a renderer's vertex buffers.
+
+Engaged, a slider drag moves most weights a little every frame (the sliders held at their
+limits change), so each frame needs the whole product ``D w``: reading the deltas alone is 216 MB
+at 100,000 vertices and 1000 targets, over 10 ms on a CPU core, and a fraction of a millisecond
+on a GPU.  A software renderer (llvmpipe) runs the same shaders on the CPU, three to four times
+slower than scipy's product, so :func:`pose_device` keeps the pose on the CPU there.
+
+The GPU sums in float32, the precision it draws in: positions agree with the CPU's float64 blend
+to float32 rounding.  The CPU side reads the pose back only when it asks for it (a pick, a box
+selection); the selection's markers and the pins are blended on the CPU from their own rows.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import scipy.sparse as sp
+
+from blendatten_core.errors import SetupError
+from blendatten_core.geometry import vertex_face_incidence
+from blendatten_core.model import BlendshapeModel
+
+from .shaders import build_compute_shader
+
+#: Where the pose is blended: "auto" (the GPU unless the renderer is software), "gpu" or "cpu".
+POSE_DEVICE_VARIABLE = "BLENDATTEN_POSE_DEVICE"
+#: GL_RENDERER strings of renderers that run on the CPU.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software rasterizer")
+GROUP_SIZE = 64  # the compute shaders' local_size_x
+
+
+def pose_device(ctx, model: BlendshapeModel, wanted: str | None = None) -> tuple[str, str]:
+    """("gpu" or "cpu", why) for a renderer of ``model`` on ``ctx``.  ``wanted`` ("auto", "gpu"
+    or "cpu"; default: the environment's :data:`POSE_DEVICE_VARIABLE`, else "auto") chooses;
+    the GPU needs compute shaders (OpenGL 4.3) and buffers as large as the deltas."""
+    wanted = (wanted or os.environ.get(POSE_DEVICE_VARIABLE) or "auto").strip().lower()
+    if wanted not in ("auto", "gpu", "cpu"):
+        raise SetupError(f"{POSE_DEVICE_VARIABLE}={wanted!r}: expected auto, gpu or cpu")
+    if wanted == "cpu":
+        return "cpu", "asked for"
+    renderer = str(ctx.info.get("GL_RENDERER", ""))
+    if wanted == "auto" and any(name in renderer.lower() for name in SOFTWARE_RENDERERS):
+        return "cpu", f"{renderer} is a software renderer"
+    missing = _unsupported(ctx, model)
+    if missing:
+        return "cpu", missing
+    return "gpu", renderer
+
+
+def _unsupported(ctx, model: BlendshapeModel) -> str | None:
+    """Why ``ctx`` cannot blend ``model`` (None: it can)."""
+    if ctx.version_code < 430:
+        version = f"{ctx.version_code // 100}.{ctx.version_code % 100 // 10}"
+        return f"OpenGL {version} has no compute shaders"
+    if not _has_normal_targets(model) and (model.faces is None or not len(model.faces)):
+        return "the model has no triangles to take normals from"
+    largest = 4 * max(model.deltas.nnz, 3 * len(model.faces) if model.faces is not None else 0)
+    if _has_normal_targets(model):
+        largest = max(largest, 4 * model.normal_deltas.nnz)
+    limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 0))
+    if largest > limit:
+        return (
+            f"the deltas need {largest / 2**20:.0f} MB buffers; the GPU's hold {limit / 2**20:.0f}"
+        )
+    groups = _groups(3 * model.n_vertices)
+    if groups > int(ctx.info.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT", (0,))[0]):
+        return f"{model.n_vertices} vertices are more than one dispatch covers"
+    return None
+
+
+def _groups(count: int) -> int:
+    return max(1, -(-count // GROUP_SIZE))
+
+
+class _SparseRows:
+    """A CSR matrix (float32 values) and its dense offset in GPU buffers: ``offset + M x``."""
+
+    def __init__(self, buffer, matrix: sp.csr_matrix, offset: np.ndarray):
+        """``buffer(data=None, reserve=0)`` makes (and keeps) each GPU buffer."""
+        self.rows = matrix.shape[0]
+        self.buffers = [
+            buffer(matrix.indptr.astype(np.uint32)),
+            buffer(_nonempty(matrix.indices.astype(np.uint32))),
+            buffer(_nonempty(matrix.data.astype(np.float32))),
+            buffer(reserve=4 * max(matrix.shape[1], 1)),  # x
+            buffer(np.ascontiguousarray(offset, np.float32).reshape(-1)),
+        ]
+
+    def blend(self, shader, weights: np.ndarray, out) -> None:
+        if weights.size:
+            self.buffers[3].write(weights.astype(np.float32))
+        for binding, buffer in enumerate(self.buffers):
+            buffer.bind_to_storage_buffer(binding)
+        out.bind_to_storage_buffer(5)
+        shader["u_rows"].value = self.rows
+        shader.run(_groups(self.rows))
+
+
+def _nonempty(values: np.ndarray) -> np.ndarray:
+    """GL buffers cannot be empty: one unread element stands in for none."""
+    return values if values.size else np.zeros(1, values.dtype)
+
+
+def _has_normal_targets(model: BlendshapeModel) -> bool:
+    return model.normal_deltas is not None and model.normals is not None
+
+
+class GpuPose:
+    """A model's pose at given weights, computed on the GPU into ``position_buffer`` and
+    ``normal_buffer`` (tightly packed float32 xyz per vertex, as the renderer draws them): the
+    normals are the blend of the model's normal targets when it has them, else the sums of the
+    area-weighted triangle normals around each vertex (as :class:`~app.renderer.PoseBlender`).
+    Raises moderngl.Error when the GPU cannot make its buffers (having released what it made)."""
+
+    def __init__(self, ctx, model: BlendshapeModel, position_buffer, normal_buffer):
+        self.ctx = ctx
+        self.n_vertices = model.n_vertices
+        self.position_buffer, self.normal_buffer = position_buffer, normal_buffer
+        self._resources: list = []
+        try:
+            self._build(model)
+        except BaseException:
+            self.release()
+            raise
+
+    def _keep(self, resource):
+        self._resources.append(resource)
+        return resource
+
+    def _buffer(self, data=None, *, reserve=0):
+        return self._keep(self.ctx.buffer(data, reserve=reserve))
+
+    def _build(self, model: BlendshapeModel) -> None:
+        ctx = self.ctx
+        self._blend = self._keep(build_compute_shader(ctx, "blend"))
+        self._positions = _SparseRows(self._buffer, model.delta_rows, model.neutral)
+        self._normal_targets = self._face_normals = None
+        if _has_normal_targets(model):
+            normal_rows = model.normal_deltas.tocsr()
+            self._normal_targets = _SparseRows(self._buffer, normal_rows, model.normals)
+            return
+        faces = np.asarray(model.faces)
+        incidence = vertex_face_incidence(faces, model.n_vertices)
+        self.n_faces = len(faces)
+        self._face_normals = self._keep(build_compute_shader(ctx, "face_normals"))
+        self._vertex_normals = self._keep(build_compute_shader(ctx, "vertex_normals"))
+        self._corners = self._buffer(np.ascontiguousarray(faces, np.uint32))
+        self._face_normal_values = self._buffer(reserve=12 * self.n_faces)
+        self._face_starts = self._buffer(incidence.indptr.astype(np.uint32))
+        self._around = self._buffer(incidence.indices.astype(np.uint32))
+
+    def pose(self, weights: np.ndarray) -> None:
+        """Blend the pose at ``weights`` (and its normals) into the buffers."""
+        weights = np.asarray(weights, np.float64)
+        ctx = self.ctx
+        self._positions.blend(self._blend, weights, self.position_buffer)
+        ctx.memory_barrier()  # the writes are seen by the passes and the draws that follow
+        if self._normal_targets is not None:
+            self._normal_targets.blend(self._blend, weights, self.normal_buffer)
+        else:
+            self.position_buffer.bind_to_storage_buffer(0)
+            self._corners.bind_to_storage_buffer(1)
+            self._face_normal_values.bind_to_storage_buffer(2)
+            self._face_normals["u_faces"].value = self.n_faces
+            self._face_normals.run(_groups(self.n_faces))
+            ctx.memory_barrier()
+            for binding, buffer in enumerate(
+                (self._face_starts, self._around, self._face_normal_values, self.normal_buffer)
+            ):
+                buffer.bind_to_storage_buffer(binding)
+            self._vertex_normals["u_vertices"].value = self.n_vertices
+            self._vertex_normals.run(_groups(self.n_vertices))
+        ctx.memory_barrier()
+
+    def read_positions(self) -> np.ndarray:
+        """(n, 3) float32 positions of the last pose, read back from the GPU."""
+        data = self.position_buffer.read(size=12 * self.n_vertices)
+        return np.frombuffer(data, np.float32).reshape(-1, 3).copy()
+
+    def read_normals(self) -> np.ndarray:
+        """(n, 3) float32 normals (not of unit length) of the last pose."""
+        data = self.normal_buffer.read(size=12 * self.n_vertices)
+        return np.frombuffer(data, np.float32).reshape(-1, 3).copy()
+
+    def release(self) -> None:
+        for resource in self._resources:
+            resource.release()
+        self._resources = []

@@ -1,0 +1,279 @@
+"""The pose blended on the GPU (compute shaders; here the software renderer runs them) is the CPU's
+blend to float32 rounding, draws the same pixels, and is read back only when the CPU side asks
+for it; where the GPU cannot, or should not, blend, the CPU does."""
+
+import numpy as np
+import pytest
+from reference import grid_mesh
+from test_render import render
+
+from blendatten_core import BlendshapeModel, Selection
+from blendatten_core.errors import SetupError
+from blendatten_core.geometry import unit_normals, vertex_normals
+
+EPS32 = float(np.finfo(np.float32).eps)
+
+
+def grid_rig(rng, side=16, m=12) -> BlendshapeModel:
+    """A wavy grid with overlapping sparse targets, each moving a patch of it."""
+    rest, faces = grid_mesh(side, spacing=0.1)
+    rest[:, 2] = 0.05 * np.sin(rest[:, 0] * 7) * np.cos(rest[:, 1] * 5)
+    deltas = rng.normal(scale=0.02, size=(m, side * side, 3))
+    deltas[rng.random((m, side * side)) < 0.7] = 0.0
+    return BlendshapeModel(rest, deltas, [f"t{i}" for i in range(m)], faces=faces)
+
+
+def drawn(renderer) -> tuple[np.ndarray, np.ndarray]:
+    """The positions and the unit normals in the renderer's buffers (what the GPU draws)."""
+    positions, normals = (np.frombuffer(buffer.read(), np.float32).reshape(-1, 3)
+                          for buffer in (renderer.position_vbo, renderer.normal_vbo))  # fmt: skip
+    return positions, unit_normals(normals)
+
+
+@pytest.fixture
+def renderers(ctx):
+    from blendatten_app.renderer import Renderer
+
+    made = []
+
+    def make(model, pose_on):
+        renderer = Renderer(ctx, model, pose_on=pose_on)
+        made.append(renderer)
+        return renderer
+
+    yield make
+    for renderer in made:
+        renderer.release()
+
+
+def test_gpu_poses_are_the_float64_blend_to_float32_rounding(renderers, rng):
+    model = grid_rig(rng)
+    gpu = renderers(model, "gpu")
+    assert gpu.pose_device == "gpu" and gpu.gpu_pose is not None
+    D = model.deltas.toarray()
+    for step in range(12):
+        weights = rng.uniform(-0.5, 1.5, model.n_targets) * (rng.random(model.n_targets) < 0.7)
+        if step == 11:
+            weights[:] = 0.0  # back to rest
+        gpu.update_pose(weights)
+        exact = model.neutral.reshape(-1) + D @ weights
+        positions, normals = drawn(gpu)
+        # float32 sums: a rounding for each term of a row, and one for the neutral.
+        terms = np.abs(model.neutral.reshape(-1)) + np.abs(D) @ np.abs(weights)
+        bound = (np.count_nonzero(D, axis=1) + 2) * EPS32 * terms
+        assert np.all(np.abs(positions.reshape(-1) - exact) <= bound)
+        # The normals of the float64 pose, to the rounding of positions in float32 over the
+        # grid's 0.1 spacing.
+        expected = vertex_normals(exact.reshape(-1, 3), model.faces)
+        assert np.abs(normals - expected).max() < 1e-5
+        np.testing.assert_array_equal(gpu.positions, positions)  # read back: the same
+
+
+def test_the_gpu_blends_the_normal_targets_of_a_model_that_has_them(renderers):
+    neutral = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    tilted = np.tile([0.6, 0.0, 0.8], (4, 1))  # the triangles say (0, 0, 1)
+    turned = np.tile([-0.4, 0.1, 0.0], (1, 4, 1))
+    model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]],
+                            normals=tilted, normal_deltas=turned)  # fmt: skip
+    gpu = renderers(model, "gpu")
+    np.testing.assert_allclose(drawn(gpu)[1], tilted, atol=1e-6)
+    gpu.update_pose(np.ones(1))
+    np.testing.assert_allclose(drawn(gpu)[1], unit_normals(tilted + turned[0]), atol=1e-6)
+
+
+def test_a_gpu_pose_draws_the_pixels_of_the_cpu_pose(ctx, renderers, rng):
+    from blendatten_app.camera import Camera
+    from blendatten_app.renderer import RenderOptions
+
+    from blendatten_core.resources import default_model
+
+    face = default_model()
+    gpu, cpu = renderers(face, "gpu"), renderers(face, "cpu")
+    weights = rng.uniform(0, 1, face.n_targets)
+    selection = Selection.from_vertices(np.arange(0, face.n_vertices, 97))
+    for renderer in (gpu, cpu):
+        renderer.set_selection(selection)
+        renderer.update_pose(weights)
+    low, high = face.neutral.min(axis=0), face.neutral.max(axis=0)
+    camera = Camera.framing(low, high, view="three-quarter", aspect=1.0)
+    for options in (RenderOptions(), RenderOptions(wireframe=True)):
+        images = [render(ctx, renderer, camera, (200, 200), options).astype(int)
+                  for renderer in (gpu, cpu)]  # fmt: skip
+        assert np.abs(images[0] - images[1]).max() <= 1
+
+
+def test_the_gpu_pose_is_read_back_only_when_asked_for(renderers, rng, monkeypatch):
+    """A drag's frames, markers shown, read nothing back; a pick reads the pose once."""
+    from blendatten_app import gpu_pose
+
+    reads = []
+    read = gpu_pose.GpuPose.read_positions
+    monkeypatch.setattr(gpu_pose.GpuPose, "read_positions",
+                        lambda self: reads.append(1) or read(self))  # fmt: skip
+    model = grid_rig(rng)
+    gpu, cpu = renderers(model, "gpu"), renderers(model, "cpu")
+    held = np.array([17, 40, 200])
+    for renderer in (gpu, cpu):
+        renderer.set_selection(Selection.from_vertices(held))
+    weights = np.zeros(model.n_targets)
+    for value in np.linspace(0, 1, 10):
+        weights = weights.copy()
+        weights[3] = value
+        gpu.update_pose(weights)
+    assert reads == []
+    markers = np.frombuffer(gpu.marker_vbo.read(), np.float32)[: 7 * len(held)].reshape(-1, 7)
+    exact = model.neutral + (model.deltas @ weights).reshape(-1, 3)
+    np.testing.assert_allclose(markers[:, :3], exact[held], atol=1e-6)
+    np.testing.assert_allclose(gpu.vertex_positions(held), exact[held], atol=1e-6)
+    cpu.update_pose(weights)
+    origin, direction = np.array([0.75, 0.75, 5.0]), np.array([0.0, 0.0, -1.0])
+    hit = gpu.picker.pick(origin, direction, gpu.positions)
+    assert reads == [1]
+    expected = cpu.picker.pick(origin, direction, cpu.positions)
+    assert (hit.triangle, hit.vertex) == (expected.triangle, expected.vertex)
+    np.testing.assert_allclose(hit.point, expected.point, atol=1e-6)
+    gpu.positions, gpu.vertex_positions(held)
+    assert reads == [1]  # kept until the pose changes
+
+
+def test_heat_maps_and_given_positions_are_the_cpus_and_the_gpu_takes_over_after(renderers, rng):
+    model = grid_rig(rng)
+    gpu, cpu = renderers(model, "gpu"), renderers(model, "cpu")
+    weights = rng.uniform(0, 1, model.n_targets)
+    rest = np.zeros(model.n_targets)
+    for renderer in (gpu, cpu):
+        renderer.update_pose(weights, reference_weights=rest)
+    np.testing.assert_array_equal(gpu.heat, cpu.heat)
+    assert gpu.heat.max() > 0
+    gpu.update_pose(weights)  # the heat map off: the GPU again, the heat cleared
+    assert not gpu.heat.any()
+    assert not np.frombuffer(gpu.heat_vbo.read(), np.float32).any()
+    np.testing.assert_allclose(gpu.positions, cpu.positions, atol=1e-6)
+    # Positions from elsewhere (a frozen pose), then the GPU's last weights again: posed again.
+    frozen = model.neutral.astype(np.float32)
+    gpu.update(frozen)
+    np.testing.assert_array_equal(gpu.positions, frozen)
+    gpu.update_pose(weights)
+    np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
+
+
+class FakeContext:
+    def __init__(self, version=450, renderer="NVIDIA H100/PCIe/SSE2", block=2**31):
+        self.version_code = version
+        self.info = {"GL_RENDERER": renderer, "GL_MAX_SHADER_STORAGE_BLOCK_SIZE": block,
+                     "GL_MAX_COMPUTE_WORK_GROUP_COUNT": (65535, 65535, 65535)}  # fmt: skip
+
+
+def test_where_poses_are_blended(ctx, rng, monkeypatch):
+    from blendatten_app.gpu_pose import POSE_DEVICE_VARIABLE, pose_device
+
+    model = grid_rig(rng)
+    monkeypatch.delenv(POSE_DEVICE_VARIABLE, raising=False)
+    device, why = pose_device(ctx, model)  # llvmpipe: the CPU blends faster than it does
+    assert device == "cpu" and "software renderer" in why
+    assert pose_device(ctx, model, "gpu")[0] == "gpu"
+    assert pose_device(FakeContext(), model) == ("gpu", "NVIDIA H100/PCIe/SSE2")
+    monkeypatch.setenv(POSE_DEVICE_VARIABLE, "cpu")
+    assert pose_device(FakeContext(), model) == ("cpu", "asked for")
+    monkeypatch.setenv(POSE_DEVICE_VARIABLE, "GPU ")
+    assert pose_device(ctx, model)[0] == "gpu"
+    monkeypatch.setenv(POSE_DEVICE_VARIABLE, "fast")
+    with pytest.raises(SetupError, match=f"{POSE_DEVICE_VARIABLE}='fast'"):
+        pose_device(ctx, model)
+    monkeypatch.delenv(POSE_DEVICE_VARIABLE)
+    device, why = pose_device(FakeContext(version=410), model)
+    assert device == "cpu" and "OpenGL 4.1 has no compute shaders" in why
+    small = FakeContext(block=4 * model.deltas.nnz - 4)
+    device, why = pose_device(small, model)
+    assert device == "cpu" and "buffers" in why
+    faceless = BlendshapeModel(model.neutral, model.deltas, model.names)
+    assert pose_device(FakeContext(), faceless)[0] == "cpu"
+
+
+def test_a_renderer_whose_gpu_fails_blends_on_the_cpu(ctx, rng, monkeypatch):
+    import moderngl
+    from blendatten_app import gpu_pose
+    from blendatten_app.renderer import Renderer
+
+    def fail(*args, **kwargs):
+        raise moderngl.Error("out of memory")
+
+    monkeypatch.setattr(gpu_pose.GpuPose, "__init__", fail)
+    model = grid_rig(rng)
+    renderer = Renderer(ctx, model, pose_on="gpu")
+    try:
+        assert renderer.pose_device == "cpu" and "out of memory" in renderer.pose_device_reason
+        weights = rng.uniform(0, 1, model.n_targets)
+        renderer.update_pose(weights)
+        exact = model.neutral + (model.deltas @ weights).reshape(-1, 3)
+        np.testing.assert_allclose(renderer.positions, exact, atol=1e-6)
+    finally:
+        renderer.release()
+
+
+def test_the_posing_tool_poses_on_the_gpu_when_told_to(monkeypatch):
+    """Engaged slider drags, markers and a box selection, with the pose on the GPU."""
+    from blendatten_app import gpu_pose
+    from blendatten_app.gui import state as edits
+    from blendatten_app.gui.window import HeadlessHost
+    from gui_driver import Driver
+
+    from blendatten_core.resources import default_model
+
+    monkeypatch.setenv(gpu_pose.POSE_DEVICE_VARIABLE, "gpu")
+    reads = []
+    read = gpu_pose.GpuPose.read_positions
+    monkeypatch.setattr(gpu_pose.GpuPose, "read_positions",
+                        lambda self: reads.append(1) or read(self))  # fmt: skip
+    face = default_model()
+    host = HeadlessHost(face, size=(900, 700))
+    try:
+        app, driver = host.app, Driver(host)
+        driver.frames(2)
+        assert app.scene.renderer.pose_device == "gpu"
+        app.edit(edits.set_selection, Selection.from_vertices(np.arange(0, face.n_vertices, 301)))
+        app.action_toggle_attenuation()
+        driver.frames(1)
+        slider = face.names.index("jawOpen")
+        reads.clear()  # opening framed the face on the pose read back
+        for value in np.linspace(0.1, 0.8, 8):
+            app.edit(edits.set_slider, face, slider, value, merge="drag")
+            driver.frames(1)
+        assert reads == []
+        exact = face.neutral + (face.deltas @ app.applied).reshape(-1, 3)
+        np.testing.assert_allclose(app.scene.positions, exact, atol=1e-6)
+        assert app.applied[slider] != app.posing.state.sliders[slider]  # corrected
+        # A box over the middle of the view selects what it sees of the GPU's pose.
+        app.action_toggle_attenuation()
+        driver.frames(1)
+        centre = np.array(app.size) / 2
+        driver.drag(tuple(centre - 60), tuple(centre + 60))
+        assert len(app.posing.state.selection.vertices) > 0
+    finally:
+        host.close()
+
+
+def test_a_gpu_pose_that_fails_halfway_releases_what_it_made(ctx, rng, monkeypatch):
+    import moderngl
+    from blendatten_app.gpu_pose import GpuPose
+
+    model = grid_rig(rng)
+    made, released = [], []
+    make = ctx.buffer
+
+    def buffer(*args, **kwargs):
+        if len(made) == 6:
+            raise moderngl.Error("out of memory")
+        made.append(make(*args, **kwargs))
+        release = made[-1].release
+        made[-1].release = lambda: released.append(1) or release()
+        return made[-1]
+
+    positions, normals = ctx.buffer(reserve=12 * model.n_vertices), ctx.buffer(reserve=12)
+    monkeypatch.setattr(ctx, "buffer", buffer)
+    with pytest.raises(moderngl.Error, match="out of memory"):
+        GpuPose(ctx, model, positions, normals)
+    monkeypatch.undo()
+    assert len(made) == 6 and len(released) == 6
+    positions.release()
+    normals.release()
