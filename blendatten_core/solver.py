@@ -330,11 +330,15 @@ class _Modes:
         return cls(columns, rows, np.minimum(mu, 1.0))
 
 
+#: A move of at most one in this many sliders takes its block of ``G`` for its metrics.
+FEW_SLIDERS_MOVED = 8
+
+
 class _GramTimes:
-    """``G x`` for the corrections whose metrics are asked, frame after frame: those of a slider
-    drag while the same sliders stay at their limits lie on a line, so their metrics cost O(m)
-    a frame (:class:`LinearSteps`) instead of a pass over the m^2 entries of ``G`` (8 MB at
-    m = 1000)."""
+    """``G x`` for the moves whose metrics are asked, frame after frame: the requested moves of
+    a slider drag lie on a line, and so do its corrections while the same sliders stay at their
+    limits, so their metrics cost O(m) a frame (:class:`LinearSteps`) instead of a pass over the
+    m^2 entries of ``G`` (8 MB at m = 1000).  One for each kind of move: each keeps one line."""
 
     def __init__(self, model: BlendshapeModel):
         self._model = model  # its Gram matrix when first needed (it may be on its way)
@@ -358,8 +362,10 @@ class _Held:
     weighted_rows: np.ndarray  # L^1/2 S
     selected_mass: float
     default_alpha: float
-    #: G times the corrections whose metrics are asked, frame after frame (a cache)
-    gram_times: _GramTimes
+    #: G times the requested moves and the corrections whose metrics are asked, frame after
+    #: frame (caches)
+    requested_gram_times: _GramTimes
+    correction_gram_times: _GramTimes
 
     @classmethod
     def of(cls, model: BlendshapeModel, selection: Selection) -> _Held:
@@ -369,7 +375,7 @@ class _Held:
         weighted = np.sqrt(selection.weights)[:, None] * rows
         return cls(
             model, selection, rows, weighted, selected, _ratio(selected, unselected),
-            _GramTimes(model),
+            _GramTimes(model), _GramTimes(model),
         )  # fmt: skip
 
     def metrics(self, dw1: np.ndarray, dw2: np.ndarray) -> SolveMetrics:
@@ -381,9 +387,10 @@ class _Held:
 
         def unselected_norm(x: np.ndarray, gram_times) -> float:
             # x^T P x = x^T G x - x^T S^T L S x; rounding can leave a tiny negative.  A move of
-            # a few sliders (a drag from the reference) needs only their block of G.
+            # a few sliders (a drag from the reference) needs only their block of G, a fraction
+            # of what a new line's two products cost.
             used = np.flatnonzero(x)
-            if used.size <= len(x) // 2:
+            if used.size <= len(x) // FEW_SLIDERS_MOVED:
                 x_used = x[used]
                 x_G_x = x_used @ G[np.ix_(used, used)] @ x_used
                 S_x = S[:, used] @ x_used
@@ -391,8 +398,12 @@ class _Held:
                 x_G_x, S_x = x @ gram_times(x), S @ x
             return float(np.sqrt(max(x_G_x - (L * S_x**2).sum(), 0.0)))
 
-        requested = unselected_norm(dw1, G.__matmul__)
-        deviates = unselected_norm(deviation, self.gram_times) / requested if requested > 0 else 0.0
+        requested = unselected_norm(dw1, self.requested_gram_times)
+        deviates = (
+            unselected_norm(deviation, self.correction_gram_times) / requested
+            if requested > 0
+            else 0.0
+        )
         root = np.sqrt(L)
         return SolveMetrics(
             selected_motion_before=float(np.linalg.norm(S @ dw1)),

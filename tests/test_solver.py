@@ -513,6 +513,44 @@ def test_metrics_along_a_bounded_drag_match_their_definitions_every_frame(rng):
         assert result.metrics.unselected_deviation == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
+def test_metrics_of_a_drag_after_point_drags_step_along_its_line(rng):
+    """A slider dragged from a pose that point drags made (most sliders away from the reference):
+    the requested moves lie on a line, so their G products are stepped, not formed each frame;
+    the metrics still match their definitions every frame."""
+    multiplied = []
+
+    class CountedGram(np.ndarray):
+        def __matmul__(self, other):
+            if np.ndim(other) == 1:
+                multiplied.append(np.array(other))
+            return np.asarray(self) @ other
+
+    model = with_ranges(random_model(rng, n=60, m=16), seed=5)
+    selection = Selection.from_vertices([0, 1, 2, 3], "xyz")
+    solver = AttenuationSolver(model, selection, bounds=True)
+    D = model.deltas.toarray()
+    others = np.delete(D, selection.coordinates, axis=0)
+    low, high = model.ranges.T
+    w_ref = np.clip(rng.uniform(-0.2, 0.8, 16), low, high)
+    w_start = np.clip(w_ref + rng.normal(scale=0.2, size=16), low, high)  # the point drags'
+    assert solver.solve(w_start, w_ref).metrics.unselected_deviation >= 0.0
+    model.__dict__["_gram"] = model.gram.view(CountedGram)
+    requested_moves = []
+    for value in [*np.linspace(0.0, 1.0, 30), *np.linspace(1.0, 0.0, 30)]:
+        w_slider = w_start.copy()
+        w_slider[4] = value
+        result = solver.solve(w_slider, w_ref)
+        dw1, dw2 = w_slider - w_ref, result.weights - w_ref
+        requested_moves.append(dw1)
+        requested = np.linalg.norm(others @ dw1)
+        expected = np.linalg.norm(others @ (dw2 - dw1)) / requested
+        assert result.metrics.unselected_deviation == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    products_of_requested = [x for x in multiplied
+                             if any(np.array_equal(x, move) for move in requested_moves)]  # fmt: skip
+    assert np.count_nonzero(requested_moves[0]) > 16 // 2  # a product each frame, unstepped
+    assert len(products_of_requested) <= 2  # the line's two ends
+
+
 @pytest.mark.parametrize("bounds, sparse", [(False, 0.0), (True, 0.0), (False, 0.1), (True, 0.1)])
 def test_per_frame_work_never_touches_the_rows_of_d(rng, monkeypatch, bounds, sparse):
     """After a selection change, slider and a changes use only k x m and m x m quantities."""
