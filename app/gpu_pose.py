@@ -9,7 +9,8 @@ slower than scipy's product, so :func:`pose_device` keeps the pose on the CPU th
 
 The GPU sums in float32, the precision it draws in: positions agree with the CPU's float64 blend
 to float32 rounding.  The CPU side reads the pose back only when it asks for it (a pick, a box
-selection); the selection's markers and the pins are blended on the CPU from their own rows.
+selection); the selection markers' positions are copied on the GPU, and the renderer blends the
+few pins from their own rows.
 """
 
 from __future__ import annotations
@@ -27,9 +28,17 @@ from .shaders import build_compute_shader
 
 #: Where the pose is blended: "auto" (the GPU unless the renderer is software), "gpu" or "cpu".
 POSE_DEVICE_VARIABLE = "BLENDATTEN_POSE_DEVICE"
-#: GL_RENDERER strings of renderers that run on the CPU.
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software rasterizer")
+#: Parts of the GL_RENDERER strings of renderers that run on the CPU (Mesa's, SwiftShader,
+#: Windows' fallback).
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software",
+                      "microsoft basic render")  # fmt: skip
 GROUP_SIZE = 64  # the compute shaders' local_size_x
+
+
+def software_renderer(ctx) -> bool:
+    """Whether ``ctx`` rasterises on the CPU."""
+    renderer = str(ctx.info.get("GL_RENDERER", "")).lower()
+    return any(name in renderer for name in SOFTWARE_RENDERERS)
 
 
 def pose_device(ctx, model: BlendshapeModel, wanted: str | None = None) -> tuple[str, str]:
@@ -42,7 +51,7 @@ def pose_device(ctx, model: BlendshapeModel, wanted: str | None = None) -> tuple
     if wanted == "cpu":
         return "cpu", "asked for"
     renderer = str(ctx.info.get("GL_RENDERER", ""))
-    if wanted == "auto" and any(name in renderer.lower() for name in SOFTWARE_RENDERERS):
+    if wanted == "auto" and software_renderer(ctx):
         return "cpu", f"{renderer} is a software renderer"
     missing = _unsupported(ctx, model)
     if missing:
@@ -65,9 +74,10 @@ def _unsupported(ctx, model: BlendshapeModel) -> str | None:
         return (
             f"the deltas need {largest / 2**20:.0f} MB buffers; the GPU's hold {limit / 2**20:.0f}"
         )
-    groups = _groups(3 * model.n_vertices)
+    faces = len(model.faces) if model.faces is not None else 0
+    groups = _groups(max(3 * model.n_vertices, faces))
     if groups > int(ctx.info.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT", (0,))[0]):
-        return f"{model.n_vertices} vertices are more than one dispatch covers"
+        return f"{model.n_vertices} vertices and {faces} triangles are more than a dispatch covers"
     return None
 
 
@@ -113,15 +123,25 @@ class GpuPose:
     ``normal_buffer`` (tightly packed float32 xyz per vertex, as the renderer draws them): the
     normals are the blend of the model's normal targets when it has them, else the sums of the
     area-weighted triangle normals around each vertex (as :class:`~app.renderer.PoseBlender`).
-    Raises moderngl.Error when the GPU cannot make its buffers (having released what it made)."""
+    Raises moderngl.Error when the GPU cannot make its buffers (having released what it made).
+    """
 
     def __init__(self, ctx, model: BlendshapeModel, position_buffer, normal_buffer):
+        import moderngl
+
         self.ctx = ctx
-        self.n_vertices = model.n_vertices
+        self.n_vertices, self.n_targets = model.n_vertices, model.n_targets
         self.position_buffer, self.normal_buffer = position_buffer, normal_buffer
         self._resources: list = []
+        self._gather = self._marker_vertices = None
+        self._markers = 0
         try:
+            _ = ctx.error  # reading it clears it: what follows is this build's
             self._build(model)
+            # moderngl does not raise when GL runs out of memory: the buffers exist, empty.
+            error = ctx.error
+            if error != "GL_NO_ERROR":
+                raise moderngl.Error(f"the GPU could not make the pose's buffers ({error})")
         except BaseException:
             self.release()
             raise
@@ -152,9 +172,36 @@ class GpuPose:
         self._face_starts = self._buffer(incidence.indptr.astype(np.uint32))
         self._around = self._buffer(incidence.indices.astype(np.uint32))
 
+    def set_marker_vertices(self, vertices: np.ndarray) -> None:
+        """The vertices of the selection markers, in the order of the marker buffer."""
+        if self._marker_vertices is not None:
+            self._resources.remove(self._marker_vertices)
+            self._marker_vertices.release()
+            self._marker_vertices = None
+        self._markers = len(vertices)
+        if self._markers:
+            if self._gather is None:
+                self._gather = self._keep(build_compute_shader(self.ctx, "gather_markers"))
+            self._marker_vertices = self._buffer(np.ascontiguousarray(vertices, np.uint32))
+
+    def write_marker_positions(self, marker_buffer) -> None:
+        """Copy the pose's positions of the marker vertices into ``marker_buffer`` (7 floats a
+        marker: position, axes, weight), on the GPU: no per-frame work on the CPU however large
+        the selection."""
+        if not self._markers:
+            return
+        self.position_buffer.bind_to_storage_buffer(0)
+        self._marker_vertices.bind_to_storage_buffer(1)
+        marker_buffer.bind_to_storage_buffer(2)
+        self._gather["u_markers"].value = self._markers
+        self._gather.run(_groups(self._markers))
+        self.ctx.memory_barrier()
+
     def pose(self, weights: np.ndarray) -> None:
         """Blend the pose at ``weights`` (and its normals) into the buffers."""
         weights = np.asarray(weights, np.float64)
+        if weights.shape != (self.n_targets,):
+            raise ValueError(f"{weights.shape} weights for a model of {self.n_targets} targets")
         ctx = self.ctx
         self._positions.blend(self._blend, weights, self.position_buffer)
         ctx.memory_barrier()  # the writes are seen by the passes and the draws that follow

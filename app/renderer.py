@@ -399,6 +399,9 @@ def distinct(indices: np.ndarray, size: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
+#: At most this many vertices' positions are blended from their rows rather than read back from
+#: the GPU (a readback of the pose stalls until the GPU is done; a few rows cost microseconds).
+FEW_VERTICES = 64
 #: Blends kept up to date between two from scratch (rounding in float64 stays below 1e-13).
 EXACT_EVERY = 256
 #: Steps shorter than this (relative to the weights) keep no direction.
@@ -471,6 +474,8 @@ class Renderer:
 
         self.ctx = ctx
         self.model = model
+        #: Where poses are blended ("gpu" or "cpu") and why.
+        self.pose_device, self.pose_device_reason = pose_device(ctx, model, pose_on)
         self.blender = PoseBlender(model)
         self._moderngl = moderngl
         self.mesh_program = build_program(ctx, "mesh")
@@ -516,15 +521,14 @@ class Renderer:
         self._heat_shown = False  # the buffer holds a heat map
         self._shown_by_blender = False  # the buffer holds the blender's pose (else update()'s)
         self._positions: np.ndarray | None = None  # (n, 3) float32, as uploaded
-        #: Where poses are blended ("gpu" or "cpu") and why.
-        self.pose_device, self.pose_device_reason = pose_device(ctx, model, pose_on)
         self.gpu_pose: GpuPose | None = None
         if self.pose_device == "gpu":
             try:
                 self.gpu_pose = GpuPose(ctx, model, self.position_vbo, self.normal_vbo)
-            except moderngl.Error as error:  # out of GPU memory, a driver that fails to build
+            except (moderngl.Error, FileNotFoundError) as error:  # out of memory, no shader
                 self.pose_device, self.pose_device_reason = "cpu", f"the GPU failed: {error}"
         self._gpu_weights: np.ndarray | None = None  # of the GPU's pose in the buffers
+        self._markers_laid_out_for: Selection | None = None  # the axes and weights written
         # The rest pose as any other (its normals from the normal targets when the model has
         # them: they are the file's, not the triangles').
         self.update_pose(np.zeros(model.n_targets))
@@ -626,11 +630,12 @@ class Renderer:
         return self._positions
 
     def vertex_positions(self, vertices) -> np.ndarray:
-        """(k, 3) float32 positions of some vertices of the pose in the buffers: blended from
-        their rows of the deltas when the GPU's pose has not been read back (markers and pins
-        each frame without a readback)."""
+        """(k, 3) float32 positions of some vertices of the pose in the buffers: for a few
+        vertices (the pins drawn each frame) blended from their rows of the deltas while the
+        GPU's pose has not been read back, else from the pose."""
         vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
-        if self._positions is not None or self._gpu_weights is None:
+        few = vertices.size <= FEW_VERTICES
+        if self._positions is not None or self._gpu_weights is None or not few:
             return self.positions[vertices]
         rows = (3 * vertices[:, None] + np.arange(3)).reshape(-1)
         moved = self.model.delta_rows[rows] @ self._gpu_weights
@@ -674,6 +679,8 @@ class Renderer:
         axes[slot, axis] = 1.0
         np.maximum.at(weights, slot, selection.weights.astype(np.float32))
         self._selected_axes, self._selected_weights = axes, weights
+        if self.gpu_pose is not None:
+            self.gpu_pose.set_marker_vertices(self._selected_vertices)
         self._upload_markers()
 
     def _upload_markers(self) -> None:
@@ -681,13 +688,18 @@ class Renderer:
         self.marker_count = count
         if not count:
             return
-        data = np.column_stack([
-            self.vertex_positions(self._selected_vertices), self._selected_axes,
-            self._selected_weights,
-        ]).astype(np.float32)  # fmt: skip
-        if data.nbytes > self.marker_vbo.size:
-            self.marker_vbo.orphan(data.nbytes * 2)
-        self.marker_vbo.write(data)
+        on_gpu = self._positions is None and self._gpu_weights is not None
+        if not (on_gpu and self._markers_laid_out_for is self._selection):
+            # The axes and weights (and the positions, unless the GPU copies them in).
+            positions = np.zeros((count, 3)) if on_gpu else self.positions[self._selected_vertices]
+            data = np.column_stack([positions, self._selected_axes, self._selected_weights])
+            data = data.astype(np.float32)
+            if data.nbytes > self.marker_vbo.size:
+                self.marker_vbo.orphan(data.nbytes * 2)
+            self.marker_vbo.write(data)
+            self._markers_laid_out_for = self._selection
+        if on_gpu:
+            self.gpu_pose.write_marker_positions(self.marker_vbo)
 
     # -- drawing ---------------------------------------------------------------------------------
 

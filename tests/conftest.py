@@ -6,6 +6,9 @@ from pathlib import Path
 os.environ["BLENDATTEN_STATE_DIR"] = tempfile.mkdtemp(prefix="blendatten-state-")
 # The cache of parsed OBJ target sets too.
 os.environ["BLENDATTEN_CACHE_DIR"] = tempfile.mkdtemp(prefix="blendatten-cache-")
+# Poses blended on the CPU, as on the software renderer, whatever GPU the machine has: the tests
+# of the CPU's blender go through renderers; tests of the GPU's ask for it (test_gpu_pose.py).
+os.environ["BLENDATTEN_POSE_DEVICE"] = "cpu"
 
 import numpy as np
 import pytest

@@ -14,8 +14,9 @@ from blendatten_core.geometry import unit_normals, vertex_normals
 EPS32 = float(np.finfo(np.float32).eps)
 
 
-def grid_rig(rng, side=16, m=12) -> BlendshapeModel:
-    """A wavy grid with overlapping sparse targets, each moving a patch of it."""
+def grid_rig(rng, side=15, m=12) -> BlendshapeModel:
+    """A wavy grid with overlapping sparse targets, each moving a patch of it (225 vertices and
+    392 triangles: each pass ends in a part of a work group)."""
     rest, faces = grid_mesh(side, spacing=0.1)
     rest[:, 2] = 0.05 * np.sin(rest[:, 0] * 7) * np.cos(rest[:, 1] * 5)
     deltas = rng.normal(scale=0.02, size=(m, side * side, 3))
@@ -102,8 +103,15 @@ def test_a_gpu_pose_draws_the_pixels_of_the_cpu_pose(ctx, renderers, rng):
         assert np.abs(images[0] - images[1]).max() <= 1
 
 
+def markers_of(renderer) -> np.ndarray:
+    """(k, 7) the marker buffer: position, axes, weight of each selected vertex."""
+    count = renderer.marker_count
+    return np.frombuffer(renderer.marker_vbo.read(), np.float32)[: 7 * count].reshape(-1, 7)
+
+
 def test_the_gpu_pose_is_read_back_only_when_asked_for(renderers, rng, monkeypatch):
-    """A drag's frames, markers shown, read nothing back; a pick reads the pose once."""
+    """A drag's frames, markers shown (however many), read nothing back; a pick reads the pose
+    once."""
     from blendatten_app import gpu_pose
 
     reads = []
@@ -121,9 +129,8 @@ def test_the_gpu_pose_is_read_back_only_when_asked_for(renderers, rng, monkeypat
         weights[3] = value
         gpu.update_pose(weights)
     assert reads == []
-    markers = np.frombuffer(gpu.marker_vbo.read(), np.float32)[: 7 * len(held)].reshape(-1, 7)
     exact = model.neutral + (model.deltas @ weights).reshape(-1, 3)
-    np.testing.assert_allclose(markers[:, :3], exact[held], atol=1e-6)
+    np.testing.assert_allclose(markers_of(gpu)[:, :3], exact[held], atol=1e-6)
     np.testing.assert_allclose(gpu.vertex_positions(held), exact[held], atol=1e-6)
     cpu.update_pose(weights)
     origin, direction = np.array([0.75, 0.75, 5.0]), np.array([0.0, 0.0, -1.0])
@@ -134,6 +141,20 @@ def test_the_gpu_pose_is_read_back_only_when_asked_for(renderers, rng, monkeypat
     np.testing.assert_allclose(hit.point, expected.point, atol=1e-6)
     gpu.positions, gpu.vertex_positions(held)
     assert reads == [1]  # kept until the pose changes
+    # Every vertex selected, a half of them on one axis, softly: the markers follow each pose
+    # from the GPU, with the axes and weights of the new selection.
+    everything = Selection.from_vertices(np.arange(model.n_vertices), "x", 0.5).add(
+        np.arange(0, model.n_vertices, 2), "yz"
+    )
+    for renderer in (gpu, cpu):
+        renderer.set_selection(everything)
+    for _ in range(3):
+        weights = rng.uniform(0, 1, model.n_targets)
+        gpu.update_pose(weights)
+        cpu.update_pose(weights)
+        np.testing.assert_array_equal(markers_of(gpu)[:, 3:], markers_of(cpu)[:, 3:])
+        np.testing.assert_allclose(markers_of(gpu)[:, :3], markers_of(cpu)[:, :3], atol=1e-6)
+    assert reads == [1]
 
 
 def test_heat_maps_and_given_positions_are_the_cpus_and_the_gpu_takes_over_after(renderers, rng):
@@ -155,6 +176,12 @@ def test_heat_maps_and_given_positions_are_the_cpus_and_the_gpu_takes_over_after
     np.testing.assert_array_equal(gpu.positions, frozen)
     gpu.update_pose(weights)
     np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
+
+
+def test_gpu_poses_check_their_weights(renderers, rng):
+    gpu = renderers(grid_rig(rng), "gpu")
+    with pytest.raises(ValueError, match="12 targets"):
+        gpu.update_pose(np.ones(3))
 
 
 class FakeContext:
@@ -188,21 +215,32 @@ def test_where_poses_are_blended(ctx, rng, monkeypatch):
     assert device == "cpu" and "buffers" in why
     faceless = BlendshapeModel(model.neutral, model.deltas, model.names)
     assert pose_device(FakeContext(), faceless)[0] == "cpu"
+    for software in ("llvmpipe (LLVM 15.0.6, 256 bits)", "Google SwiftShader",
+                     "D3D12 (Microsoft Basic Render Driver)", "Software Rasterizer"):  # fmt: skip
+        assert pose_device(FakeContext(renderer=software), model)[0] == "cpu"
 
 
-def test_a_renderer_whose_gpu_fails_blends_on_the_cpu(ctx, rng, monkeypatch):
-    import moderngl
+def test_a_renderer_whose_gpu_runs_out_of_memory_blends_on_the_cpu(ctx, rng, monkeypatch):
+    """A real GL_OUT_OF_MEMORY (moderngl makes the buffer and only sets the error): the GPU's
+    buffers go, and the CPU blends."""
     from blendatten_app import gpu_pose
     from blendatten_app.renderer import Renderer
 
-    def fail(*args, **kwargs):
-        raise moderngl.Error("out of memory")
+    make, made = gpu_pose.GpuPose._buffer, []
 
-    monkeypatch.setattr(gpu_pose.GpuPose, "__init__", fail)
+    def buffer(self, data=None, *, reserve=0):
+        made.append(1)
+        if len(made) == 3:
+            return self._keep(self.ctx.buffer(reserve=2**40))
+        return make(self, data, reserve=reserve)
+
+    monkeypatch.setattr(gpu_pose.GpuPose, "_buffer", buffer)
     model = grid_rig(rng)
     renderer = Renderer(ctx, model, pose_on="gpu")
+    monkeypatch.undo()
     try:
-        assert renderer.pose_device == "cpu" and "out of memory" in renderer.pose_device_reason
+        assert len(made) >= 3  # the third failed
+        assert renderer.pose_device == "cpu" and "GL_OUT_OF_MEMORY" in renderer.pose_device_reason
         weights = rng.uniform(0, 1, model.n_targets)
         renderer.update_pose(weights)
         exact = model.neutral + (model.deltas @ weights).reshape(-1, 3)

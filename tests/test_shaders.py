@@ -40,6 +40,7 @@ COMPUTE_EXPECTED = {
     "blend": {"u_rows"},
     "face_normals": {"u_faces"},
     "vertex_normals": {"u_vertices"},
+    "gather_markers": {"u_markers"},
 }
 
 

@@ -16,12 +16,11 @@ import numpy as np
 
 from blendatten_core import BlendshapeModel
 
+from ..gpu_pose import software_renderer
 from ..images import save_png
 from .app import TITLE, PosingApp
 from .session import Source
 
-#: Renderers that rasterise on the CPU, where multisampling would double the frame time.
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 #: Frames drawn after an input before the window sleeps again (hover highlights, popups that
 #: open and size themselves, the next frame's layout of what the input changed).
 SETTLE_FRAMES = 3
@@ -147,8 +146,7 @@ class WindowHost(Host):
         imgui.backends.glfw_init_for_opengl(address, True)
         imgui.backends.opengl3_init("#version 330")
         # Multisample on real GPUs; on a software rasteriser it would cost twice the frame.
-        software = any(name in self.ctx.info["GL_RENDERER"].lower() for name in SOFTWARE_RENDERERS)
-        samples = (0 if software else 4) if samples is None else samples
+        samples = (0 if software_renderer(self.ctx) else 4) if samples is None else samples
         self.app = PosingApp(
             self.ctx, model, size=size, title=title, samples=samples, source=source,
             autosave=interactive,
