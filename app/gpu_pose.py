@@ -118,23 +118,19 @@ def _has_normal_targets(model: BlendshapeModel) -> bool:
     return model.normal_deltas is not None and model.normals is not None
 
 
-class GpuPose:
-    """A model's pose at given weights, computed on the GPU into ``position_buffer`` and
-    ``normal_buffer`` (tightly packed float32 xyz per vertex, as the renderer draws them): the
-    normals are the blend of the model's normal targets when it has them, else the sums of the
-    area-weighted triangle normals around each vertex (as :class:`~app.renderer.PoseBlender`).
-    Raises moderngl.Error when the GPU cannot make its buffers (having released what it made).
-    """
+class GpuModel:
+    """A model's deltas and triangles, and the shaders that pose it, on one context's GPU: shared
+    by the renderers of the model (the pose and the split view's uncorrected one), released
+    with the last of them.  Raises moderngl.Error when the GPU cannot make its buffers (having
+    released what it made)."""
 
-    def __init__(self, ctx, model: BlendshapeModel, position_buffer, normal_buffer):
+    def __init__(self, ctx, model: BlendshapeModel):
         import moderngl
 
         self.ctx = ctx
         self.n_vertices, self.n_targets = model.n_vertices, model.n_targets
-        self.position_buffer, self.normal_buffer = position_buffer, normal_buffer
+        self.users = 0
         self._resources: list = []
-        self._gather = self._marker_vertices = None
-        self._markers = 0
         try:
             _ = ctx.error  # reading it clears it: what follows is this build's
             self._build(model)
@@ -146,43 +142,67 @@ class GpuPose:
             self.release()
             raise
 
-    def _keep(self, resource):
+    def keep(self, resource):
         self._resources.append(resource)
         return resource
 
     def _buffer(self, data=None, *, reserve=0):
-        return self._keep(self.ctx.buffer(data, reserve=reserve))
+        return self.keep(self.ctx.buffer(data, reserve=reserve))
 
     def _build(self, model: BlendshapeModel) -> None:
         ctx = self.ctx
-        self._blend = self._keep(build_compute_shader(ctx, "blend"))
-        self._positions = _SparseRows(self._buffer, model.delta_rows, model.neutral)
-        self._normal_targets = self._face_normals = None
+        self.blend = self.keep(build_compute_shader(ctx, "blend"))
+        self.gather = self.keep(build_compute_shader(ctx, "gather_markers"))
+        self.positions = _SparseRows(self._buffer, model.delta_rows, model.neutral)
+        self.normal_targets = self.face_normals = None
         if _has_normal_targets(model):
             normal_rows = model.normal_deltas.tocsr()
-            self._normal_targets = _SparseRows(self._buffer, normal_rows, model.normals)
+            self.normal_targets = _SparseRows(self._buffer, normal_rows, model.normals)
             return
         faces = np.asarray(model.faces)
         incidence = vertex_face_incidence(faces, model.n_vertices)
         self.n_faces = len(faces)
-        self._face_normals = self._keep(build_compute_shader(ctx, "face_normals"))
-        self._vertex_normals = self._keep(build_compute_shader(ctx, "vertex_normals"))
-        self._corners = self._buffer(np.ascontiguousarray(faces, np.uint32))
-        self._face_normal_values = self._buffer(reserve=12 * self.n_faces)
-        self._face_starts = self._buffer(incidence.indptr.astype(np.uint32))
-        self._around = self._buffer(incidence.indices.astype(np.uint32))
+        self.face_normals = self.keep(build_compute_shader(ctx, "face_normals"))
+        self.vertex_normals = self.keep(build_compute_shader(ctx, "vertex_normals"))
+        self.corners = self._buffer(np.ascontiguousarray(faces, np.uint32))
+        # Written and read within one pose's passes, so that poses may share it.
+        self.face_normal_values = self._buffer(reserve=12 * self.n_faces)
+        self.face_starts = self._buffer(incidence.indptr.astype(np.uint32))
+        self.around = self._buffer(incidence.indices.astype(np.uint32))
+
+    def release(self) -> None:
+        for resource in self._resources:
+            resource.release()
+        self._resources = []
+
+
+class GpuPose:
+    """A model's pose at given weights, computed on the GPU into ``position_buffer`` and
+    ``normal_buffer`` (tightly packed float32 xyz per vertex, as the renderer draws them): the
+    normals are the blend of the model's normal targets when it has them, else the sums of the
+    area-weighted triangle normals around each vertex (as :class:`~app.renderer.PoseBlender`).
+    ``shared``: the :class:`GpuModel` of another pose of the same model to use (by default one
+    of its own).  Raises moderngl.Error when the GPU cannot hold the model.
+    """
+
+    def __init__(self, ctx, model, position_buffer, normal_buffer, *, shared=None):
+        self.ctx = ctx
+        self.data: GpuModel = shared if shared is not None else GpuModel(ctx, model)
+        self.data.users += 1
+        self.n_vertices, self.n_targets = model.n_vertices, model.n_targets
+        self.position_buffer, self.normal_buffer = position_buffer, normal_buffer
+        self._marker_vertices = None
+        self._markers = 0
 
     def set_marker_vertices(self, vertices: np.ndarray) -> None:
         """The vertices of the selection markers, in the order of the marker buffer."""
         if self._marker_vertices is not None:
-            self._resources.remove(self._marker_vertices)
             self._marker_vertices.release()
             self._marker_vertices = None
         self._markers = len(vertices)
         if self._markers:
-            if self._gather is None:
-                self._gather = self._keep(build_compute_shader(self.ctx, "gather_markers"))
-            self._marker_vertices = self._buffer(np.ascontiguousarray(vertices, np.uint32))
+            data = np.ascontiguousarray(vertices, np.uint32)
+            self._marker_vertices = self.ctx.buffer(data)
 
     def write_marker_positions(self, marker_buffer) -> None:
         """Copy the pose's positions of the marker vertices into ``marker_buffer`` (7 floats a
@@ -193,8 +213,9 @@ class GpuPose:
         self.position_buffer.bind_to_storage_buffer(0)
         self._marker_vertices.bind_to_storage_buffer(1)
         marker_buffer.bind_to_storage_buffer(2)
-        self._gather["u_markers"].value = self._markers
-        self._gather.run(_groups(self._markers))
+        gather = self.data.gather
+        gather["u_markers"].value = self._markers
+        gather.run(_groups(self._markers))
         self.ctx.memory_barrier()
 
     def pose(self, weights: np.ndarray) -> None:
@@ -202,24 +223,25 @@ class GpuPose:
         weights = np.asarray(weights, np.float64)
         if weights.shape != (self.n_targets,):
             raise ValueError(f"{weights.shape} weights for a model of {self.n_targets} targets")
-        ctx = self.ctx
-        self._positions.blend(self._blend, weights, self.position_buffer)
+        ctx, data = self.ctx, self.data
+        data.positions.blend(data.blend, weights, self.position_buffer)
         ctx.memory_barrier()  # the writes are seen by the passes and the draws that follow
-        if self._normal_targets is not None:
-            self._normal_targets.blend(self._blend, weights, self.normal_buffer)
+        if data.normal_targets is not None:
+            data.normal_targets.blend(data.blend, weights, self.normal_buffer)
         else:
-            self.position_buffer.bind_to_storage_buffer(0)
-            self._corners.bind_to_storage_buffer(1)
-            self._face_normal_values.bind_to_storage_buffer(2)
-            self._face_normals["u_faces"].value = self.n_faces
-            self._face_normals.run(_groups(self.n_faces))
-            ctx.memory_barrier()
             for binding, buffer in enumerate(
-                (self._face_starts, self._around, self._face_normal_values, self.normal_buffer)
+                (self.position_buffer, data.corners, data.face_normal_values)
             ):
                 buffer.bind_to_storage_buffer(binding)
-            self._vertex_normals["u_vertices"].value = self.n_vertices
-            self._vertex_normals.run(_groups(self.n_vertices))
+            data.face_normals["u_faces"].value = data.n_faces
+            data.face_normals.run(_groups(data.n_faces))
+            ctx.memory_barrier()
+            for binding, buffer in enumerate(
+                (data.face_starts, data.around, data.face_normal_values, self.normal_buffer)
+            ):
+                buffer.bind_to_storage_buffer(binding)
+            data.vertex_normals["u_vertices"].value = self.n_vertices
+            data.vertex_normals.run(_groups(self.n_vertices))
         ctx.memory_barrier()
 
     def read_positions(self) -> np.ndarray:
@@ -233,6 +255,10 @@ class GpuPose:
         return np.frombuffer(data, np.float32).reshape(-1, 3).copy()
 
     def release(self) -> None:
-        for resource in self._resources:
-            resource.release()
-        self._resources = []
+        """This pose's own buffers, and the model's when no other pose uses them."""
+        self.set_marker_vertices(np.zeros(0, np.uint32))
+        if self.data is not None:
+            self.data.users -= 1
+            if self.data.users == 0:
+                self.data.release()
+            self.data = None

@@ -467,9 +467,13 @@ class RenderOptions:
 class Renderer:
     """Draws one model; call :meth:`update` when the pose changes, :meth:`draw` every frame."""
 
-    def __init__(self, ctx, model: BlendshapeModel, *, pose_on: str | None = None):
+    def __init__(
+        self, ctx, model: BlendshapeModel, *, pose_on: str | None = None,
+        share_pose_with: Renderer | None = None,
+    ) -> None:  # fmt: skip
         """``pose_on``: where poses are blended, "auto" (the default; see
-        :func:`~app.gpu_pose.pose_device`), "gpu" or "cpu"."""
+        :func:`~app.gpu_pose.pose_device`), "gpu" or "cpu"; ``share_pose_with``: a renderer of
+        the same model whose deltas on the GPU this one uses too (the split view's)."""
         import moderngl
 
         self.ctx = ctx
@@ -524,7 +528,12 @@ class Renderer:
         self.gpu_pose: GpuPose | None = None
         if self.pose_device == "gpu":
             try:
-                self.gpu_pose = GpuPose(ctx, model, self.position_vbo, self.normal_vbo)
+                same = share_pose_with is not None and share_pose_with.model is model
+                other = share_pose_with.gpu_pose if same else None
+                self.gpu_pose = GpuPose(
+                    ctx, model, self.position_vbo, self.normal_vbo,
+                    shared=other.data if other is not None else None,
+                )  # fmt: skip
             except (moderngl.Error, FileNotFoundError) as error:  # out of memory, no shader
                 self.pose_device, self.pose_device_reason = "cpu", f"the GPU failed: {error}"
         self._gpu_weights: np.ndarray | None = None  # of the GPU's pose in the buffers

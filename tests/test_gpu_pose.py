@@ -178,6 +178,30 @@ def test_heat_maps_and_given_positions_are_the_cpus_and_the_gpu_takes_over_after
     np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
 
 
+def test_renderers_of_one_model_share_its_deltas_on_the_gpu(ctx, rng):
+    """The split view's uncorrected renderer poses from the same buffers of the deltas; each
+    pose stays its own, and the deltas go with the last renderer."""
+    from blendatten_app.renderer import Renderer
+
+    model = grid_rig(rng)
+    first = Renderer(ctx, model, pose_on="gpu")
+    second = Renderer(ctx, model, pose_on="gpu", share_pose_with=first)
+    shared = first.gpu_pose.data
+    assert second.gpu_pose.data is shared and shared.users == 2
+    exact = lambda w: model.neutral + (model.deltas @ w).reshape(-1, 3)  # noqa: E731
+    a, b = rng.uniform(0, 1, model.n_targets), rng.uniform(0, 1, model.n_targets)
+    first.update_pose(a)
+    second.update_pose(b)
+    np.testing.assert_allclose(drawn(first)[0], exact(a), atol=1e-6)
+    np.testing.assert_allclose(drawn(second)[0], exact(b), atol=1e-6)
+    first.release()
+    assert shared.users == 1 and shared._resources
+    second.update_pose(a)
+    np.testing.assert_allclose(drawn(second)[0], exact(a), atol=1e-6)
+    second.release()
+    assert shared.users == 0 and not shared._resources
+
+
 def test_gpu_poses_check_their_weights(renderers, rng):
     gpu = renderers(grid_rig(rng), "gpu")
     with pytest.raises(ValueError, match="12 targets"):
@@ -226,15 +250,15 @@ def test_a_renderer_whose_gpu_runs_out_of_memory_blends_on_the_cpu(ctx, rng, mon
     from blendatten_app import gpu_pose
     from blendatten_app.renderer import Renderer
 
-    make, made = gpu_pose.GpuPose._buffer, []
+    make, made = gpu_pose.GpuModel._buffer, []
 
     def buffer(self, data=None, *, reserve=0):
         made.append(1)
         if len(made) == 3:
-            return self._keep(self.ctx.buffer(reserve=2**40))
+            return self.keep(self.ctx.buffer(reserve=2**40))
         return make(self, data, reserve=reserve)
 
-    monkeypatch.setattr(gpu_pose.GpuPose, "_buffer", buffer)
+    monkeypatch.setattr(gpu_pose.GpuModel, "_buffer", buffer)
     model = grid_rig(rng)
     renderer = Renderer(ctx, model, pose_on="gpu")
     monkeypatch.undo()
@@ -281,6 +305,24 @@ def test_the_posing_tool_poses_on_the_gpu_when_told_to(monkeypatch):
         exact = face.neutral + (face.deltas @ app.applied).reshape(-1, 3)
         np.testing.assert_allclose(app.scene.positions, exact, atol=1e-6)
         assert app.applied[slider] != app.posing.state.sliders[slider]  # corrected
+        # The split view's uncorrected half poses the sliders from the same deltas on the GPU;
+        # a heat map's poses are the CPU's, and the GPU's again after.
+        app.set_view(split=True)
+        driver.frames(2)
+        scene = app.scene
+        assert scene.uncorrected.gpu_pose.data is scene.renderer.gpu_pose.data
+        asked = face.neutral + (face.deltas @ app.posing.state.sliders).reshape(-1, 3)
+        np.testing.assert_allclose(scene.uncorrected.positions, asked, atol=1e-6)
+        app.set_view(split=False, heat_map=True)
+        app.edit(edits.set_slider, face, slider, 0.3, merge="drag")
+        driver.frames(2)
+        assert scene.renderer.heat.max() > 0
+        app.set_view(heat_map=False)
+        app.edit(edits.set_slider, face, slider, 0.4, merge="drag")
+        driver.frames(2)
+        assert not scene.renderer.heat.any()
+        exact = face.neutral + (face.deltas @ app.applied).reshape(-1, 3)
+        np.testing.assert_allclose(scene.positions, exact, atol=1e-6)
         # A box over the middle of the view selects what it sees of the GPU's pose.
         app.action_toggle_attenuation()
         driver.frames(1)

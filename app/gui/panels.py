@@ -19,6 +19,7 @@ from blendatten_core.solver import FEW_SLIDERS
 from blendatten_core.units import UNIT_NAMES, UNITS, format_mm
 
 from ..camera import UP_AXES
+from ..gpu_pose import POSE_DEVICE_VARIABLE
 from . import state as edits
 from .shortcuts import MOUSE_HELP, SHORTCUTS
 
@@ -432,6 +433,7 @@ def status_bar(app, imgui) -> None:
             timing = (
                 f"solve {1000 * posing.solve_seconds:.2f} ms   "
                 f"blend {1000 * app.scene.blend_seconds:.2f} ms"
+                f" ({app.scene.renderer.pose_device.upper()})"
             )
             if app.view.tool == "drag":
                 timing += f"   drag solve {1000 * app.drag_tool.solve_seconds:.2f} ms"
@@ -447,6 +449,12 @@ def status_bar(app, imgui) -> None:
                 f"{fps:5.1f} fps   {timing}   {counts}   lengths in {app.view.units}   "
                 f"{held}{engaged}"
             )
+            if imgui.is_item_hovered():
+                renderer = app.scene.renderer
+                imgui.set_tooltip(
+                    f"poses blended on the {renderer.pose_device.upper()}: "
+                    f"{renderer.pose_device_reason}\n({POSE_DEVICE_VARIABLE}=auto, gpu or cpu)"
+                )
             fraction = posing.progress  # read once: the worker may finish meanwhile
             if fraction is not None:  # a big rig's Gram matrix, in the background
                 imgui.same_line()

@@ -64,7 +64,7 @@ class Scene:
     @property
     def uncorrected(self) -> Renderer:
         if self._uncorrected is None:
-            self._uncorrected = Renderer(self.ctx, self.model)
+            self._uncorrected = Renderer(self.ctx, self.model, share_pose_with=self.renderer)
             if self._parts is not None:
                 self._uncorrected.set_parts(*self._parts)
         return self._uncorrected
