@@ -325,12 +325,10 @@ class PoseBlender:
             or self._face_normals is None
             or moved.size > len(positions) // 4
         ):
-            if ours and self._along_quadratic():
+            if ours and (self._along_quadratic() or self._prepare_quadratic()):
                 return self._normals
             self._face_normals = parallel_face_normals(positions, faces)
             self._normals = incidence @ self._face_normals
-            if ours:
-                self._prepare_quadratic()
             return self._normals
         # The triangles around what moved, their corners and the corners' rows of the
         # incidence: the same for each frame of a drag (the same `moved` array).
@@ -367,12 +365,13 @@ class PoseBlender:
         self._normals = summed.astype(np.float32)
         return True
 
-    def _prepare_quadratic(self) -> None:
+    def _prepare_quadratic(self) -> bool:
         """After a second move in a row along the same kept direction, its quadratic's terms at
-        this pose, so that the moves along it that follow cost a few vertex passes each."""
+        this pose, so that the moves along it that follow cost a few vertex passes each; the
+        normal sums they start from are this pose's normals (no pass of their own)."""
         step, previous = self._step, self._previous_step
         if step is None or previous is None or step[0] is not previous[0]:
-            return
+            return False
         entry, faces, incidence = step[0], self.model.faces, self._incidence
         motion = entry.motion.reshape(-1, 3)
         kept = self._quadratic
@@ -389,6 +388,9 @@ class PoseBlender:
         ahead = incidence @ parallel_face_normals(start + motion, faces)
         self._quadratic = (entry, ahead - self._summed - quadratic, quadratic)
         self._quadratic_at = self._version
+        self._face_normals = None  # not kept along the quadratic (a partial update starts over)
+        self._normals = self._summed.astype(np.float32)
+        return True
 
 
 def distinct(indices: np.ndarray, size: int) -> np.ndarray:
