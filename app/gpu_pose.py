@@ -9,8 +9,8 @@ slower than scipy's product, so :func:`pose_device` keeps the pose on the CPU th
 
 The GPU sums in float32, the precision it draws in: positions agree with the CPU's float64 blend
 to float32 rounding.  The CPU side reads the pose back only when it asks for it (a pick, a box
-selection); the selection markers' positions are copied on the GPU, and the renderer blends the
-few pins from their own rows.
+selection); the selection markers' positions are copied and the heat map is computed on the
+GPU, and the renderer blends the few pins from their own rows.
 """
 
 from __future__ import annotations
@@ -153,6 +153,8 @@ class GpuModel:
         ctx = self.ctx
         self.blend = self.keep(build_compute_shader(ctx, "blend"))
         self.gather = self.keep(build_compute_shader(ctx, "gather_markers"))
+        self.heat = self.keep(build_compute_shader(ctx, "heat"))
+        self.largest = self._buffer(reserve=4)  # a heat map's largest motion (float bits)
         self.positions = _SparseRows(self._buffer, model.delta_rows, model.neutral)
         self.normal_targets = self.face_normals = None
         if _has_normal_targets(model):
@@ -193,6 +195,8 @@ class GpuPose:
         self.position_buffer, self.normal_buffer = position_buffer, normal_buffer
         self._marker_vertices = None
         self._markers = 0
+        self._reference = None  # a heat map's reference pose (made when first asked for)
+        self._reference_weights: np.ndarray | None = None
 
     def set_marker_vertices(self, vertices: np.ndarray) -> None:
         """The vertices of the selection markers, in the order of the marker buffer."""
@@ -244,6 +248,40 @@ class GpuPose:
             data.vertex_normals.run(_groups(self.n_vertices))
         ctx.memory_barrier()
 
+    def heat_map(self, reference_weights, heat_buffer, scale, heat_range: float) -> float:
+        """The heat of the last pose into ``heat_buffer`` (a float32 a vertex): its motion from
+        the pose at ``reference_weights``, on the log scale of ``heat_range`` whose top is
+        ``scale`` (None: the largest motion, read back: 4 bytes).  Returns the scale."""
+        ctx, data = self.ctx, self.data
+        reference_weights = np.array(reference_weights, dtype=np.float64)
+        if self._reference is None:
+            self._reference = ctx.buffer(reserve=max(12 * self.n_vertices, 12))
+        if self._reference_weights is None or not np.array_equal(
+            reference_weights, self._reference_weights
+        ):
+            if reference_weights.shape != (self.n_targets,):
+                raise ValueError(f"{reference_weights.shape} reference weights for a model of "
+                                 f"{self.n_targets} targets")  # fmt: skip
+            data.positions.blend(data.blend, reference_weights, self._reference)
+            ctx.memory_barrier()
+            self._reference_weights = reference_weights
+        data.largest.write(np.zeros(1, np.uint32))
+        for binding, buffer in enumerate(
+            (self.position_buffer, self._reference, heat_buffer, data.largest)
+        ):
+            buffer.bind_to_storage_buffer(binding)
+        shader = data.heat
+        shader["u_vertices"].value = self.n_vertices
+        shader["u_range"].value = heat_range
+        shader["u_scale"].value = -1.0 if scale is None else scale
+        for step in (0, 1):
+            shader["u_pass"].value = step
+            shader.run(_groups(self.n_vertices))
+            ctx.memory_barrier()
+        if scale is None:
+            scale = float(np.frombuffer(data.largest.read(), np.float32)[0])
+        return scale
+
     def read_positions(self) -> np.ndarray:
         """(n, 3) float32 positions of the last pose, read back from the GPU."""
         data = self.position_buffer.read(size=12 * self.n_vertices)
@@ -257,6 +295,9 @@ class GpuPose:
     def release(self) -> None:
         """This pose's own buffers, and the model's when no other pose uses them."""
         self.set_marker_vertices(np.zeros(0, np.uint32))
+        if self._reference is not None:
+            self._reference.release()
+            self._reference = None
         if self.data is not None:
             self.data.users -= 1
             if self.data.users == 0:

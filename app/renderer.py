@@ -493,11 +493,11 @@ class Renderer:
         # interleaving copy), and the heat only while a heat map is shown or cleared.
         self.position_vbo = ctx.buffer(reserve=max(12 * n, 12), dynamic=True)
         self.normal_vbo = ctx.buffer(reserve=max(12 * n, 12), dynamic=True)
-        #: (n,) float32 heat values in the heat buffer (0..1; zeros without a heat map)
-        self.heat = np.zeros(n, dtype=np.float32)
+        #: (n,) float32 heat values in the heat buffer (None: the GPU's, read back when asked)
+        self._heat: np.ndarray | None = np.zeros(n, dtype=np.float32)
         self.heat_vbo = ctx.buffer(reserve=max(4 * n, 4), dynamic=True)
         if n:
-            self.heat_vbo.write(self.heat)
+            self.heat_vbo.write(self._heat)
         faces = model.faces if model.faces is not None else np.zeros((0, 3), np.int64)
         self._all_faces = faces
         self.ibo = ctx.buffer(reserve=max(faces.nbytes // 2, 12), dynamic=True)
@@ -592,9 +592,15 @@ class Renderer:
         """Blend and upload the pose at ``weights``, with heat relative to ``reference_weights``
         when given.  ``heat_scale`` (metres) is the hottest motion, by default the largest one
         in the pose; returns the scale used (0 without a reference)."""
-        if self.gpu_pose is not None and reference_weights is None:
-            self._pose_on_gpu(np.array(weights, dtype=np.float64))
-            return 0.0
+        if self.gpu_pose is not None:
+            self._pose_on_gpu(
+                np.array(weights, dtype=np.float64), heat=reference_weights is not None
+            )
+            if reference_weights is None:
+                return 0.0
+            scale = self.gpu_pose.heat_map(reference_weights, self.heat_vbo, heat_scale, HEAT_RANGE)
+            self._heat, self._heat_shown = None, True
+            return scale
         blender = self.blender
         positions = blender.positions(weights)
         if positions is self._positions and reference_weights is None and not self._heat_shown:
@@ -618,19 +624,29 @@ class Renderer:
         self._shown_by_blender = True
         return 0.0 if heat is None else heat_scale
 
-    def _pose_on_gpu(self, weights: np.ndarray) -> None:
-        """The pose at ``weights`` blended into the buffers by the GPU (the heat cleared)."""
+    def _pose_on_gpu(self, weights: np.ndarray, *, heat: bool) -> None:
+        """The pose at ``weights`` blended into the buffers by the GPU; the heat cleared unless
+        a heat map follows."""
+        if self._heat_shown and not heat:
+            self._heat = np.zeros(self.model.n_vertices, np.float32)
+            self.heat_vbo.write(self._heat)
+            self._heat_shown = False
         if self._gpu_weights is not None and np.array_equal(weights, self._gpu_weights):
             return  # the same pose, already there
         self.gpu_pose.pose(weights)
         self._gpu_weights = weights
         self._positions = None  # read back when asked for
         self._shown_by_blender = False
-        if self._heat_shown:
-            self.heat = np.zeros(self.model.n_vertices, np.float32)
-            self.heat_vbo.write(self.heat)
-            self._heat_shown = False
         self._upload_markers()
+
+    @property
+    def heat(self) -> np.ndarray:
+        """(n,) float32 heat values in the heat buffer (0..1; zeros without a heat map; a GPU's
+        read back when first asked for)."""
+        if self._heat is None:
+            data = self.heat_vbo.read(size=4 * self.model.n_vertices)
+            self._heat = np.frombuffer(data, np.float32).copy()
+        return self._heat
 
     @property
     def positions(self) -> np.ndarray | None:
@@ -673,9 +689,9 @@ class Renderer:
         self.position_vbo.write(positions)
         self.normal_vbo.write(normals)
         if heat is not None or self._heat_shown:
-            self.heat = np.zeros(len(positions), np.float32) if heat is None else (
+            self._heat = np.zeros(len(positions), np.float32) if heat is None else (
                 np.ascontiguousarray(heat, dtype=np.float32))  # fmt: skip
-            self.heat_vbo.write(self.heat)
+            self.heat_vbo.write(self._heat)
         self._heat_shown = heat is not None
         self._upload_markers()
 

@@ -13,7 +13,7 @@ from pathlib import Path
 #: Program name -> the shader stems it is built from (``<stem>.vert`` and ``<stem>.frag``).
 PROGRAMS = ("mesh", "markers", "wire", "depth")
 #: Compute shaders (``<name>.comp``, OpenGL 4.3): the pose blended on the GPU (gpu_pose.py).
-COMPUTE_SHADERS = ("blend", "face_normals", "vertex_normals", "gather_markers")
+COMPUTE_SHADERS = ("blend", "face_normals", "vertex_normals", "gather_markers", "heat")
 
 _PACKAGE = Path(__file__).resolve().parent
 

@@ -157,25 +157,58 @@ def test_the_gpu_pose_is_read_back_only_when_asked_for(renderers, rng, monkeypat
     assert reads == [1]
 
 
-def test_heat_maps_and_given_positions_are_the_cpus_and_the_gpu_takes_over_after(renderers, rng):
+def test_heat_maps_on_the_gpu_are_the_cpus(renderers, rng, monkeypatch):
+    """The heat of the motion from a reference pose, on the largest motion's scale or a given
+    one, as the CPU maps it, with the same scale returned; no pose read back for it."""
+    from blendatten_app import gpu_pose
+
+    reads, maps = [], []
+    read, heat_map = gpu_pose.GpuPose.read_positions, gpu_pose.GpuPose.heat_map
+    monkeypatch.setattr(gpu_pose.GpuPose, "read_positions",
+                        lambda self: reads.append(1) or read(self))  # fmt: skip
+    monkeypatch.setattr(gpu_pose.GpuPose, "heat_map",
+                        lambda self, *args: maps.append(1) or heat_map(self, *args))  # fmt: skip
+    model = grid_rig(rng)
+    gpu, cpu = renderers(model, "gpu"), renderers(model, "cpu")
+    rest = np.zeros(model.n_targets)
+    reference = rng.uniform(0, 1, model.n_targets) * (rng.random(model.n_targets) < 0.5)
+    for step in range(6):
+        weights = rng.uniform(0, 1, model.n_targets)
+        against = (rest, reference, weights)[step % 3]  # the last: no motion at all
+        given = None if step < 3 else 0.01 * step
+        scales = [renderer.update_pose(weights, reference_weights=against, heat_scale=given)
+                  for renderer in (gpu, cpu)]  # fmt: skip
+        assert scales[0] == pytest.approx(scales[1], rel=1e-6, abs=1e-12)
+        # Both poses differ from the CPU's by their float32 sums' rounding (an ulp of about
+        # 1e-7), which the log scale magnifies by 1 / (motion ln 50) at small motions: up to
+        # about 6e-5 here, a hundredth of a colour level.
+        np.testing.assert_allclose(gpu.heat, cpu.heat, atol=1e-4)
+        np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
+        if given is None and against is not weights:  # the hottest vertex at the top
+            assert gpu.heat.max() == pytest.approx(1.0)
+    assert reads == [] and len(maps) == 6  # each heat map the GPU's
+
+
+def test_given_positions_are_the_cpus_and_the_gpu_takes_over_after(renderers, rng):
     model = grid_rig(rng)
     gpu, cpu = renderers(model, "gpu"), renderers(model, "cpu")
     weights = rng.uniform(0, 1, model.n_targets)
     rest = np.zeros(model.n_targets)
     for renderer in (gpu, cpu):
         renderer.update_pose(weights, reference_weights=rest)
-    np.testing.assert_array_equal(gpu.heat, cpu.heat)
-    assert gpu.heat.max() > 0
-    gpu.update_pose(weights)  # the heat map off: the GPU again, the heat cleared
+    gpu.update_pose(weights)  # the heat map off: the heat cleared
     assert not gpu.heat.any()
     assert not np.frombuffer(gpu.heat_vbo.read(), np.float32).any()
     np.testing.assert_allclose(gpu.positions, cpu.positions, atol=1e-6)
-    # Positions from elsewhere (a frozen pose), then the GPU's last weights again: posed again.
+    # A heat map of positions from elsewhere (a frozen pose: the CPU's), then the GPU's last
+    # weights again: posed again, the heat cleared.
     frozen = model.neutral.astype(np.float32)
-    gpu.update(frozen)
+    gpu.update(frozen, heat=np.full(model.n_vertices, 0.5, np.float32))
     np.testing.assert_array_equal(gpu.positions, frozen)
+    assert np.all(gpu.heat == 0.5)
     gpu.update_pose(weights)
     np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
+    assert not np.frombuffer(gpu.heat_vbo.read(), np.float32).any()
 
 
 def test_renderers_of_one_model_share_its_deltas_on_the_gpu(ctx, rng):
@@ -278,6 +311,7 @@ def test_the_posing_tool_poses_on_the_gpu_when_told_to(monkeypatch):
     from blendatten_app import gpu_pose
     from blendatten_app.gui import state as edits
     from blendatten_app.gui.window import HeadlessHost
+    from blendatten_app.renderer import heat_values
     from gui_driver import Driver
 
     from blendatten_core.resources import default_model
@@ -313,8 +347,20 @@ def test_the_posing_tool_poses_on_the_gpu_when_told_to(monkeypatch):
         assert scene.uncorrected.gpu_pose.data is scene.renderer.gpu_pose.data
         asked = face.neutral + (face.deltas @ app.posing.state.sliders).reshape(-1, 3)
         np.testing.assert_allclose(scene.uncorrected.positions, asked, atol=1e-6)
-        app.set_view(split=False, heat_map=True)
+        # The split view's heat: both halves on the uncorrected motion's scale, on the GPU.
+        reads.clear()  # the checks above read the poses back
+        app.set_view(heat_map=True)
         app.edit(edits.set_slider, face, slider, 0.3, merge="drag")
+        driver.frames(2)
+        reference = face.neutral + (face.deltas @ app.posing.heat_reference).reshape(-1, 3)
+        for renderer, weights in ((scene.uncorrected, app.posing.state.sliders),
+                                  (scene.renderer, app.applied)):  # fmt: skip
+            pose = face.neutral + (face.deltas @ weights).reshape(-1, 3)
+            expected = heat_values(pose, reference, scene._uncorrected_scale)
+            np.testing.assert_allclose(renderer.heat, expected, atol=1e-4)
+        assert scene.uncorrected.heat.max() == pytest.approx(1.0)
+        assert reads == []
+        app.set_view(split=False)
         driver.frames(2)
         assert scene.renderer.heat.max() > 0
         app.set_view(heat_map=False)

@@ -41,6 +41,7 @@ COMPUTE_EXPECTED = {
     "face_normals": {"u_faces"},
     "vertex_normals": {"u_vertices"},
     "gather_markers": {"u_markers"},
+    "heat": {"u_vertices", "u_pass", "u_scale", "u_range"},
 }
 
 
