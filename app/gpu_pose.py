@@ -273,7 +273,8 @@ class GpuPose:
         shader = data.heat
         shader["u_vertices"].value = self.n_vertices
         shader["u_range"].value = heat_range
-        shader["u_scale"].value = -1.0 if scale is None else scale
+        # -1: the largest motion; a given scale that is not positive shows no heat (as the CPU).
+        shader["u_scale"].value = -1.0 if scale is None else (scale if scale > 0 else 0.0)
         for step in (0, 1):
             shader["u_pass"].value = step
             shader.run(_groups(self.n_vertices))

@@ -172,10 +172,10 @@ def test_heat_maps_on_the_gpu_are_the_cpus(renderers, rng, monkeypatch):
     gpu, cpu = renderers(model, "gpu"), renderers(model, "cpu")
     rest = np.zeros(model.n_targets)
     reference = rng.uniform(0, 1, model.n_targets) * (rng.random(model.n_targets) < 0.5)
-    for step in range(6):
+    for step in range(7):
         weights = rng.uniform(0, 1, model.n_targets)
         against = (rest, reference, weights)[step % 3]  # the last: no motion at all
-        given = None if step < 3 else 0.01 * step
+        given = (None, None, None, 0.03, 0.04, 0.05, -1.0)[step]
         scales = [renderer.update_pose(weights, reference_weights=against, heat_scale=given)
                   for renderer in (gpu, cpu)]  # fmt: skip
         assert scales[0] == pytest.approx(scales[1], rel=1e-6, abs=1e-12)
@@ -186,7 +186,7 @@ def test_heat_maps_on_the_gpu_are_the_cpus(renderers, rng, monkeypatch):
         np.testing.assert_allclose(drawn(gpu)[0], cpu.positions, atol=1e-6)
         if given is None and against is not weights:  # the hottest vertex at the top
             assert gpu.heat.max() == pytest.approx(1.0)
-    assert reads == [] and len(maps) == 6  # each heat map the GPU's
+    assert reads == [] and len(maps) == 7  # each heat map the GPU's
 
 
 def test_given_positions_are_the_cpus_and_the_gpu_takes_over_after(renderers, rng):
