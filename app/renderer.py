@@ -55,20 +55,24 @@ def heat_colour(t: float) -> tuple[float, float, float]:
 
 
 def create_offscreen_context():
-    """A headless OpenGL 3.3+ context through EGL (Mesa's llvmpipe works with no GPU)."""
+    """A headless OpenGL 3.3+ context through EGL (Mesa's llvmpipe works with no GPU): 4.3 or
+    later where the driver has it (a driver may give just the version asked for), for the
+    compute shaders of the GPU pose."""
     try:
         import moderngl
     except ImportError as error:
         raise SetupError(
             f"moderngl is not installed ({error}); pip install 'blendatten[gui]'"
         ) from None
-    try:
-        return moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as error:  # glcontext raises plain Exceptions with the loader's message
-        raise SetupError(
-            f"cannot create an offscreen OpenGL context through EGL ({error}); on Debian or "
-            "Ubuntu: apt-get install libegl1 libgl1 libgl1-mesa-dri"
-        ) from None
+    for version in (430, 330):
+        try:
+            return moderngl.create_standalone_context(backend="egl", require=version)
+        except Exception as error:  # glcontext raises plain Exceptions with the loader's message
+            failure = error
+    raise SetupError(
+        f"cannot create an offscreen OpenGL context through EGL ({failure}); on Debian or "
+        "Ubuntu: apt-get install libegl1 libgl1 libgl1-mesa-dri"
+    ) from None
 
 
 #: Passes over at least this many rows (vertices, triangles) run in two halves, one in a worker

@@ -403,3 +403,26 @@ def test_a_gpu_pose_that_fails_halfway_releases_what_it_made(ctx, rng, monkeypat
     assert len(made) == 6 and len(released) == 6
     positions.release()
     normals.release()
+
+
+def test_offscreen_contexts_ask_for_compute_shaders_and_settle_for_less(monkeypatch):
+    """OpenGL 4.3 where the driver has it (llvmpipe does), else 3.3 as before."""
+    import moderngl
+    from blendatten_app.renderer import create_offscreen_context
+
+    ctx = create_offscreen_context()
+    try:
+        assert ctx.version_code >= 430
+    finally:
+        ctx.release()
+    asked, make = [], moderngl.create_standalone_context
+
+    def only_33(*args, require=None, **kwargs):
+        asked.append(require)
+        if require >= 430:
+            raise Exception("OpenGL 4.3 is not supported")
+        return make(*args, require=require, **kwargs)
+
+    monkeypatch.setattr(moderngl, "create_standalone_context", only_33)
+    create_offscreen_context().release()
+    assert asked == [430, 330]

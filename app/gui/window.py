@@ -127,11 +127,16 @@ class WindowHost(Host):
                 f"cannot open a window ({reason}); run it on a desktop, or under Xvfb, or use "
                 "`blendatten example` for the numbers"
             )
-        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        self.window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
+        # 4.3 where the driver has it (for the GPU pose's compute shaders: a driver may give
+        # just the version asked for), else 3.3 (macOS has 4.1).
+        for major, minor in ((4, 3), (3, 3)):
+            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, major)
+            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, minor)
+            self.window = glfw.create_window(size[0], size[1], f"{TITLE}: {title}", None, None)
+            if self.window:
+                break
         if not self.window:
             glfw.terminate()
             raise SetupError("cannot open an OpenGL 3.3 window (is a GL driver installed?)")
