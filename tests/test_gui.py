@@ -111,3 +111,36 @@ def test_an_untouched_window_sleeps_and_a_playing_clip_keeps_drawing(xvfb_displa
     # Redrawing without cause drew 60 or more frames a second; asleep, a handful settle first.
     assert untouched <= 10, untouched
     assert playing >= 10, playing
+
+
+CONTEXT_SCRIPT = """
+import sys
+import glfw
+from blendatten_app.gui.window import WindowHost
+from blendatten_core.resources import default_model
+
+calls, create = [], glfw.create_window
+
+def create_window(*args):
+    calls.append(1)
+    if sys.argv[1] == "3.3 only" and len(calls) == 1:
+        return None  # as a driver without OpenGL 4.3 answers
+    return create(*args)
+
+glfw.create_window = create_window
+host = WindowHost(default_model(), interactive=False)
+host.frame()
+print("context", host.ctx.version_code, "windows asked for", len(calls))
+host.close()
+"""
+
+
+@pytest.mark.parametrize("driver", ["4.3", "3.3 only"])
+def test_a_window_asks_for_compute_shaders_and_settles_for_less(xvfb_display, driver):
+    env = {**os.environ, "DISPLAY": xvfb_display}
+    result = subprocess.run([sys.executable, "-c", CONTEXT_SCRIPT, driver],
+                            capture_output=True, text=True, env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    words = result.stdout.split()
+    version, asked = int(words[words.index("context") + 1]), int(words[-1])
+    assert version >= 430 and asked == (1 if driver == "4.3" else 2)
