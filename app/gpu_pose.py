@@ -288,11 +288,6 @@ class GpuPose:
         data = self.position_buffer.read(size=12 * self.n_vertices)
         return np.frombuffer(data, np.float32).reshape(-1, 3).copy()
 
-    def read_normals(self) -> np.ndarray:
-        """(n, 3) float32 normals (not of unit length) of the last pose."""
-        data = self.normal_buffer.read(size=12 * self.n_vertices)
-        return np.frombuffer(data, np.float32).reshape(-1, 3).copy()
-
     def release(self) -> None:
         """This pose's own buffers, and the model's when no other pose uses them."""
         self.set_marker_vertices(np.zeros(0, np.uint32))
