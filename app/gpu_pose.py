@@ -122,9 +122,10 @@ class GpuModel:
     """A model's deltas and triangles, and the shaders that pose it, on one context's GPU: shared
     by the renderers of the model (the pose and the split view's uncorrected one), released
     with the last of them.  Raises moderngl.Error when the GPU cannot make its buffers (having
-    released what it made)."""
+    released what it made).  ``incidence``: the model's vertex-triangle incidence
+    (:func:`~blendatten_core.geometry.vertex_face_incidence`) where the caller has it."""
 
-    def __init__(self, ctx, model: BlendshapeModel):
+    def __init__(self, ctx, model: BlendshapeModel, incidence: sp.csr_matrix | None = None):
         import moderngl
 
         self.ctx = ctx
@@ -133,7 +134,7 @@ class GpuModel:
         self._resources: list = []
         try:
             _ = ctx.error  # reading it clears it: what follows is this build's
-            self._build(model)
+            self._build(model, incidence)
             # moderngl does not raise when GL runs out of memory: the buffers exist, empty.
             error = ctx.error
             if error != "GL_NO_ERROR":
@@ -149,7 +150,7 @@ class GpuModel:
     def _buffer(self, data=None, *, reserve=0):
         return self.keep(self.ctx.buffer(data, reserve=reserve))
 
-    def _build(self, model: BlendshapeModel) -> None:
+    def _build(self, model: BlendshapeModel, incidence: sp.csr_matrix | None) -> None:
         ctx = self.ctx
         self.blend = self.keep(build_compute_shader(ctx, "blend"))
         self.gather = self.keep(build_compute_shader(ctx, "gather_markers"))
@@ -162,7 +163,8 @@ class GpuModel:
             self.normal_targets = _SparseRows(self._buffer, normal_rows, model.normals)
             return
         faces = np.asarray(model.faces)
-        incidence = vertex_face_incidence(faces, model.n_vertices)
+        if incidence is None:
+            incidence = vertex_face_incidence(faces, model.n_vertices)
         self.n_faces = len(faces)
         self.face_normals = self.keep(build_compute_shader(ctx, "face_normals"))
         self.vertex_normals = self.keep(build_compute_shader(ctx, "vertex_normals"))
@@ -184,12 +186,15 @@ class GpuPose:
     normals are the blend of the model's normal targets when it has them, else the sums of the
     area-weighted triangle normals around each vertex (as :class:`~app.renderer.PoseBlender`).
     ``shared``: the :class:`GpuModel` of another pose of the same model to use (by default one
-    of its own).  Raises moderngl.Error when the GPU cannot hold the model.
+    of its own, made with ``incidence``).  Raises moderngl.Error when the GPU cannot hold the
+    model.
     """
 
-    def __init__(self, ctx, model, position_buffer, normal_buffer, *, shared=None):
+    def __init__(
+        self, ctx, model, position_buffer, normal_buffer, *, shared=None, incidence=None
+    ) -> None:
         self.ctx = ctx
-        self.data: GpuModel = shared if shared is not None else GpuModel(ctx, model)
+        self.data: GpuModel = shared if shared is not None else GpuModel(ctx, model, incidence)
         self.data.users += 1
         self.n_vertices, self.n_targets = model.n_vertices, model.n_targets
         self.position_buffer, self.normal_buffer = position_buffer, normal_buffer

@@ -181,7 +181,7 @@ class PoseBlender:
             self._normal_rows = model.normal_deltas.tocsr().astype(np.float32)
             self._neutral_normals = model.normals.astype(np.float32)
         self._reference: tuple[np.ndarray, np.ndarray] | None = None  # (weights, positions)
-        self._incidence = None
+        self._incidence = None  # of the triangles' normals to the vertices' (RowHalves)
         if model.faces is not None and len(model.faces):
             self._incidence = RowHalves(vertex_face_incidence(model.faces, model.n_vertices))
         self._weights: np.ndarray | None = None  # of the pose kept
@@ -210,6 +210,11 @@ class PoseBlender:
         self.moved: np.ndarray | None = None  # vertices the last update moved (None: any)
         #: vertices whose normals the last normals() computed again (None: all of them)
         self.renormalised: np.ndarray | None = None
+
+    @property
+    def incidence(self) -> sp.csr_matrix | None:
+        """The model's vertex-triangle incidence (None without triangles)."""
+        return None if self._incidence is None else self._incidence.matrix
 
     def restart(self) -> None:
         """Blend the next pose from scratch and forget the directions kept (the solve's policy
@@ -536,9 +541,10 @@ class Renderer:
             try:
                 same = share_pose_with is not None and share_pose_with.model is model
                 other = share_pose_with.gpu_pose if same else None
+                incidence = self.blender.incidence
                 self.gpu_pose = GpuPose(
                     ctx, model, self.position_vbo, self.normal_vbo,
-                    shared=other.data if other is not None else None,
+                    shared=other.data if other is not None else None, incidence=incidence,
                 )  # fmt: skip
             except (moderngl.Error, FileNotFoundError) as error:  # out of memory, no shader
                 self.pose_device, self.pose_device_reason = "cpu", f"the GPU failed: {error}"
