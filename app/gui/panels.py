@@ -42,21 +42,18 @@ def slider_groups(names) -> list[tuple[str, list[int]]]:
     group in the order a person would sort the names (:func:`natural_key`)."""
     groups: dict[str, list[int]] = {title: [] for _, title in REGIONS}
     other = []
-    for index, name in enumerate(names):
-        region = region_of(name)
+    # Taken in that order, each group is in it too.
+    for index in sorted(range(len(names)), key=lambda i: natural_key(names[i])):
+        region = region_of(names[index])
         if region is None:
             other.append(index)
         else:
             groups[region].append(index)
-    regional = [
-        (title, sorted(members, key=lambda i: natural_key(names[i])))
-        for title, members in groups.items()
-        if members
-    ]
+    regional = [(title, members) for title, members in groups.items() if members]
     if len(other) == len(names):
-        return [("Sliders", sorted(other, key=lambda i: natural_key(names[i])))]
+        return [("Sliders", other)]
     if other:
-        regional.append(("Other", sorted(other, key=lambda i: natural_key(names[i]))))
+        regional.append(("Other", other))
     return regional
 
 
