@@ -70,18 +70,6 @@ def test_gpu_poses_are_the_float64_blend_to_float32_rounding(renderers, rng):
         np.testing.assert_array_equal(gpu.positions, positions)  # read back: the same
 
 
-def test_the_gpu_blends_the_normal_targets_of_a_model_that_has_them(renderers):
-    neutral = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
-    tilted = np.tile([0.6, 0.0, 0.8], (4, 1))  # the triangles say (0, 0, 1)
-    turned = np.tile([-0.4, 0.1, 0.0], (1, 4, 1))
-    model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]],
-                            normals=tilted, normal_deltas=turned)  # fmt: skip
-    gpu = renderers(model, "gpu")
-    np.testing.assert_allclose(drawn(gpu)[1], tilted, atol=1e-6)
-    gpu.update_pose(np.ones(1))
-    np.testing.assert_allclose(drawn(gpu)[1], unit_normals(tilted + turned[0]), atol=1e-6)
-
-
 def test_a_gpu_pose_draws_the_pixels_of_the_cpu_pose(ctx, renderers, rng):
     from blendatten_app.camera import Camera
     from blendatten_app.renderer import RenderOptions

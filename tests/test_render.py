@@ -77,8 +77,10 @@ def test_the_shader_lights_normal_sums_of_any_length_as_their_directions(ctx):
     renderer.release()
 
 
-def test_a_model_with_normal_targets_shows_its_own_normals_from_the_first_frame(ctx):
-    """The file's normals, not ones recomputed from the triangles, at rest and after a move."""
+@pytest.mark.parametrize("pose_on", ["cpu", "gpu"])
+def test_a_model_with_normal_targets_shows_its_own_normals_from_the_first_frame(ctx, pose_on):
+    """The file's normals, not ones recomputed from the triangles, at rest and after a move,
+    whether the CPU blends them or the GPU (test_gpu_pose.py)."""
     from blendatten_core.geometry import unit_normals
 
     neutral = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
@@ -86,7 +88,8 @@ def test_a_model_with_normal_targets_shows_its_own_normals_from_the_first_frame(
     turned = np.tile([-0.4, 0.1, 0.0], (1, 4, 1))
     model = BlendshapeModel(neutral, np.zeros((1, 4, 3)), ["t"], faces=[[0, 1, 2], [0, 2, 3]],
                             normals=tilted, normal_deltas=turned)  # fmt: skip
-    renderer = Renderer(ctx, model)
+    renderer = Renderer(ctx, model, pose_on=pose_on)
+    assert renderer.pose_device == pose_on
 
     def shown():
         return unit_normals(np.frombuffer(renderer.normal_vbo.read(), np.float32).reshape(-1, 3))
