@@ -14,6 +14,7 @@ the span that moved.  Each draw sets its own GL state (imgui leaves blending and
 
 from __future__ import annotations
 
+import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -475,6 +476,11 @@ class RenderOptions:
     background: tuple[float, float, float] = BACKGROUND
 
 
+#: Numbers for :attr:`Renderer.version`, shared by every renderer: a new one never repeats an old
+#: one's number, so a view kept for a renderer can never pass for another's.
+_changes = itertools.count(1)
+
+
 class Renderer:
     """Draws one model; call :meth:`update` when the pose changes, :meth:`draw` every frame."""
 
@@ -489,6 +495,9 @@ class Renderer:
 
         self.ctx = ctx
         self.model = model
+        #: Changes with anything :meth:`draw` shows other than the camera and the options (the
+        #: pose, the heat, the selection, the parts drawn), so that a view drawn once can be kept.
+        self.version = next(_changes)
         #: Where poses are blended ("gpu" or "cpu") and why.
         self.pose_device, self.pose_device_reason = pose_device(ctx, model, pose_on)
         self.blender = PoseBlender(model)
@@ -567,6 +576,7 @@ class Renderer:
         pickable = pickable & visible
         # Each kept once built (a failed build is built again by the next call).
         if self._visible_parts is None or not np.array_equal(visible, self._visible_parts):
+            self.version = next(_changes)
             faces = self._all_faces[self._part_faces(visible)]
             edges = unique_edges(faces)
             self.face_count, self.edge_count = len(faces), len(edges)
@@ -602,6 +612,7 @@ class Renderer:
         """Blend and upload the pose at ``weights``, with heat relative to ``reference_weights``
         when given.  ``heat_scale`` (metres) is the hottest motion, by default the largest one
         in the pose; returns the scale used (0 without a reference)."""
+        self.version = next(_changes)
         if self.gpu_pose is not None:
             self._pose_on_gpu(
                 np.array(weights, dtype=np.float64), heat=reference_weights is not None
@@ -682,6 +693,7 @@ class Renderer:
         """Upload arbitrary positions (e.g. a frozen-vertices pose) with their normals (any
         length: the shader normalises them): of the span of vertices ``moved`` when given (the
         rest as last uploaded), else of all, and the heat when it is shown or cleared."""
+        self.version = next(_changes)
         positions = np.ascontiguousarray(positions, dtype=np.float32)
         self._positions = positions
         self._gpu_weights = None  # the buffers hold these positions now
@@ -707,6 +719,7 @@ class Renderer:
 
     def set_selection(self, selection: Selection) -> None:
         selection.check(self.model.n_vertices)
+        self.version = next(_changes)
         self._selection = selection
         vertex, axis = np.divmod(selection.coordinates, 3)
         self._selected_vertices = np.unique(vertex)

@@ -2,9 +2,11 @@
 """Posing-tool benchmark: frame times of the real UI (imgui + viewport) while dragging sliders,
 and while dragging a point of the face with the drag tool (mouse events through imgui, the
 sliders following), with attenuation off and on, and the cost of picking, on an offscreen EGL
-context.  Slider drags alternate with grabs in rounds; each drag frame is followed by an idle
-frame at the pose it made (the "(idle)" columns: what the drag adds is the difference); "eng.
-rest" is an engaged drag from the rest pose with no grabs in between.  The CPU side of a frame
+context.  "idle" is a frame with nothing changed (the 3D view kept and copied, as while the mouse
+moves over the panels), "redrawn" the same frame with its view drawn again.  Slider drags
+alternate with grabs in rounds; each drag frame is followed by a redrawn idle frame at the pose
+it made (the "(idle)" columns: what the drag adds is the difference); "eng. rest" is an engaged
+drag from the rest pose with no grabs in between.  The CPU side of a frame
 split (solve, scene update, UI build); opening (to the first
 frame, then engaging to the first corrected frame) and peak memory beside the size of the
 sparse deltas, each rig in a process of its own; then playback of a clip in real time
@@ -121,9 +123,17 @@ def measure(name, model, size, frames):
         quiet_frame()
         split.after_frame()
 
+    def redrawn_frame():
+        """A frame with nothing changed, its view drawn again rather than the kept one copied:
+        what a drag frame is compared with (the cost of drawing the pose it makes is not the
+        drag's)."""
+        app.scene.forget_view()
+        quiet_frame()
+
     split.reset()
-    idle = median_ms(frame, frames)
+    idle = median_ms(frame, frames)  # the view kept: hovering, scrolling the panels
     idle_split = split.medians("idle")
+    idle_redrawn = median_ms(redrawn_frame, frames)
     slider = 0
     # Back and forth over the slider's range, a 60th of it a frame: a brisk drag (a second
     # from end to end at 60 fps; 5 pixels a frame on a 300-pixel slider).
@@ -136,7 +146,7 @@ def measure(name, model, size, frames):
     # Slider drags and grabs alternate in rounds, so that the machine's drift between them (a
     # software renderer on two cores is noisy) falls on both alike; medians over all rounds.
     split.reset()
-    off, off_idle, grab_off, grab_solve_off = compare_rounds(host, drag, quiet_frame, frames)
+    off, off_idle, grab_off, grab_solve_off = compare_rounds(host, drag, redrawn_frame, frames)
     drag_split = split.medians("drag")
     held = Selection.from_vertices(held_vertices(model))
     app.edit(edits.set_selection, held)
@@ -147,7 +157,7 @@ def measure(name, model, size, frames):
     # The slider that moves the held points most: the interference the correction removes.
     slider = int(np.argmax(np.abs(model.selected_rows(held.coordinates)).sum(axis=0)))
     split.reset()
-    on, on_idle, grab_on, grab_solve_on = compare_rounds(host, drag, quiet_frame, frames)
+    on, on_idle, grab_on, grab_solve_on = compare_rounds(host, drag, redrawn_frame, frames)
     engaged_split = split.medians("drag_engaged")
     positions = app.scene.renderer.positions
     camera = app.camera
@@ -169,13 +179,16 @@ def measure(name, model, size, frames):
     app.action_toggle_attenuation()
     quiet_frame()
     split.reset()
-    rest, rest_idle = (statistics.median(times) for times in alternating(drag, quiet_frame, frames))
+    rest, rest_idle = (
+        statistics.median(times) for times in alternating(drag, redrawn_frame, frames)
+    )
     rest_split = split.medians("drag_engaged_rest")
     host.close()
     deltas = model.deltas
     return {
         "model": name, "vertices": model.n_vertices, "targets": model.n_targets,
-        "nonzeros": int(deltas.nnz), "idle_ms": idle, "drag_ms": off, "drag_engaged_ms": on,
+        "nonzeros": int(deltas.nnz), "idle_ms": idle, "idle_redrawn_ms": idle_redrawn,
+        "drag_ms": off, "drag_engaged_ms": on,
         "drag_idle_ms": off_idle, "drag_engaged_idle_ms": on_idle,
         "drag_engaged_rest_ms": rest, "drag_engaged_rest_idle_ms": rest_idle,
         "grab_ms": grab_off, "grab_engaged_ms": grab_on,
@@ -300,6 +313,7 @@ COLUMNS = (
     ("vertices", "vertices", "d"),
     ("targets", "targets", "d"),
     ("idle_ms", "idle", ".2f"),
+    ("idle_redrawn_ms", "redrawn", ".2f"),
     ("drag_ms", "drag", ".2f"),
     ("drag_idle_ms", "(idle)", ".2f"),
     ("drag_engaged_ms", "drag eng.", ".2f"),

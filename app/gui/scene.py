@@ -4,7 +4,10 @@
 and the ghost compare it with, made when first needed) and the multisampled target.  Each frame
 :meth:`Scene.update` re-blends and uploads only what changed since the last frame (compared by
 identity: edits replace arrays and selections, never modify them), and :meth:`Scene.draw` draws
-into the host's framebuffer, setting its own GL state.
+into the host's framebuffer, setting its own GL state.  A view drawn twice in a row unchanged is
+kept, and copied into the frames that follow until something it shows changes: hovering, typing
+or scrolling in the panels then costs no redraw of the mesh (a software renderer's 45 ms at
+100,000 vertices).
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ class Scene:
         self.ctx = ctx
         self.samples = samples  # multisampling of the 3D view (0: none)
         self._multisampled: OffscreenTarget | None = None
+        self._kept = None  # a framebuffer holding the view of `_kept_key`
+        self._kept_key: tuple | None = None
+        self._drawn_key: tuple | None = None  # of the view drawn last
         self._parts: tuple[list[bool], list[bool]] | None = None
         self.blend_seconds = 0.0
         self._load(model)
@@ -55,6 +61,11 @@ class Scene:
     def set_model(self, model: BlendshapeModel) -> None:
         self._release_renderers()
         self._load(model)
+        self.forget_view()
+
+    def forget_view(self) -> None:
+        """Draw the next view afresh (the one kept is not shown again)."""
+        self._kept_key = self._drawn_key = None
 
     @property
     def positions(self) -> np.ndarray:
@@ -132,6 +143,12 @@ class Scene:
         ``view_span``: the horizontal extent of the free view, in framebuffer pixels (the split
         view halves it)."""
         size = tuple(int(v) for v in framebuffer_size)
+        comparing = engaged and not shown.uncorrected
+        key = self._view_key(size, camera, shown, comparing, view_span)
+        if key == self._kept_key:
+            self.ctx.copy_framebuffer(framebuffer, self._kept)
+            framebuffer.use()
+            return
         if self.samples:
             if self._multisampled is None or self._multisampled.size != size:
                 if self._multisampled is not None:
@@ -145,7 +162,6 @@ class Scene:
         options = RenderOptions(
             wireframe=shown.wireframe, heat_map=shown.heat_map, markers=shown.markers
         )
-        comparing = engaged and not shown.uncorrected
         if shown.split and comparing:
             self.ctx.clear(*options.background, 1.0, depth=1.0)
             left, right = (round(v) for v in view_span)
@@ -162,7 +178,26 @@ class Scene:
                 self.uncorrected.draw_ghost(camera)
         if self.samples:
             self.ctx.copy_framebuffer(framebuffer, target)  # resolves the samples
+        if key == self._drawn_key:  # the same view twice in a row: keep it for the next frames
+            self._keep(framebuffer, size, key)
+        self._drawn_key = key
         framebuffer.use()
+
+    def _view_key(self, size, camera: Camera, shown: Shown, comparing: bool, view_span) -> tuple:
+        """What the view's pixels depend on: equal keys, equal views."""
+        versions = [self.renderer.version]
+        if comparing and (shown.split or shown.ghost):
+            versions.append(self.uncorrected.version)
+        # The camera by its matrices (exact, whatever types its fields hold).
+        lens = camera.projection_matrix().tobytes() + camera.view_matrix().tobytes()
+        return (size, self.samples, lens, shown, comparing, tuple(view_span), *versions)
+
+    def _keep(self, framebuffer, size, key: tuple) -> None:
+        if self._kept is None or self._kept.size != size:
+            self._release_kept()
+            self._kept = self.ctx.framebuffer(color_attachments=[self.ctx.renderbuffer(size, 4)])
+        self.ctx.copy_framebuffer(self._kept, framebuffer)
+        self._kept_key = key
 
     @staticmethod
     def screenshot(framebuffer, framebuffer_size) -> np.ndarray:
@@ -174,7 +209,16 @@ class Scene:
             self._uncorrected.release()
         self.renderer.release()
 
+    def _release_kept(self) -> None:
+        self._kept_key = None
+        if self._kept is not None:
+            self.ctx.detect_framebuffer(0).use()  # not bound while deleted (OffscreenTarget)
+            self._kept.color_attachments[0].release()
+            self._kept.release()
+            self._kept = None
+
     def release(self) -> None:
         if self._multisampled is not None:
             self._multisampled.release()
+        self._release_kept()
         self._release_renderers()
