@@ -144,3 +144,46 @@ def test_a_window_asks_for_compute_shaders_and_settles_for_less(xvfb_display, dr
     words = result.stdout.split()
     version, asked = int(words[words.index("context") + 1]), int(words[-1])
     assert version >= 430 and asked == (1 if driver == "4.3" else 2)
+
+
+MINIMISED_SCRIPT = """
+import json
+import glfw
+from blendatten_app.gui import state as edits
+from blendatten_app.gui.window import WindowHost
+from blendatten_core.resources import default_model
+
+host = WindowHost(default_model(), interactive=True)
+app = host.app
+app.files.autosave.delay = 0.0
+for _ in range(3):
+    host.frame()
+drawn, draw = [], app.draw
+app.draw = lambda *args: drawn.append(1) or draw(*args)
+real = glfw.get_framebuffer_size
+for size, value in (((0, 0), 0.5), ((1280, 0), 0.25)):  # minimised; shrunk to its title bar
+    glfw.get_framebuffer_size = lambda window, size=size: size
+    app.edit(edits.set_slider, app.posing.model, 3, value)
+    for _ in range(4):
+        host.frame()
+    saved = json.loads(app.files.autosave.path.read_text())
+    print("hidden", len(drawn), saved["state"] == app.files.session()["state"])
+glfw.get_framebuffer_size = real
+host.frame()
+print("restored", len(drawn), host.image().shape)
+host.close()
+"""
+
+
+def test_a_minimised_window_draws_nothing_and_still_autosaves(xvfb_display, tmp_path):
+    """Windows reports a framebuffer of no area for a minimised window (0 x 0) and one shrunk
+    to its title bar (w x 0): the window draws no frame then (there is nothing to draw into, and
+    a camera of aspect 0 cannot project), keeps running, autosaves the work when due, and draws
+    again once restored."""
+    env = {**os.environ, "DISPLAY": xvfb_display, "BLENDATTEN_STATE_DIR": str(tmp_path)}
+    result = subprocess.run([sys.executable, "-c", MINIMISED_SCRIPT], capture_output=True,
+                            text=True, env=env, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = result.stdout.splitlines()
+    assert lines[-3:-1] == ["hidden 0 True", "hidden 0 True"], result.stdout
+    assert lines[-1] == "restored 1 (800, 1280, 3)", result.stdout

@@ -64,6 +64,13 @@ class Host:
 
     def frame(self, inject=None) -> None:
         """One frame; ``inject(io)`` may queue synthetic input after the backend's own."""
+        if min(self._framebuffer()[1]) <= 0:
+            # Minimised, or shrunk to its title bar (Windows then reports a framebuffer with no
+            # area): nothing to draw into or to show, and imgui and the camera need an area.
+            # The work is still autosaved when due.
+            self._hidden_frame()
+            self.app.files.tick()
+            return
         imgui = self.imgui
         self._begin_frame()
         if inject is not None:
@@ -84,6 +91,9 @@ class Host:
 
     def _begin_frame(self) -> None:
         raise NotImplementedError
+
+    def _hidden_frame(self) -> None:
+        """A frame while there is nothing to draw into: the backend's events alone."""
 
     def _framebuffer(self):
         """(framebuffer, (width, height) in pixels) that the frame is drawn into."""
@@ -200,6 +210,9 @@ class WindowHost(Host):
         self.glfw.poll_events()
         self.imgui.backends.opengl3_new_frame()
         self.imgui.backends.glfw_new_frame()
+
+    def _hidden_frame(self) -> None:
+        self.glfw.poll_events()
 
     def _framebuffer(self):
         return self.ctx.screen, self.glfw.get_framebuffer_size(self.window)
