@@ -184,3 +184,102 @@ def test_the_view_drawn_for_another_size_is_not_copied(host):
     shown = view_image(host)
     assert shown.shape[:2] == (480, 800)
     assert np.array_equal(shown, redrawn_image(host))
+
+
+def check_every_frame(host) -> list:
+    """After each frame's view, the same view drawn afresh into a framebuffer of its own (the
+    scene's kept and drawn keys set aside and put back, so the sequence goes on as it would):
+    a list that grows by one for each frame whose view differs from the fresh one."""
+    from blendatten_app.renderer import read_pixels
+
+    app, scene = host.app, host.app.scene
+    draw = app.draw
+    mismatches = []
+    fresh_targets = {}
+
+    def draw_and_compare(framebuffer, size):
+        draw(framebuffer, size)
+        shown = read_pixels(framebuffer, size)
+        keys = scene._kept_key, scene._drawn_key
+        scene.forget_view()
+        target = fresh_targets.get(tuple(size))
+        if target is None:
+            target = fresh_targets[tuple(size)] = host.ctx.simple_framebuffer(size, components=4)
+        draw(target, size)
+        fresh = read_pixels(target, size)
+        scene._kept_key, scene._drawn_key = keys
+        framebuffer.use()
+        if not np.array_equal(shown, fresh):
+            mismatches.append(len(mismatches))
+
+    app.draw = draw_and_compare
+    return mismatches
+
+
+def test_every_frame_of_a_session_shows_the_view_as_drawn_afresh(host, tmp_path):
+    """Undo and redo, a clip playing, paused and sought, the mouse tools (box, click, brush,
+    point drag and its cancel, orbit, zoom) and a session saved and opened again: the view of
+    every frame, kept or drawn, is the view drawn afresh."""
+    from gui_scenarios import grab_and_move
+
+    from blendatten_core.timeline import Animation
+
+    app = host.app
+    model = app.posing.model
+    host.size = (1024, 700)  # room for the face beside the panels, for the mouse tools
+    host.framebuffer = host.ctx.simple_framebuffer(host.size, components=4)
+    mismatches = check_every_frame(host)
+    driver = Driver(host)
+    settle(host)
+    move_slider(app)
+    settle(host)
+    for action in (app.action_undo, app.action_redo, app.action_undo):
+        action()
+        settle(host)
+    clock = [0.0]
+    app.transport.clock = lambda: clock[0]
+    weights = np.zeros((20, model.n_targets))
+    weights[:, 0] = np.linspace(0.0, 1.0, 20)
+    app.open_clip(Animation("blink", weights, 10.0))
+    settle(host)
+    app.action_play()
+    for _ in range(12):
+        clock[0] += 0.05  # two frames drawn for each of the clip's
+        host.frame()
+    app.action_play()  # pause
+    settle(host)
+    app.set_frame(3)
+    settle(host)
+    app.action_close_clip()
+    settle(host)
+
+    def at(vertex):
+        position = app.scene.renderer.positions[[vertex]].astype(np.float64)
+        return tuple(app.camera.project(position, *app.size)[0])
+
+    width, height = app.size
+    driver.drag((width * 0.4, height * 0.3), (width * 0.6, height * 0.6))  # a box
+    settle(host)
+    vertex = int(examples.most_moved_vertices(model, "jawOpen", 1)[0])
+    driver.click(*at(vertex))
+    settle(host)
+    app.set_view(tool="brush")
+    x, y = at(int(examples.most_moved_vertices(model, "cheekSquintLeft", 1)[0]))
+    driver.drag((x - 10, y), (x + 10, y))
+    settle(host)
+    app.set_view(tool="drag")
+    grab_and_move(driver, vertex, 4.0)
+    settle(host)
+    grab_and_move(driver, vertex, 3.0, cancel=True)
+    settle(host)
+    app.set_view(tool="select")
+    driver.drag((width / 2, height / 2), (width / 2 + 40, height / 2), button=2)  # orbit
+    host.frame(lambda io: io.add_mouse_wheel_event(0, 1))  # zoom
+    settle(host)
+    assert app.files.save_session(tmp_path / "pose.json")
+    orbit(app)
+    app.set_view(wireframe=True)
+    settle(host)
+    assert app.files.open_session(tmp_path / "pose.json"), app.error
+    settle(host)
+    assert not mismatches
