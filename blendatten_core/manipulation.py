@@ -28,6 +28,29 @@ slider change ``x`` from the sliders when the drag began (``w0``) minimises::
   motion in two targets, eye-look up and down) let the weights run off along combinations that
   move the dragged point hardly at all.
 
+The drag prior
+--------------
+Three rows of a dragged vertex leave most of the sliders' space free, and the regulariser
+chooses within it.  Lewis and Anjyo's ``mu |x|^2`` prices every slider alike, so a mouth corner
+dragged up takes a little of every target that moves the corner at all: the jaw, both mouth
+shifts, the funnel.  The default prior prices each slider's change by who owns the dragged
+region, ``mu sum_j c_j x_j^2``:
+
+* ``c_j = (max_k l_k / l_j)^(2 locality)`` with the slider's locality ``l_j = near / (near +
+  far)``: ``near`` its largest motion of a dragged vertex, ``far`` its largest motion farther
+  than 2 cm from all of them (:func:`slider_locality`).  The smile, dragged at its corner, is
+  near 1; a mouth shift, which moves the other corner as far, 1/2; the jaw, which moves the
+  chin more than the lips, less.  A slider that does not move the region costs at most
+  ``1 / LOCALITY_FLOOR^2`` times the owner: holds and pins may still need it.
+* sliders already in use (away from 0 when the drag began) cost :data:`USED_COST` of the others:
+  an animator refining a pose expects its sliders to move before new ones join.
+
+The exponent and the discount were chosen by ``benchmarks/drag_priors.py`` (docs/performance.md):
+on the embedded face and two synthetic rigs the median share of the change carried by targets
+whose largest motion lies within 2 cm of the drag rises from 0.75-0.85 to 0.94-0.97, for a
+median 0.02 mm of reach; a larger exponent gains little more and loses more reach.
+``locality = 0`` and ``used_cost = 1`` (the ``plain`` prior) give Lewis and Anjyo's term.
+
 By default ``w0 + x`` stays in each slider's range (the same policy as attenuation), and locked
 sliders do not move.  A motion the rig cannot make gives the nearest pose it can reach, never an
 explosion of weights: the ranges bound ``x``, and without them the regulariser does
@@ -65,10 +88,10 @@ import scipy.linalg
 from scipy.linalg import lapack
 
 from .boxqp import Box, QuadraticFaces, solve_box_qp
-from .metrics import SLIDER_CHANGE
+from .metrics import LOCAL_RADIUS_MM, SLIDER_CHANGE, within_radius
 from .model import BlendshapeModel
 from .selection import Selection
-from .solver import default_alpha, selected_gram
+from .solver import default_alpha, search_alpha, selected_gram
 from .tolerances import TOL
 
 #: Pins hold with this many times the weight of a dragged coordinate.
@@ -82,6 +105,16 @@ ALPHA_LIMIT = 1e8
 ALPHA_FLOOR = 1e-12
 #: The regulariser's strength relative to the drag's strongest slider (see the module text).
 REGULARISATION = 1e-3
+#: The drag prior (module text): a slider costs ``(best locality / its locality)^(2 LOCALITY)``
+#: times ``mu``, a locality being the share of its motion at the dragged vertices against its
+#: largest motion farther than LOCAL_RADIUS_MM from them; localities below LOCALITY_FLOOR
+#: count as it (a slider that does not move the dragged region costs at most 1/FLOOR^2 more).
+LOCALITY = 1.0
+LOCALITY_FLOOR = 0.05
+#: Sliders already in use (away from 0 when the drag began) cost this share of the others.
+USED_COST = 0.5
+#: ``--prior`` names: (locality, used cost).
+PRIORS = {"local": (LOCALITY, USED_COST), "plain": (0.0, 1.0)}
 #: Primal-dual active-set steps before the monotone method takes over.
 PRIMAL_DUAL_STEPS = 6
 AXES3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
@@ -124,12 +157,20 @@ class ManipulationSettings:
     #: prefer changing few sliders: an L1 term ``lam |x|_1``, ``lam`` this fraction of the
     #: drag's steepest slope at ``x = 0`` (``max |A^T b|``), as attenuation's ``sparse``
     sparse: float = 0.0
+    #: the drag prior (module text): the locality exponent (0: every slider costs the same, as
+    #: in Lewis and Anjyo) and the cost of a slider in use relative to one at rest (1: the same)
+    locality: float = LOCALITY
+    used_cost: float = USED_COST
 
     def __post_init__(self):
         if self.alpha is not None and not self.alpha >= 0.0:  # also NaN
             raise ValueError(f"a must be >= 0, got {self.alpha}")
         if not 0.0 <= self.sparse < np.inf:
             raise ValueError(f"the few-sliders strength must be finite and >= 0, got {self.sparse}")
+        if not 0.0 <= self.locality < np.inf:
+            raise ValueError(f"the locality exponent must be finite and >= 0, got {self.locality}")
+        if not 0.0 < self.used_cost <= 1.0:
+            raise ValueError(f"the cost of a slider in use must be in (0, 1], got {self.used_cost}")
         if not (0.0 < self.regularisation < np.inf):
             raise ValueError(
                 f"the regularisation must be finite and > 0, got {self.regularisation}"
@@ -237,7 +278,7 @@ class _Rows:
     at a cost that does not grow with the hold."""
 
     def __init__(self, model: BlendshapeModel, drags: Sequence[DragTarget], settings, alpha,
-                 held: _HeldTerm | None):  # fmt: skip
+                 held: _HeldTerm | None, costs: np.ndarray | None):  # fmt: skip
         m = model.n_targets
         #: (3, m) rows of each dragged vertex, for where it went
         self.vertex_rows = [model.selected_rows(3 * d.vertex + np.arange(3)) for d in drags]
@@ -268,16 +309,35 @@ class _Rows:
                 columns = columns + weight * np.diag(held.gram)
             strongest = float(columns.max(initial=0.0)) or 1.0
         self.mu = settings.regularisation * strongest
+        #: the rows' form solves for ``y = x / scale``, each column of ``A`` times its slider's
+        #: scale ``1 / sqrt(cost)``, so that ``mu |y|^2`` is the prior's ``mu sum cost x^2``
+        self.scale = None
+        if costs is not None and not self.in_sliders:
+            self.scale = 1.0 / np.sqrt(costs)
+            self.A = np.ascontiguousarray(self.A * self.scale)
+            self.At = np.ascontiguousarray(self.A.T)
         if self.in_sliders:
             H = self.At @ self.A
             if holding:
                 H += weight * held.gram
-            H.flat[:: m + 1] += self.mu
+            H.flat[:: m + 1] += self.mu if costs is None else self.mu * costs
             self.H = H
             self.factor = scipy.linalg.cho_factor(H, lower=True)
             self.faces = QuadraticFaces(H)
         else:
             self.factor = scipy.linalg.cho_factor(self._kernel(self.At), lower=True)
+
+    def minimise(self, b: np.ndarray, lower, upper, warm, sparse: float):
+        """The move's answer within the box: ``(x, state for the next move, face solves,
+        converged)``, in the sliders whatever the form."""
+        if self.in_sliders:
+            return _solve_in_sliders(self, b, lower, upper, warm, sparse)
+        if self.scale is None:
+            return _solve(self, b, lower, upper, warm)
+        y, warm, iterations, converged = _solve(
+            self, b, lower / self.scale, upper / self.scale, warm
+        )
+        return y * self.scale, warm, iterations, converged
 
     def unbounded(self, b: np.ndarray) -> np.ndarray:
         """The answer without bounds, ``A^T (mu I + A A^T)^-1 b = (A^T A + a Q + mu I)^-1 A^T b``,
@@ -367,6 +427,27 @@ class ManipulationSolver:
             return settings.alpha
         return default_alpha(self.model, settings.held)
 
+    def alpha_removing(self, w_start, drags: Sequence[DragTarget], fraction: float) -> float:
+        """The ``a`` whose hold removes ``fraction`` (0..1) of the held motion this drag causes
+        without it (:attr:`ManipulationResult.held_motion_unheld`), by
+        :func:`~blendatten_core.solver.search_alpha`: one solve in the sliders per step, the
+        hold's ``Q`` made once.  The solver is left configured with it (unchanged when the drag
+        moves no held point)."""
+        if not self.settings.held:
+            raise ValueError("a share of the held motion needs a held selection")
+        held = self._held_term()
+        unheld = held.largest_motion(self._unheld_solver().solve(w_start, drags).change)
+        if unheld == 0.0:
+            return self.alpha
+
+        def removed(alpha: float) -> float:
+            self.configure(replace(self.settings, alpha=alpha))
+            return 1.0 - held.largest_motion(self.solve(w_start, drags).change) / unheld
+
+        alpha = search_alpha(removed, default_alpha(self.model, self.settings.held), fraction)
+        self.configure(replace(self.settings, alpha=alpha))
+        return alpha
+
     def solve(
         self, w_start, drags: Sequence[DragTarget], *, compare: bool = False
     ) -> ManipulationResult:
@@ -375,14 +456,12 @@ class ManipulationSolver:
         without the hold, for ``held_motion_unheld``."""
         model = self.model
         w_start = model.check_weights(w_start, what="the weights a drag starts from")
-        rows = self._rows_for(drags)
+        rows = self._rows_for(drags, w_start)
         b = rows.right_hand_side(drags)
         lower, upper = self._box(w_start)
-        if rows.in_sliders:
-            solved = _solve_in_sliders(rows, b, lower, upper, self._warm, self.settings.sparse)
-        else:
-            solved = _solve(rows, b, lower, upper, self._warm)
-        x, self._warm, iterations, converged = solved
+        x, self._warm, iterations, converged = rows.minimise(
+            b, lower, upper, self._warm, self.settings.sparse
+        )
         unheld = None
         if compare and self.settings.held:
             unheld = self._unheld_solver().solve(w_start, drags).change
@@ -395,8 +474,8 @@ class ManipulationSolver:
             self._held = _HeldTerm(self.model, self.settings.held)
         return self._held
 
-    def _rows_for(self, drags: Sequence[DragTarget]) -> _Rows:
-        key = tuple((d.vertex, d.directions) for d in drags)
+    def _rows_for(self, drags: Sequence[DragTarget], w_start: np.ndarray) -> _Rows:
+        key = (tuple((d.vertex, d.directions) for d in drags), _in_use(w_start).tobytes())
         if key != self._rows_key:
             n = self.model.n_vertices
             for drag in drags:
@@ -411,7 +490,10 @@ class ManipulationSolver:
                     raise ValueError("a drag's directions must be one to three 3-vectors")
                 if not np.allclose(directions @ directions.T, np.eye(len(directions)), atol=1e-9):
                     raise ValueError("a drag's directions must be orthonormal")
-            self._rows = _Rows(self.model, drags, self.settings, self.alpha, self._held_term())
+            costs = drag_costs(self.model, [d.vertex for d in drags], w_start, self.settings)
+            self._rows = _Rows(
+                self.model, drags, self.settings, self.alpha, self._held_term(), costs
+            )
             self._rows_key, self._warm = key, None
         for drag in drags:
             if not np.all(np.isfinite(drag.displacement)) or len(drag.displacement) != 3:
@@ -465,6 +547,70 @@ class ManipulationSolver:
             held=self._held_term(),
             change_unheld=unheld,
         )
+
+
+def drag_costs(model: BlendshapeModel, vertices: Sequence[int], w_start: np.ndarray,
+               settings: ManipulationSettings) -> np.ndarray | None:  # fmt: skip
+    """(m,) what a change of each slider costs in the drag's regulariser (module text), the
+    cheapest 1 before sliders in use are discounted; None where the prior is plain."""
+    m = model.n_targets
+    costs = np.ones(m)
+    if settings.locality > 0.0 and len(vertices):
+        locality = slider_locality(model, vertices)
+        costs = (locality.max() / locality) ** (2.0 * settings.locality)
+    if settings.used_cost != 1.0:
+        costs[_in_use(w_start)] *= settings.used_cost
+    return None if np.all(costs == 1.0) else costs
+
+
+def slider_locality(model: BlendshapeModel, vertices: Sequence[int]) -> np.ndarray:
+    """(m,) each slider's locality to the dragged ``vertices``: its largest motion of one of
+    them over that plus its largest motion farther than
+    :data:`~blendatten_core.metrics.LOCAL_RADIUS_MM` from all of them, at least
+    :data:`LOCALITY_FLOOR`.  1 for a target that moves only the dragged region, 1/2 for one
+    that moves a far point as much (a mouth shift, dragged at a corner), less for one that
+    moves the region a little and another far (a jaw, dragged at the lips)."""
+    motion = model.vertex_motion
+    vertices = np.asarray(vertices, dtype=np.int64)
+    near = motion[vertices].toarray().max(axis=0)
+    beyond = ~within_radius(model, vertices, LOCAL_RADIUS_MM)
+    values = np.where(beyond[motion.indices], motion.data, 0.0)
+    far = np.zeros(model.n_targets)
+    filled = np.diff(motion.indptr) > 0
+    if values.size:
+        far[filled] = np.maximum.reduceat(values, motion.indptr[:-1][filled])
+    total = near + far
+    with np.errstate(invalid="ignore", divide="ignore"):
+        locality = np.where(total > 0.0, near / total, 0.0)
+    return np.maximum(locality, LOCALITY_FLOOR)
+
+
+def _in_use(w_start: np.ndarray) -> np.ndarray:
+    """(m,) bool: the sliders away from 0 when the drag began."""
+    return np.abs(w_start) > SLIDER_CHANGE
+
+
+def mirrored_drags(model: BlendshapeModel, drags: Sequence[DragTarget]):
+    """``drags`` and, for each, its vertex's mirror image (:meth:`BlendshapeModel.mirror_map`)
+    dragged by the mirrored displacement along the mirrored directions: a symmetric pull, as
+    X-mirror editing does.  A vertex on the plane, or one whose image is dragged already, adds
+    nothing.  Returns the drags and the dragged vertices that have no mirror image."""
+    mirror = model.mirror_map()
+    dragged = {drag.vertex for drag in drags}
+    out, unmatched = list(drags), []
+    for drag in drags:
+        image = int(mirror[drag.vertex])
+        if image < 0:
+            unmatched.append(drag.vertex)
+            continue
+        if image in dragged:
+            continue
+        dragged.add(image)
+        displacement = model.mirrored_vectors(np.asarray(drag.displacement, dtype=np.float64))
+        directions = model.mirrored_vectors(np.asarray(drag.directions, dtype=np.float64))
+        out.append(DragTarget(image, tuple(map(float, displacement)),
+                              tuple(tuple(map(float, row)) for row in directions)))  # fmt: skip
+    return out, unmatched
 
 
 def _same_selection(a: Selection, b: Selection) -> bool:

@@ -14,6 +14,10 @@ from .selection import Selection
 
 #: A slider counts as changed by a correction when it moves by more than this.
 SLIDER_CHANGE = 0.01
+#: A target is local to a drag when its largest motion lies this near the dragged vertices.
+LOCAL_RADIUS_MM = 20.0
+#: ... "its largest": within this share of it (a symmetric target peaks on both sides).
+LOCAL_PEAK_SHARE = 0.9
 
 
 def sliders_changed(w_slider: np.ndarray, applied: np.ndarray) -> int:
@@ -107,3 +111,30 @@ def target_overlap(model) -> np.ndarray:
     norms = np.sqrt(np.maximum(np.diag(gram), 0.0))
     scale = np.outer(norms, norms)
     return np.divide(gram, scale, out=np.zeros_like(gram), where=scale > 0)
+
+
+def within_radius(model: BlendshapeModel, vertices, radius_mm: float = LOCAL_RADIUS_MM):
+    """(n,) bool: the vertices within ``radius_mm`` (true millimetres) of any of ``vertices``,
+    on the neutral."""
+    points = model.neutral
+    radius = model.from_mm(radius_mm)
+    near = np.zeros(model.n_vertices, dtype=bool)
+    for vertex in np.asarray(vertices, dtype=np.int64).ravel():
+        near |= np.linalg.norm(points - points[vertex], axis=1) <= radius
+    return near
+
+
+def drag_locality(model: BlendshapeModel, vertices, change: np.ndarray) -> float:
+    """The share of a drag's slider change (its L1 mass) carried by targets whose largest
+    motion lies within :data:`LOCAL_RADIUS_MM` of the dragged ``vertices`` (reaches
+    :data:`LOCAL_PEAK_SHARE` of it there): 1 when the drag moves only the region's own targets.
+    1 for no change."""
+    magnitude = np.abs(np.asarray(change, dtype=np.float64))
+    total = float(magnitude.sum())
+    if total == 0.0:
+        return 1.0
+    motion = model.vertex_motion
+    largest = motion.max(axis=0).toarray().ravel()
+    nearby = motion[within_radius(model, vertices)].max(axis=0).toarray().ravel()
+    local = (largest > 0.0) & (nearby >= LOCAL_PEAK_SHARE * largest)
+    return float(magnitude[local].sum() / total)

@@ -464,23 +464,102 @@ class BlendshapeModel:
         adjacency.sum_duplicates()
         return adjacency
 
-    def mirror_map(self, *, axis: int = 0, tolerance: float | None = None) -> np.ndarray:
-        """(n,) int: for each vertex, its mirror image across the symmetry plane, or -1.
+    @cached_property
+    def vertex_motion(self) -> sp.csc_matrix:
+        """(n, m) CSC: how far each target moves each vertex (the length of its delta)."""
+        n = self.n_vertices
+        coordinates = np.arange(3 * n)
+        gather = sp.csr_matrix((np.ones(3 * n), (coordinates // 3, coordinates)), shape=(n, 3 * n))
+        motion = (gather @ self._deltas.multiply(self._deltas)).tocsc()
+        motion.data = np.sqrt(motion.data)
+        return motion
 
-        The plane is perpendicular to ``axis`` through the centre of the neutral bounding box.
+    @cached_property
+    def symmetry_plane(self) -> tuple[np.ndarray, float]:
+        """``(normal, offset)``: the plane ``normal . p = offset`` the face is symmetric across,
+        ``normal`` pointing to the face's left.
+
+        First guessed from the rig's left/right target pairs (``eyeBlink_L`` and ``eyeBlink_R``):
+        the centres of a pair's motions lie mirrored across the plane.  A rig without such pairs
+        is taken as symmetric across x, through the centre of the face (:attr:`moved_bounds`).
+        Then fitted to the neutral: each vertex and the vertex nearest its reflection are a
+        mirrored pair, and the plane is the one halfway between them (twice: sculpted targets
+        are rarely as symmetric as the mesh)."""
+        from scipy.spatial import cKDTree
+
+        normal, offset = self._symmetry_from_names()
+        points = self._neutral
+        span = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+        tree = cKDTree(points)
+        for _ in range(2):
+            reflected = points - 2.0 * (points @ normal - offset)[:, None] * normal
+            distance, nearest = tree.query(reflected, k=1)
+            matched = distance <= 1e-2 * span
+            between = points[matched] - points[nearest[matched]]
+            between *= np.where(between @ normal < 0.0, -1.0, 1.0)[:, None]
+            direction = between.sum(axis=0)
+            if not np.linalg.norm(direction) > 0.0:
+                break
+            normal = direction / np.linalg.norm(direction)
+            midpoints = 0.5 * (points[matched] + points[nearest[matched]])
+            offset = float(np.mean(midpoints @ normal))
+        return normal, offset
+
+    def _symmetry_from_names(self) -> tuple[np.ndarray, float]:
+        from .names import NameIndex
+
+        squared = self.vertex_motion.multiply(self.vertex_motion).tocsc()
+        totals = np.asarray(squared.sum(axis=0)).ravel()
+        directions, midpoints = [], []
+        for left, right in NameIndex(self._names).side_pairs():
+            if totals[left] == 0.0 or totals[right] == 0.0:
+                continue
+            centres = [squared[:, k].T @ self._neutral / totals[k] for k in (left, right)]
+            between = (centres[0] - centres[1]).ravel()
+            if np.linalg.norm(between) > 1e-6 * max(self.moved_span, 1e-300):
+                directions.append(between / np.linalg.norm(between))
+                midpoints.append(0.5 * (centres[0] + centres[1]).ravel())
+        if not directions:
+            low, high = self.moved_bounds
+            return np.array([1.0, 0.0, 0.0]), float(0.5 * (low[0] + high[0]))
+        normal = np.mean(directions, axis=0)
+        normal /= np.linalg.norm(normal)
+        return normal, float(np.mean(np.asarray(midpoints) @ normal))
+
+    def mirrored_points(self, points: np.ndarray) -> np.ndarray:
+        """``points`` ((k, 3)) reflected across :attr:`symmetry_plane`."""
+        normal, offset = self.symmetry_plane
+        points = np.asarray(points, dtype=np.float64)
+        return points - 2.0 * (points @ normal - offset)[..., None] * normal
+
+    def mirrored_vectors(self, vectors: np.ndarray) -> np.ndarray:
+        """Directions or displacements ((k, 3)) reflected across :attr:`symmetry_plane`."""
+        normal, _ = self.symmetry_plane
+        vectors = np.asarray(vectors, dtype=np.float64)
+        return vectors - 2.0 * (vectors @ normal)[..., None] * normal
+
+    def mirror_map(self, *, tolerance: float | None = None) -> np.ndarray:
+        """(n,) int: for each vertex, its mirror image across :attr:`symmetry_plane`, or -1.
+
         A vertex's mirror is the nearest vertex to its reflection, accepted when closer than
-        ``tolerance`` (default 1e-4 of the bounding-box diagonal).
+        ``tolerance`` (default 1e-4 of the bounding-box diagonal; that map is kept, read-only).
         """
         from scipy.spatial import cKDTree
 
+        kept = self.__dict__.get("_mirror_map")
+        if tolerance is None and kept is not None:
+            return kept
         points = self._neutral
-        low, high = points.min(axis=0), points.max(axis=0)
         if tolerance is None:
-            tolerance = 1e-4 * float(np.linalg.norm(high - low))
-        reflected = points.copy()
-        reflected[:, axis] = (low[axis] + high[axis]) - reflected[:, axis]
-        distance, nearest = cKDTree(points).query(reflected, k=1)
-        return np.where(distance <= tolerance, nearest, -1).astype(np.int64)
+            chosen = 1e-4 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+        else:
+            chosen = tolerance
+        distance, nearest = cKDTree(points).query(self.mirrored_points(points), k=1)
+        mirror = np.where(distance <= chosen, nearest, -1).astype(np.int64)
+        if tolerance is None:
+            mirror.flags.writeable = False
+            self.__dict__["_mirror_map"] = mirror
+        return mirror
 
     # -- evaluation -----------------------------------------------------------------------------
 

@@ -174,6 +174,14 @@ class NameIndex:
     def mirror_map(self) -> list[int | None]:
         return [self.mirror(index) for index in range(len(self.names))]
 
+    def side_pairs(self) -> list[tuple[int, int]]:
+        """(left, right) indices of each target with a counterpart on the other side."""
+        return [
+            (index, twin)
+            for index, twin in enumerate(self.mirror_map())
+            if twin is not None and twin != index and self.parsed[index].side == LEFT
+        ]
+
     @property
     def arkit_count(self) -> int:
         """How many targets read as ARKit names."""

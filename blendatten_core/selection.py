@@ -194,7 +194,6 @@ class Selection:
         self,
         model: BlendshapeModel,
         *,
-        axis: int = 0,
         tolerance: float | None = None,
         extend: bool = True,
     ) -> tuple[Selection, np.ndarray]:
@@ -205,7 +204,7 @@ class Selection:
         Returns the new selection and the selected vertices that have no mirror.
         """
         self.check(model.n_vertices)
-        mirror = model.mirror_map(axis=axis, tolerance=tolerance)
+        mirror = model.mirror_map(tolerance=tolerance)
         vertex, component = np.divmod(self._coordinates, 3)
         image = mirror[vertex]
         found = image >= 0

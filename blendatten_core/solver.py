@@ -83,7 +83,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from enum import Enum
 from functools import cached_property
@@ -820,38 +820,50 @@ class AttenuationSolver:
         return out
 
 
+#: The share of the selected motion the posing tool's one-click ``a`` removes ("a for 90%").
+HOLD_SHARE = 0.9
 #: The range of ``a`` :func:`alpha_removing` searches, as factors of the default ``a``.
 ALPHA_SEARCH = (1e-6, 1e8)
 
 
 def alpha_removing(solver: AttenuationSolver, w_slider, w_ref, fraction: float) -> float:
     """The ``a`` whose correction of this move removes ``fraction`` (0..1) of the selected
-    motion (the largest motion of a held vertex, as :class:`SolveMetrics` measures it): a
-    bisection on ``log a``, each step one solve with the solver's modes and factorisations.
-    Where no ``a`` in :data:`ALPHA_SEARCH` removes that much (slider ranges in the way), the
-    largest.  The solver is left configured with the ``a`` returned."""
+    motion (the largest motion of a held vertex, as :class:`SolveMetrics` measures it), by
+    :func:`search_alpha`, each step one solve with the solver's modes and factorisations.  The
+    solver is left configured with the ``a`` returned."""
+
+    def removed(alpha: float) -> float:
+        solver.configure(alpha=alpha)
+        return solver.solve(w_slider, w_ref).metrics.selected_motion_removed
+
+    alpha = search_alpha(removed, solver.default_alpha, fraction)
+    solver.configure(alpha=alpha)
+    return alpha
+
+
+def search_alpha(removed: Callable[[float], float], default: float, fraction: float) -> float:
+    """The smallest ``a`` for which ``removed(a)`` (the share of the selected motion a
+    correction with that ``a`` removes, rising with ``a``) reaches ``fraction``: a bisection on
+    ``log a`` over :data:`ALPHA_SEARCH` times ``default``, to nine digits.  Where no ``a`` there
+    removes that much (slider ranges in the way), the largest."""
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"the share of the selected motion to remove must be in (0, 1), got "
                          f"{fraction}")  # fmt: skip
-    default = solver.default_alpha
 
-    def removed(log_alpha: float) -> float:
-        solver.configure(alpha=float(np.exp(log_alpha)))
-        return solver.solve(w_slider, w_ref).metrics.selected_motion_removed
+    def enough(log_alpha: float) -> bool:
+        return removed(float(np.exp(log_alpha))) >= fraction
 
     low, high = (float(np.log(default * factor)) for factor in ALPHA_SEARCH)
-    if removed(high) < fraction:
+    if not enough(high):
         return float(np.exp(high))
-    if removed(low) >= fraction:
-        solver.configure(alpha=float(np.exp(low)))
+    if enough(low):
         return float(np.exp(low))
     while high - low > 1e-9:  # a to nine digits
         middle = 0.5 * (low + high)
-        if removed(middle) >= fraction:
+        if enough(middle):
             high = middle
         else:
             low = middle
-    solver.configure(alpha=float(np.exp(high)))
     return float(np.exp(high))
 
 

@@ -433,7 +433,8 @@ def dragging_points_moves_the_sliders(driver, face):
     """The drag tool (D): the left mouth corner dragged up 5 mm raises the smile and reaches
     within 0.5 mm; one drag is one undo step; with the lower eyelid held and engaged the eyelid
     stays (under 10% of its motion without the hold) and the corner still reaches; a Ctrl+click pin stays within 0.1 mm;
-    X constrains the drag to an axis; Esc cancels; a pin is removed from its list."""
+    X constrains the drag to an axis; Esc cancels; a pin is removed from its list; X-mirror
+    drags the mirror image too; "a for 90%" removes that share of the held motion."""
     from blendatten_core.manipulation import ManipulationSolver
 
     app = driver.app
@@ -525,6 +526,46 @@ def dragging_points_moves_the_sliders(driver, face):
     driver.frames(2)
     driver.click(*driver.centre_of(f"unpin##{other}"))
     assert app.posing.state.pins == ()
+
+    # 7. X-mirror: the other corner follows the mirrored drag, the two smiles alike.
+    app.edit(edits.set_pose, np.zeros(face.n_targets))
+    driver.frames(2)
+    driver.click(*driver.centre_of("X-mirror"))
+    assert app.view.drag_mirror
+    image = int(face.mirror_map()[corner])
+    start_image = position(image)
+    grab = grab_and_move(driver, corner, 5.0)
+    assert [drag.vertex for drag in grab.drags] == [corner, image]
+    lifted = position(image) - start_image
+    assert abs(lifted[1] - 0.005) < 0.0005 and abs(lifted[0]) < 0.0005
+    sliders = app.posing.state.sliders
+    right = face.target_index("mouthSmileRight")
+    assert sliders[right] == pytest.approx(sliders[smile], abs=0.02) and sliders[smile] > 0.1
+    app.action_undo()
+    app.action_undo()
+    driver.click(*driver.centre_of("X-mirror"))
+    assert not app.view.drag_mirror
+
+    # 8. "a for 90%": the lid held, engaged, a drag, one click: the drag solved again with the
+    # a that removes 90% of the lid's motion without the hold; one undo step takes both back.
+    app.edit(edits.set_selection, eyelid)
+    if not app.posing.state.engaged:
+        driver.key("e")
+    assert app.posing.state.engaged
+    grab = grab_and_move(driver, corner, 5.0)
+    dragged = app.posing.state
+    driver.frames(1)
+    driver.click(*driver.centre_of("Attenuation/for 90%"))
+    assert app.posing.state.alpha is not None, (app.message, app.error)
+    result = app.last_grab().result
+    assert result.held_motion == pytest.approx(0.1 * result.held_motion_unheld, rel=1e-5)
+    lid_start = face.blend(grab.start_weights)[eyelid.vertices]
+    lid_now = face.blend(app.posing.applied())[eyelid.vertices]
+    assert np.linalg.norm(lid_now - lid_start, axis=1).max() == pytest.approx(
+        result.held_motion, rel=1e-6)  # fmt: skip
+    assert "90%" in app.message
+    app.action_undo()
+    assert app.posing.state is dragged
 
 
 def animation_holds_the_eyelid_over_a_base_blink(driver, face):

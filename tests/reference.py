@@ -233,10 +233,32 @@ def with_ranges(model: BlendshapeModel, seed: int) -> BlendshapeModel:
     return BlendshapeModel(model.neutral, model.deltas, model.names, ranges=ranges)
 
 
-def manipulation_system(model, drags, pins=(), held=None, alpha=0.0, regularisation=1e-3):
-    """The stacked rows ``[A; sqrt(mu) I]`` and right-hand side of a drag, from the dense deltas:
-    each drag's directions times its vertex's rows, pins at 100x (weight 1e4), the held rows
-    at sqrt(a l), and mu relative to the strongest slider of the drag."""
+def drag_prior_costs(model, drags, w_start, locality=1.0, used_cost=0.5):
+    """Each slider's cost in a drag's regulariser, from the dense deltas: its locality is its
+    largest motion of a dragged vertex over that plus its largest motion of a vertex farther
+    than 2 cm from every dragged one (at least 0.05); the cost is (best / its)^(2 locality),
+    halved (``used_cost``) for a slider away from 0."""
+    n, m = model.n_vertices, model.n_targets
+    motion = np.linalg.norm(model.deltas.toarray().reshape(n, 3, m), axis=1)
+    vertices = [d.vertex for d in drags]
+    near = motion[vertices].max(axis=0)
+    distance = np.min(
+        [np.linalg.norm(model.neutral - model.neutral[v], axis=1) for v in vertices], axis=0
+    )
+    far = motion[distance > model.from_mm(20.0)].max(axis=0, initial=0.0)
+    ratio = np.array([a / (a + b) if a + b > 0 else 0.0 for a, b in zip(near, far, strict=True)])
+    ratio = np.maximum(ratio, 0.05)
+    costs = (ratio.max() / ratio) ** (2 * locality)
+    costs[np.abs(w_start) > 0.01] *= used_cost
+    return costs
+
+
+def manipulation_system(model, drags, pins=(), held=None, alpha=0.0, regularisation=1e-3,
+                        costs=None):  # fmt: skip
+    """The stacked rows ``[A; sqrt(mu costs) I]`` and right-hand side of a drag, from the dense
+    deltas: each drag's directions times its vertex's rows, pins at 100x (weight 1e4), the held
+    rows at sqrt(a l), and mu relative to the strongest slider of the drag (``costs``: each
+    slider's cost, default 1)."""
     D = model.deltas.toarray()
     m = model.n_targets
     drag_rows = [np.asarray(d.directions) @ D[3 * d.vertex : 3 * d.vertex + 3] for d in drags]
@@ -252,7 +274,8 @@ def manipulation_system(model, drags, pins=(), held=None, alpha=0.0, regularisat
     if strongest == 0.0:
         strongest = (A**2).sum(axis=0).max(initial=0.0) or 1.0
     mu = regularisation * strongest
-    stacked = np.vstack([A, np.sqrt(mu) * np.eye(m)])
+    costs = np.ones(m) if costs is None else np.asarray(costs)
+    stacked = np.vstack([A, np.diag(np.sqrt(mu * costs))])
     b = np.concatenate([*rhs, np.zeros(m)]) if rhs else np.zeros(m)
     return stacked, b
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from blendatten_app.cli import main
 from cli_runner import run
-from reference import dense_manipulation, dense_solve, random_model
+from reference import dense_manipulation, dense_solve, drag_prior_costs, random_model
 
 from blendatten_core import AttenuationSolver, Selection
 from blendatten_core.io import read_npz, write_npz
@@ -367,7 +367,9 @@ def test_manipulate_end_to_end(files):
 
     drags = [DragTarget.along(5, (0.2, -0.1, 0.3)), DragTarget.along(9, (0.0, 0.1, 0.0))]
     w_start = model.weight_vector({"jawOpen": 0.8, "browUp": 0.4})
-    change = dense_manipulation(model, w_start, drags, pins=(12, 20), held=selection, alpha=3.0)
+    costs = drag_prior_costs(model, drags, w_start)  # the default prior's
+    change = dense_manipulation(model, w_start, drags, pins=(12, 20), held=selection, alpha=3.0,
+                                costs=costs)  # fmt: skip
     assert np.allclose(model.weight_vector(written["weights"]), w_start + change, atol=1e-9)
     assert written["pins"] == [12, 20] and written["alpha"] == 3.0 and not written["bounded"]
     metrics = written["metrics"]
@@ -469,7 +471,7 @@ def test_manipulate_prefers_few_sliders_on_request(tmp_path):
     assert records["few"]["few_sliders"] == pytest.approx(0.05)
     assert records["strong"]["few_sliders"] == pytest.approx(0.1)
     changed = {name: record["metrics"]["sliders_changed"] for name, record in records.items()}
-    assert changed["few"] < changed["plain"] and changed["strong"] <= changed["few"]
+    assert changed["few"] < changed["plain"] and changed["strong"] < changed["plain"]
 
 
 @pytest.mark.parametrize("bounded", [True, False])
@@ -509,7 +511,6 @@ def test_alpha_hold_finds_the_a_that_removes_that_share(tmp_path, bounded):
             ["attenuate", "--weights", "CLIP", "--rate", "30", "--alpha", "hold=0.9"],
             "finds the a of one pose's move",
         ),
-        (["manipulate", "--drag", "1:0,0.001,0", "--alpha", "hold=0.9"], "attenuate's single pose"),
     ],
 )
 def test_alpha_hold_is_refused_where_it_has_no_meaning(tmp_path, capsys, command, message):

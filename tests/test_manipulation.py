@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from reference import (
     box_kkt_violation,
     dense_manipulation,
+    drag_prior_costs,
     manipulation_system,
     random_model,
     rigs,
@@ -61,7 +62,20 @@ def drag_problems(draw):
     )
     held = selection if draw(st.booleans()) else Selection()
     alpha = 10.0 ** draw(st.floats(-3.0, 3.0))
-    return model, w_start, drags, pins, held, alpha
+    prior = draw(st.sampled_from(PRIOR_CHOICES))
+    return model, w_start, drags, pins, held, alpha, prior
+
+
+#: (locality, cost of a slider in use): the default, Lewis and Anjyo's plain one, a strong
+#: locality alone, in-use sliders alone
+PRIOR_CHOICES = ((1.0, 0.5), (0.0, 1.0), (2.0, 1.0), (0.0, 0.25))
+
+
+def prior_terms(model, w_start, drags, prior) -> tuple[dict, dict]:
+    """The settings' and the dense reference's terms for a drawn prior."""
+    locality, used_cost = prior
+    costs = drag_prior_costs(model, drags, w_start, locality, used_cost) if drags else None
+    return dict(locality=locality, used_cost=used_cost), dict(costs=costs)
 
 
 def x_error(x, expected) -> float:
@@ -70,24 +84,28 @@ def x_error(x, expected) -> float:
 
 @given(drag_problems())
 def test_unbounded_drag_matches_dense_stacked_least_squares(problem):
-    model, w_start, drags, pins, held, alpha = problem
+    model, w_start, drags, pins, held, alpha, prior = problem
+    settings, reference = prior_terms(model, w_start, drags, prior)
     solver = ManipulationSolver(
-        model, ManipulationSettings(pins=pins, held=held, alpha=alpha, bounds=False)
+        model, ManipulationSettings(pins=pins, held=held, alpha=alpha, bounds=False, **settings)
     )
     result = solver.solve(w_start, drags)
-    expected = dense_manipulation(model, w_start, drags, pins=pins, held=held, alpha=alpha)
+    expected = dense_manipulation(
+        model, w_start, drags, pins=pins, held=held, alpha=alpha, **reference
+    )
     assert x_error(result.change, expected) < EXACT
     assert np.array_equal(result.weights, w_start + result.change)
 
 
 @given(drag_problems(), st.booleans())
 def test_bounded_drag_matches_scipy_lsq_linear(problem, lock):
-    model, w_start, drags, pins, held, alpha = problem
+    model, w_start, drags, pins, held, alpha, prior = problem
     model = with_ranges(model, model.n_targets)
     ranges = model.ranges
     w_start = np.clip(w_start, ranges[:, 0], ranges[:, 1])
     locked = frozenset({0}) if lock else frozenset()
-    settings = ManipulationSettings(pins=pins, held=held, alpha=alpha, locked=locked)
+    chosen, reference = prior_terms(model, w_start, drags, prior)
+    settings = ManipulationSettings(pins=pins, held=held, alpha=alpha, locked=locked, **chosen)
     result = ManipulationSolver(model, settings).solve(w_start, drags)
     assert result.converged
     w = result.weights
@@ -96,7 +114,7 @@ def test_bounded_drag_matches_scipy_lsq_linear(problem, lock):
     if lock:
         lower[0] = upper[0] = 0.0
         assert w[0] == w_start[0]
-    terms = dict(pins=pins, held=held, alpha=alpha)
+    terms = dict(pins=pins, held=held, alpha=alpha, **reference)
     A, b = manipulation_system(model, drags, **terms)
     x = result.change
     assert box_kkt_violation(A, b, x, lower, upper) < 1e-9
@@ -110,7 +128,8 @@ def test_bounded_drag_matches_scipy_lsq_linear(problem, lock):
     # With mu > 0 the cost is strongly convex: for any feasible y, cost(y) - cost(x*) >=
     # mu |y - x*|^2 at the optimum x*.  BVLS stops short now and then on rows of very
     # different weights; its distance from our answer is bounded by its extra cost.
-    mu = A[-1, -1] ** 2  # the stacked system ends with sqrt(mu) I
+    m = model.n_targets
+    mu = float(np.diag(A[-m:, -m:]).min() ** 2)  # the stacked system ends with sqrt(mu costs)
     extra = max(cost(expected) - cost(x), 0.0) + 1e-12 * cost(x)
     distance = float(np.linalg.norm(x - expected))
     assert distance <= np.sqrt(extra / mu) + 1e-6 * (1.0 + np.abs(x).max())
@@ -315,8 +334,9 @@ def test_holding_the_eyelid_keeps_it_while_the_mouth_is_dragged(face):
     corner = int(most_moved_vertices(face, "mouthSmileLeft", 1)[0])
     eyelid = Selection.from_vertices(most_moved_vertices(face, "eyeBlinkLeft", 6), "xyz")
     drag = DragTarget.in_plane(corner, (0.0, 0.005, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-    solver = ManipulationSolver(face, ManipulationSettings(held=eyelid))
-    result = solver.solve(np.zeros(face.n_targets), [drag], compare=True)
+    # (the plain prior: the local one raises the smile alone, which leaves the lid as it is)
+    plain = ManipulationSettings(held=eyelid, locality=0.0, used_cost=1.0)
+    result = ManipulationSolver(face, plain).solve(np.zeros(face.n_targets), [drag], compare=True)
     assert result.held_motion_unheld > 0.0
     assert result.held_motion < 0.1 * result.held_motion_unheld
     assert result.reach_errors[0] < 0.0005
@@ -396,7 +416,8 @@ def test_a_drags_work_does_not_grow_with_the_hold(monkeypatch, bounds):
             result = solver.solve(w0, [drag])
         assert max(sizes) <= m, (held_count, max(sizes))
         counts[held_count] = len(sizes)
-        terms = dict(pins=(5,), held=held, alpha=50.0)
+        terms = dict(pins=(5,), held=held, alpha=50.0,
+                     costs=drag_prior_costs(model, [drag], w0))  # fmt: skip
         if bounds:
             expected = dense_manipulation(model, w0, [drag], lower=-w0, upper=1.0 - w0, **terms)
         else:  # (the exact rational reference takes minutes at this size)
@@ -414,14 +435,15 @@ def test_few_sliders_on_a_drag_is_optimal_for_its_l1_objective(problem, strength
     subgradient conditions of ``|A x - b|^2 + 2 lam |x|_1`` on the dense stacked rows."""
     from reference import subgradient_violation
 
-    model, w_start, drags, pins, held, alpha = problem
+    model, w_start, drags, pins, held, alpha, prior = problem
     if bounds:
         model = with_ranges(model, model.n_targets)
         w_start = np.clip(w_start, model.ranges[:, 0], model.ranges[:, 1])
+    chosen, reference = prior_terms(model, w_start, drags, prior)
     settings = ManipulationSettings(pins=pins, held=held, alpha=alpha, bounds=bounds,
-                                    sparse=strength)  # fmt: skip
+                                    sparse=strength, **chosen)  # fmt: skip
     result = ManipulationSolver(model, settings).solve(w_start, drags)
-    A, b = manipulation_system(model, drags, pins=pins, held=held, alpha=alpha)
+    A, b = manipulation_system(model, drags, pins=pins, held=held, alpha=alpha, **reference)
     lam = strength * float(np.abs(A.T @ b).max(initial=0.0))
     if bounds:
         lower, upper = model.ranges[:, 0] - w_start, model.ranges[:, 1] - w_start

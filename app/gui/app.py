@@ -21,6 +21,7 @@ import numpy as np
 from blendatten_core import BlendshapeModel, Selection
 from blendatten_core.names import NameIndex, slider_groups
 from blendatten_core.parts import static_part_vertices
+from blendatten_core.solver import HOLD_SHARE, alpha_removing
 from blendatten_core.units import UNIT_NAMES, USER_SET, from_mm, size_warning, to_mm
 
 from ..camera import Camera, framed_points
@@ -251,18 +252,24 @@ class PosingApp:
             if press.key in AXES and not (press.ctrl or press.shift or press.alt):
                 tool.toggle_axis(press.key)
         try:
-            weights = tool.follow(self.camera, mouse, self.posing.current)
+            view = self.view
+            weights = tool.follow(self.camera, mouse, self.posing.current,
+                                  prior=view.drag_prior, mirror=view.drag_mirror)  # fmt: skip
         except (ValueError, np.linalg.LinAlgError) as error:  # never lose the work to a solve
             self.cancel_grab()
             self.error = f"the drag could not be solved: {error}"
             return
         if weights is not None:
-            if self.posing.state.animation is not None:
-                # The drag starts from the applied weights; over a clip the sliders ask for
-                # base + edit layer, so the drag's change is keyed on top of what they asked
-                # for at the press (unchanged sliders stay unkeyed).
-                weights = self._press_sliders + (weights - tool.grab.start_weights)
-            self.edit(edits.set_pose, weights, merge="grab")
+            self._set_drag_pose(weights, tool.grab, "grab")
+
+    def _set_drag_pose(self, weights, grab, merge: str) -> None:
+        """A drag's weights into the document (one step per ``merge`` gesture)."""
+        if self.posing.state.animation is not None:
+            # The drag starts from the applied weights; over a clip the sliders ask for
+            # base + edit layer, so the drag's change is keyed on top of what they asked
+            # for at the press (unchanged sliders stay unkeyed).
+            weights = self._press_sliders + (weights - grab.start_weights)
+        self.edit(edits.set_pose, weights, merge=merge)
 
     def _end_grab(self) -> None:
         grab = self.drag_tool.grab
@@ -694,6 +701,48 @@ class PosingApp:
                 if self.posing.state.animation is not None
                 else "engaged: slider moves are corrected to hold the selection"
             )
+
+    def set_alpha_for_hold(self, fraction: float = HOLD_SHARE) -> None:
+        """Set ``a`` to remove ``fraction`` of the selected motion of the present move: the
+        last drag's, solved again with it, while the face shows that drag; else the sliders'
+        move from the reference (at the playhead, over a clip).  One undo step."""
+        posing = self.posing
+        current = posing.current
+        if not current.engaged or not current.selection:
+            self.message = "engage with points selected: a is the weight of their hold"
+            return
+        if not posing.ready:
+            self.message = "a for the hold is found once the rig is prepared (the status bar)"
+            return
+        grab = self.last_grab()
+        try:
+            if grab is not None and grab.result.held_motion_unheld:
+                solver = self.drag_tool.solver
+                alpha = solver.alpha_removing(grab.start_weights, grab.drags, fraction)
+                grab.result = solver.solve(grab.start_weights, grab.drags, compare=True)
+                after, before = grab.result.held_motion, grab.result.held_motion_unheld
+                removed = 1.0 - after / before
+                self.edit(edits.set_alpha, alpha, merge="alpha for the hold")
+                self._set_drag_pose(grab.result.weights, grab, "alpha for the hold")
+                self.drag_tool.last = (self.posing.current.sliders, grab)
+            else:
+                solver = posing.solver
+                solver.configure(posing.solver_settings(posing.state))
+                alpha = alpha_removing(solver, current.sliders, current.reference, fraction)
+                removed = solver.solve(current.sliders, current.reference).metrics
+                removed = removed.selected_motion_removed
+                self.edit(edits.set_alpha, alpha, merge="alpha for the hold")
+        except (ValueError, np.linalg.LinAlgError) as error:
+            self.error = f"no a could be found for the hold: {error}"
+            return
+        finally:
+            self.history.end_gesture()
+        if removed < fraction * (1.0 - 1e-6):
+            self.message = (f"no a removes {100 * fraction:g}% of this move's selected motion "
+                            f"within the slider ranges: a = {alpha:.4g} removes "
+                            f"{100 * removed:.0f}%")  # fmt: skip
+        else:
+            self.message = f"a = {alpha:.4g} removes {100 * removed:.0f}% of the selected motion"
 
     def action_frame_selection(self) -> None:
         self.frame("selection")  # the face when nothing is selected

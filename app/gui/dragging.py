@@ -24,10 +24,12 @@ import numpy as np
 
 from blendatten_core import BlendshapeModel, Selection
 from blendatten_core.manipulation import (
+    PRIORS,
     DragTarget,
     ManipulationResult,
     ManipulationSettings,
     ManipulationSolver,
+    mirrored_drags,
 )
 
 from ..camera import Camera
@@ -49,6 +51,7 @@ class Grab:
     axis: int | None = None  # a model axis the handle is constrained to
     handle: np.ndarray | None = None  # where the cursor asks the vertex to go
     result: ManipulationResult | None = None  # the last move's solve
+    drags: list[DragTarget] = field(default_factory=list)  # what it asked of the solver
     moved: bool = False  # whether the handle's present place has been solved for
     #: the press's point on the plane (key None) or on each axis: fixed for the grab
     _press_points: dict = field(default_factory=dict)
@@ -124,18 +127,27 @@ class DragTool:
         self.last: tuple[np.ndarray, Grab] | None = None
 
     @staticmethod
-    def settings(state: PoseState, vertex: int) -> ManipulationSettings:
-        """What a grab of ``vertex`` solves with: the pins (not the grabbed vertex itself,
+    def settings(state: PoseState, dragged, prior: str = "local") -> ManipulationSettings:
+        """What a grab of the ``dragged`` vertices solves with: the pins (not a dragged vertex,
         which would fight the cursor), the selection while engaged, the document's options
-        (ranges, locks, few sliders)."""
+        (ranges, locks, few sliders) and the tool's prior (``PRIORS``' names)."""
+        locality, used_cost = PRIORS[prior]
         return ManipulationSettings(
-            pins=tuple(pin for pin in state.pins if pin != vertex),
+            pins=tuple(pin for pin in state.pins if pin not in dragged),
             held=state.selection if state.engaged else Selection(),
             alpha=state.alpha,
             bounds=state.bounds,
             locked=state.locked,
             sparse=state.sparse,
+            locality=locality,
+            used_cost=used_cost,
         )
+
+    def drags(self, mirror: bool = False) -> list[DragTarget]:
+        """What the grab asks of the solver: its vertex to the handle and, with ``mirror`` (the
+        X-mirror habit), the vertex's mirror image by the mirrored displacement."""
+        drags = [self.grab.target()]
+        return mirrored_drags(self.model, drags)[0] if mirror else drags
 
     def begin(self, vertex: int, camera: Camera, mouse, size, applied: np.ndarray) -> Grab:
         """Grab ``vertex`` of the pose ``applied`` (what the face shows), the cursor at
@@ -160,9 +172,11 @@ class DragTool:
         grab.axis = None if grab.axis == index else index
         grab.moved = False  # solve for the new constraint even if the cursor rests
 
-    def follow(self, camera: Camera, mouse, state: PoseState):
-        """Move the handle with the cursor and solve: the weights for the document, or None
-        when the handle did not move (nothing to solve)."""
+    def follow(self, camera: Camera, mouse, state: PoseState, *, prior: str = "local",
+               mirror: bool = False):  # fmt: skip
+        """Move the handle with the cursor and solve (with the tool's ``prior`` and ``mirror``
+        settings): the weights for the document, or None when the handle did not move (nothing
+        to solve)."""
         grab = self.grab
         handle = grab.handle_under(camera, mouse)
         if handle is None or (grab.moved and np.array_equal(handle, grab.handle)):
@@ -171,9 +185,10 @@ class DragTool:
             return None  # a press that has not moved yet asks for nothing
         grab.handle, grab.moved = handle, True
         start = time.perf_counter()
-        self.solver.configure(self.settings(state, grab.vertex))
+        drags = grab.drags = self.drags(mirror)
+        self.solver.configure(self.settings(state, {drag.vertex for drag in drags}, prior))
         grab.result = self.solver.solve(
-            grab.start_weights, [grab.target()], compare=bool(state.engaged and state.selection)
+            grab.start_weights, drags, compare=bool(state.engaged and state.selection)
         )
         self.solve_seconds = time.perf_counter() - start
         return grab.result.weights

@@ -16,7 +16,7 @@ import numpy as np
 
 from blendatten_core.metrics import selection_influence, sliders_changed, target_overlap
 from blendatten_core.model import AXES
-from blendatten_core.solver import FEW_SLIDERS
+from blendatten_core.solver import FEW_SLIDERS, HOLD_SHARE
 from blendatten_core.units import UNIT_NAMES, UNITS, format_mm
 
 from ..camera import UP_AXES
@@ -177,6 +177,14 @@ def attenuation_panel(app: PanelApp, imgui, implot, title: str) -> None:
     imgui.same_line()
     if imgui.small_button("default"):
         app.edit(edits.set_alpha, None)
+    imgui.same_line()
+    if imgui.small_button(f"for {100 * HOLD_SHARE:g}%"):
+        app.set_alpha_for_hold()
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(
+            f"the a that removes {100 * HOLD_SHARE:g}% of the selected motion of this move\n"
+            "(the last drag's while it is shown, else the sliders' move)"
+        )
     imgui.text_disabled(
         f"default (unselected/selected): {default:.4g}"
         + ("" if state.alpha is None else "  (set by hand)")
@@ -306,6 +314,22 @@ def selection_panel(app: PanelApp, imgui, implot, title: str) -> None:
 
 def drag_tool_section(app: PanelApp, imgui) -> None:
     """The drag tool's last drag in numbers, and the pins (listed, each removable)."""
+    view = app.view
+    imgui.text("sliders that follow:")
+    for prior, label in (("local", "the region's own"), ("plain", "all alike")):
+        imgui.same_line()
+        if imgui.radio_button(f"{label}##prior", view.drag_prior == prior):
+            app.set_view(drag_prior=prior)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(
+            "the region's own: prefer the targets whose motion is the dragged point's\n"
+            "(not the jaw or a mouth shift for a corner), and sliders already in use;\n"
+            "all alike: every slider costs the same (Lewis and Anjyo)"
+        )
+    if imgui.checkbox("X-mirror", view.drag_mirror)[0]:
+        app.set_view(drag_mirror=not view.drag_mirror)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("the point's mirror image follows the mirrored drag")
     grab = app.last_grab()
     if grab is not None:
         result = grab.result

@@ -59,6 +59,9 @@ class ViewSettings:
     zoom_to_mouse: bool = True  # the wheel zooms toward the cursor (else the view's centre)
     brush_radius: float = 0.01  # model units (a fraction of the face, whatever the units)
     brush_strength: float = 1.0
+    #: the drag tool's prior (blendatten_core.manipulation.PRIORS) and X-mirror habit
+    drag_prior: str = "local"
+    drag_mirror: bool = False
     #: Sliders chosen in the Sliders panel (clicking their names): what keys act on and the
     #: Timeline's curves show.
     chosen_sliders: tuple[int, ...] = ()

@@ -65,6 +65,18 @@ def add(commands, shared: argparse.ArgumentParser) -> None:
         "--unbounded", action="store_true", help="weights may leave the slider ranges"
     )
     add_few_sliders(manipulate, "drags")
+    manipulate.add_argument(
+        "--prior",
+        choices=("local", "plain"),
+        default="local",
+        help="which sliders a drag prefers: local (default) those that own the dragged region "
+        "and those in use; plain: all alike (Lewis and Anjyo)",
+    )
+    manipulate.add_argument(
+        "--mirror",
+        action="store_true",
+        help="drag each vertex's mirror image too, by the mirrored displacement (X-mirror)",
+    )
     manipulate.add_argument("--out", required=True, metavar="OUT.json")
     manipulate.set_defaults(handler=run)
 
@@ -76,14 +88,20 @@ DRAG_SPAN_LIMIT = 10.0
 
 def run(args: argparse.Namespace) -> int:
     from ..io import read_selection, read_weights, write_json
-    from ..manipulation import DragTarget, ManipulationSettings, ManipulationSolver
+    from ..manipulation import (
+        PRIORS,
+        DragTarget,
+        ManipulationSettings,
+        ManipulationSolver,
+        mirrored_drags,
+    )
+    from ..metrics import drag_locality
     from ..selection import Selection
 
     out = Path(args.out)
     if out.suffix.lower() != ".json":
         raise InputError(out, "the output must be a .json file")
-    if isinstance(args.alpha, HoldShare):
-        raise InputError(None, "--alpha hold=F is for attenuate's single pose; give a number")
+    share = args.alpha if isinstance(args.alpha, HoldShare) else None
     if args.alpha is not None and not args.select:
         raise InputError(None, "--alpha is the weight of the --select coordinates; give both")
     check_output_path(out)
@@ -107,27 +125,37 @@ def run(args: argparse.Namespace) -> int:
             )
     w_start = read_weights(args.weights, model) if args.weights else model.default_weights
     held = read_selection(args.select, model) if args.select else Selection()
+    locality, used_cost = PRIORS[args.prior]
     settings = ManipulationSettings(
-        pins=tuple(args.pin), held=held, alpha=args.alpha, bounds=not args.unbounded,
-        sparse=args.few_sliders,
+        pins=tuple(args.pin), held=held, alpha=None if share else args.alpha,
+        bounds=not args.unbounded, sparse=args.few_sliders, locality=locality,
+        used_cost=used_cost,
     )  # fmt: skip
     solver = ManipulationSolver(model, settings)
     drags = [DragTarget.along(vertex, displacement) for vertex, displacement in args.drag]
+    if args.mirror:
+        drags = _mirrored(model, source, drags, args.pin, mirrored_drags)
     try:
+        if share is not None:
+            solver.alpha_removing(w_start, drags, share.fraction)
         result = solver.solve(w_start, drags, compare=True)
     except (ValueError, np.linalg.LinAlgError) as error:
         raise InputError(source, f"the drag cannot be solved ({error})") from None
     record = {
         "weights": model.weight_mapping(result.weights),
         "drags": [
-            {"vertex": vertex, "displacement": list(displacement)}
-            for vertex, displacement in args.drag
+            {"vertex": drag.vertex, "displacement": list(drag.displacement)} for drag in drags
         ],
         "pins": list(args.pin),
         "alpha": None if not held else (solver.alpha if np.isfinite(solver.alpha) else "inf"),
         "bounded": not args.unbounded,
         "few_sliders": args.few_sliders,
-        "metrics": result.as_dict(model.to_mm),
+        "prior": args.prior,
+        "mirror": args.mirror,
+        "metrics": {
+            **result.as_dict(model.to_mm),
+            "locality": drag_locality(model, [d.vertex for d in drags], result.change),
+        },
     }
     held_text = ""
     if held:
@@ -137,10 +165,33 @@ def run(args: argparse.Namespace) -> int:
         )
     pins_text = f", pins moved {format_mm(result.pin_motion, model.units)}" if args.pin else ""
     stopped = "" if result.converged else " (the solve stopped early: the nearest pose it found)"
+    locality = record["metrics"]["locality"]
     summary = (
         f"reached within {format_mm(max(result.reach_errors), model.units)}{pins_text}"
-        f"{held_text}, {result.sliders_changed} sliders changed{stopped}; wrote {out}"
+        f"{held_text}, {result.sliders_changed} sliders changed ({100 * locality:.0f}% of the "
+        f"change local){stopped}; wrote {out}"
     )
     write_json(out, record)
     print(summary)
+    if share is not None and result.held_motion_unheld:
+        removed = 1.0 - result.held_motion / result.held_motion_unheld
+        if removed < share.fraction * (1.0 - 1e-6):
+            print(
+                f"no a removes {100 * share.fraction:g}% of this drag's held motion within the "
+                f"slider ranges: a = {solver.alpha:.6g} removes {100 * removed:.1f}%"
+            )
     return 0
+
+
+def _mirrored(model, source, drags, pins, mirrored_drags):
+    """The drags with their mirror images (``--mirror``), or an InputError naming the vertex
+    that has none, or whose image is pinned."""
+    with_images, unmatched = mirrored_drags(model, drags)
+    if unmatched:
+        raise InputError(source, f"vertex {unmatched[0]} has no mirror image across the "
+                                 "symmetry plane (--mirror)")  # fmt: skip
+    for drag in with_images[len(drags) :]:
+        if drag.vertex in pins:
+            raise InputError(None, f"vertex {drag.vertex}, the mirror image of a dragged "
+                                   "vertex, is pinned (--mirror)")  # fmt: skip
+    return with_images

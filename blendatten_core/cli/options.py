@@ -143,7 +143,7 @@ def add_alpha(command: argparse.ArgumentParser) -> None:
         "--alpha",
         type=alpha_argument,
         metavar="A",
-        help="trade-off a (default: unselected/selected ratio); hold=F (attenuate, one pose): "
+        help="trade-off a (default: unselected/selected ratio); hold=F (one pose, or a drag): "
         "the a that removes the share F of the selected motion, e.g. hold=0.9",
     )
 
