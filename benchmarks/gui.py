@@ -158,7 +158,9 @@ def measure(name, model, size, frames):
     app.edit(edits.set_selection, held)
     start = time.perf_counter()
     app.action_toggle_attenuation()
-    frame()  # the first engaged frame: the selection's modes
+    frame()  # the first engaged frame: the selection's modes (in the worker on a big rig)
+    app.posing.wait_until_ready()
+    frame()
     engaged = time.perf_counter() - start
     # The slider that moves the held points most: the interference the correction removes.
     slider = int(np.argmax(np.abs(model.selected_rows(held.coordinates)).sum(axis=0)))
@@ -318,6 +320,10 @@ def grab_frames(host, frame, frames: int) -> tuple[list[float], float]:
     host.frame(lambda io: io.add_mouse_pos_event(x, y))
     host.frame(lambda io: io.add_mouse_button_event(0, True))
     assert app.drag_tool.grab is not None, f"the press at {(x, y)} missed the face"
+    first = next(cursor)
+    host.frame(lambda io: io.add_mouse_pos_event(*first))  # the drag's preparation: a big
+    app.drag_tool.wait_until_prepared()  # rig's in the worker, not in the frames timed
+    host.frame()
 
     def move():
         to = next(cursor)

@@ -427,6 +427,41 @@ class ManipulationSolver:
             return settings.alpha
         return default_alpha(self.model, settings.held)
 
+    def preparation_work(self, w_start, drags: Sequence[DragTarget]) -> float:
+        """Roughly how many floating-point operations the next solve of ``drags`` does before
+        its move (0 when they are ready): a new hold's ``Q``, the rig's per-vertex motions, the
+        drag prior's localities, the drag's rows and their factorisation.  A window moves work
+        above a frame's to :meth:`prepare` in a worker."""
+        w_start = np.asarray(w_start, dtype=np.float64)
+        key = (tuple((d.vertex, d.directions) for d in drags), _in_use(w_start).tobytes())
+        if key == self._rows_key:
+            return 0.0
+        model, settings = self.model, self.settings
+        m = model.n_targets
+        rows = 3 * (len(drags) + len(settings.pins))
+        work = float(rows * rows * m + m)
+        if settings.locality > 0.0 or settings.used_cost != 1.0:
+            motion_ready = "vertex_motion" in model.__dict__
+            work += (1.0 if motion_ready else 4.0) * model.deltas.nnz
+        held = settings.held
+        if held and self.alpha >= ALPHA_FLOOR:
+            k = len(held.coordinates)
+            if k + rows > m or settings.sparse > 0.0:  # the slider form (module text)
+                gram_ready = self._held is not None and "gram" in self._held.__dict__
+                work += m**3 / 3.0 + rows * m * m + (0.0 if gram_ready else float(k) * m * m)
+            else:
+                work += float(rows + k) ** 2 * m + float(rows + k) ** 3 / 3.0
+        elif settings.sparse > 0.0:
+            work += m**3 / 3.0 + rows * m * m
+        return work
+
+    def prepare(self, w_start, drags: Sequence[DragTarget]) -> None:
+        """Do the work of :meth:`preparation_work` now, so that the next :meth:`solve` of these
+        drags from ``w_start`` costs a move's.  A worker thread may call it: nothing else may
+        use the solver until it returns."""
+        w_start = self.model.check_weights(w_start, what="the weights a drag starts from")
+        self._rows_for(drags, w_start)
+
     def alpha_removing(self, w_start, drags: Sequence[DragTarget], fraction: float) -> float:
         """The ``a`` whose hold removes ``fraction`` (0..1) of the held motion this drag causes
         without it (:attr:`ManipulationResult.held_motion_unheld`), by

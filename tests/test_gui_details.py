@@ -251,3 +251,90 @@ def test_a_windows_key_events_carry_their_own_modifiers():
     assert glfw_press(glfw, names, glfw.KEY_3, glfw.PRESS, 0) == KeyPress("_3")
     assert glfw_press(glfw, names, glfw.KEY_Z, glfw.RELEASE, glfw.MOD_CONTROL) is None
     assert glfw_press(glfw, names, glfw.KEY_Z, glfw.REPEAT, glfw.MOD_CONTROL) is None
+
+
+def _blocked_preparations(monkeypatch, app):
+    """Every drag prepared in the worker, each preparation waiting for its event."""
+    import threading
+
+    import blendatten_app.gui.state as state_module
+
+    monkeypatch.setattr(state_module, "BACKGROUND_WORK", -1.0)
+    solver = app.drag_tool.solver
+    real = solver.prepare
+    gates: list[threading.Event] = []
+
+    def prepare(w_start, drags):
+        gate = threading.Event()
+        gates.append(gate)
+        assert gate.wait(60), "never let through"
+        real(w_start, drags)
+
+    monkeypatch.setattr(solver, "prepare", prepare)
+    return gates
+
+
+def _press_on_the_corner(driver, face):
+    from gui_scenarios import visible_vertex
+
+    app = driver.app
+    driver.key("d")
+    driver.frames(2)
+    corner = visible_vertex(app, face, "mouthSmileLeft")
+    x, y = app.camera.project(app.scene.renderer.positions[[corner]].astype(np.float64),
+                              *app.size)[0]  # fmt: skip
+    driver.move(round(x), round(y))
+    driver.move(round(x), round(y))
+    driver.press()
+    return corner, round(x), round(y)
+
+
+def test_a_drag_being_prepared_keeps_the_window_live_and_its_release(face_host, monkeypatch):
+    """While a drag's preparation runs in the worker (a big hold's S^T L S), frames go on, the
+    handle follows the cursor and nothing is solved; a release meanwhile is kept: once the
+    preparation ends, the pose at the handle's last place is solved and is one undo step."""
+    from blendatten_core.manipulation import ManipulationSolver
+
+    _, driver = face_host
+    app, face = driver.app, driver.app.posing.model
+    gates = _blocked_preparations(monkeypatch, app)
+    before = app.posing.state
+    corner, x, y = _press_on_the_corner(driver, face)
+    for step in range(1, 6):
+        driver.move(x, y - 4 * step)
+    grab = app.drag_tool.grab
+    assert app.drag_preparing and len(gates) == 1
+    assert grab.handle[1] > grab.start_point[1]  # the handle follows the cursor
+    assert app.posing.state is before and grab.result is None  # nothing solved yet
+    driver.release()
+    driver.move(x + 40, y + 40)  # after the release: moves nothing
+    driver.frames(3)
+    assert app.drag_tool.grab is grab and grab.released and app.posing.state is before
+    handle = grab.handle.copy()
+    gates[0].set()
+    assert app.drag_tool.wait_until_prepared(60)
+    driver.frames(1)
+    assert app.drag_tool.grab is None and not app.drag_preparing
+    np.testing.assert_array_equal(grab.handle, handle)
+    settings = app.drag_tool.settings(before, {corner})
+    expected = ManipulationSolver(face, settings).solve(grab.start_weights, grab.drags)
+    np.testing.assert_allclose(app.posing.state.sliders, expected.weights, atol=1e-12)
+    app.action_undo()  # the whole drag, as one step
+    assert np.array_equal(app.posing.state.sliders, before.sliders)
+
+
+def test_esc_cancels_a_drag_being_prepared(face_host, monkeypatch):
+    _, driver = face_host
+    app, face = driver.app, driver.app.posing.model
+    gates = _blocked_preparations(monkeypatch, app)
+    before, undo_depth = app.posing.state, len(app.history._undo)
+    _, x, y = _press_on_the_corner(driver, face)
+    driver.move(x, y - 20)
+    assert app.drag_preparing
+    driver.release()
+    driver.key("escape")
+    assert app.drag_tool.grab is None and app.message == "drag cancelled"
+    gates[0].set()
+    assert app.drag_tool.wait_until_prepared(60)
+    driver.frames(2)
+    assert app.posing.state is before and len(app.history._undo) == undo_depth

@@ -442,3 +442,39 @@ def test_a_documents_arrays_cannot_change_in_place(face):
     moved = edits.set_slider(state, face, 0, 0.5)
     assert moved.sliders[0] == 0.5 and state.sliders[0] == 0.0
     assert edits.replace(moved, alpha=2.0).sliders is moved.sliders  # kept, not copied again
+
+
+def test_a_new_selection_too_big_for_a_frame_is_prepared_in_the_worker(face, monkeypatch):
+    """Engaged, a selection whose first solve is more than a frame's work is solved first in a
+    worker: meanwhile the face shows the sliders (the window stays live), then the corrected
+    pose, the same as solved at once."""
+    import threading
+
+    import blendatten_app.gui.state as state_module
+
+    monkeypatch.setattr(state_module, "BACKGROUND_WORK", -1.0)
+    case = examples.eyelid_case(face)
+    posing = Posing(face)
+    gate = threading.Event()
+    real = posing.solver.solve
+
+    def solve(*args, **kwargs):
+        if threading.current_thread().name == "selection":
+            assert gate.wait(60)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(posing.solver, "solve", solve)
+    posing.state = edits.set_selection(posing.state, case.selection)
+    posing.state = replace(edits.engage(posing.state, case.w_ref), sliders=case.w_slider)
+    shown = posing.applied()
+    assert posing.selection_preparing and not posing.ready
+    assert np.array_equal(shown, posing.state.sliders)  # as they are, until it is done
+    gate.set()
+    assert posing.wait_until_ready(60)
+    assert not posing.failure, posing.failure
+    expected = AttenuationSolver(face)
+    expected.configure(posing.solver_settings(posing.state))
+    weights = expected.solve(case.w_slider, case.w_ref).weights
+    assert not np.array_equal(weights, posing.state.sliders)  # a correction to show
+    np.testing.assert_allclose(posing.applied(), weights, atol=1e-12)
+    assert not posing.selection_preparing and not posing.failure

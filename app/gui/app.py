@@ -82,7 +82,7 @@ class PosingApp:
         self.engage_when_ready = False  # engaging was asked while the rig was being prepared
         self.posing = self._posing(model)
         self.history = History()
-        self.drag_tool = DragTool(model)
+        self.drag_tool = self._drag_tool(model)
         self.scene = Scene(ctx, model, samples=samples)
         self.viewport = Viewport()
         self.size = size
@@ -117,6 +117,11 @@ class PosingApp:
         posing = Posing(model, state)
         posing.on_ready = lambda: self.wake()  # a frame at once when the preparation ends
         return posing
+
+    def _drag_tool(self, model: BlendshapeModel) -> DragTool:
+        tool = DragTool(model)
+        tool.on_prepared = lambda: self.wake()  # a frame at once: the drag's place is solved
+        return tool
 
     def step(self, imgui, implot) -> None:
         """One frame, between imgui's new_frame and render: solve (the panels show the result),
@@ -182,8 +187,11 @@ class PosingApp:
         if not selecting:
             viewport.box = None
         dragging = selecting and self.view.tool == "drag"
-        if self.drag_tool.grab is not None and not (dragging and io.mouse_down[0]):
-            self._end_grab()  # released, or the view stopped taking drags (the split view)
+        grab = self.drag_tool.grab
+        if grab is not None and not (dragging and io.mouse_down[0]):
+            grab.released = True  # released, or the view stopped taking drags (the split view)
+        if grab is not None and grab.released:
+            self._settle_released_grab()
         grabbing = self.drag_tool.grab is not None
         if not io.want_capture_mouse or viewport.box is not None or grabbing:
             self.camera = viewport.navigate(
@@ -205,7 +213,7 @@ class PosingApp:
                 self.edit(edits.set_selection, picked, merge="brush" if view.brush else None)
                 added = sorted(set(picked.vertices.tolist()) - before)
                 self.last_picked = added[-1] if added else self.last_picked
-        if not io.mouse_down[0]:
+        if not io.mouse_down[0] and self.drag_tool.grab is None:
             self.history.end_gesture()  # a drag or a brush stroke is over
 
     def _holdable(self, picked: Selection, selected: Selection) -> Selection:
@@ -228,6 +236,8 @@ class PosingApp:
         dragging moves it and the sliders follow, X/Y/Z constrain, Esc cancels."""
         tool = self.drag_tool
         mouse = (io.mouse_pos.x, io.mouse_pos.y)
+        if tool.grab is not None and tool.grab.released:
+            return  # waiting for its preparation: the cursor no longer moves it
         if tool.grab is None:
             if io.want_capture_mouse or io.key_alt or not imgui.is_mouse_clicked(0):
                 return
@@ -271,6 +281,32 @@ class PosingApp:
             weights = self._press_sliders + (weights - grab.start_weights)
         self.edit(edits.set_pose, weights, merge=merge)
 
+    def _settle_released_grab(self) -> None:
+        """A released grab ends with the pose at the handle's last place, solved: at once, or
+        once the drag's preparation (in the worker) is done; Esc (or Ctrl+Z) meanwhile cancels
+        it.  The release is never lost, and the undo step holds the pose shown."""
+        tool = self.drag_tool
+        if any(press.key == "escape" for press in self._presses):
+            self.cancel_grab()
+            return
+        if tool.preparing:
+            return
+        view, grab = self.view, tool.grab
+        try:
+            weights = None
+            if not grab.moved and not np.array_equal(grab.handle, grab.start_point):
+                weights = tool.solve(self.posing.current, prior=view.drag_prior,
+                                     mirror=view.drag_mirror)  # fmt: skip
+        except (ValueError, np.linalg.LinAlgError) as error:
+            self.cancel_grab()
+            self.error = f"the drag could not be solved: {error}"
+            return
+        if tool.preparing:  # (the solve found more to prepare)
+            return
+        if weights is not None:
+            self._set_drag_pose(weights, grab, "grab")
+        self._end_grab()
+
     def _end_grab(self) -> None:
         grab = self.drag_tool.grab
         changed = grab is not None and grab.result is not None
@@ -299,7 +335,8 @@ class PosingApp:
         """Seconds until a frame is needed with no input: the clip's next frame while it plays,
         the next autosave; None when nothing will change until the user does something (the
         window then sleeps)."""
-        waits = [self.files.wake_in(), None if self.posing.ready else PROGRESS_INTERVAL]
+        busy = not self.posing.ready or self.drag_tool.preparing
+        waits = [self.files.wake_in(), PROGRESS_INTERVAL if busy else None]
         animation = self.posing.state.animation
         if self.transport.playing and animation is not None:
             waits.append(self.transport.seconds_to_next_frame(animation))
@@ -381,6 +418,11 @@ class PosingApp:
         """The drag tool's grab in progress (a dragging.Grab), or None."""
         return self.drag_tool.grab
 
+    @property
+    def drag_preparing(self) -> bool:
+        """The drag tool's worker is preparing a drag (a new hold on a big rig)."""
+        return self.drag_tool.preparing
+
     def last_grab(self):
         """The drag tool's last grab, while the document still shows its result."""
         return self.drag_tool.last_grab(self.posing.current)
@@ -453,7 +495,7 @@ class PosingApp:
         self.posing = self._posing(model, state)
         self.engage_when_ready = False
         self.history = History()
-        self.drag_tool = DragTool(model)
+        self.drag_tool = self._drag_tool(model)
         self.scene.set_model(model)
         self._problems_reported = 0
         self.last_picked = None

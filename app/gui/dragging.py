@@ -16,6 +16,7 @@ the app turns each move's weights into an edit (``state.set_pose``), one undo st
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -33,6 +34,7 @@ from blendatten_core.manipulation import (
 )
 
 from ..camera import Camera
+from . import state as edits
 from .state import PoseState
 
 AXES = "xyz"
@@ -53,6 +55,7 @@ class Grab:
     result: ManipulationResult | None = None  # the last move's solve
     drags: list[DragTarget] = field(default_factory=list)  # what it asked of the solver
     moved: bool = False  # whether the handle's present place has been solved for
+    released: bool = False  # the button is up: the grab ends once its last place is solved
     #: the press's point on the plane (key None) or on each axis: fixed for the grab
     _press_points: dict = field(default_factory=dict)
 
@@ -122,6 +125,10 @@ class DragTool:
         self.solver = ManipulationSolver(model)
         self.grab: Grab | None = None
         self.solve_seconds = 0.0
+        self._worker: threading.Thread | None = None
+        self._failure: Exception | None = None  # the worker's, raised by the next solve
+        #: called (in the worker) when a preparation ends: the window wakes to solve
+        self.on_prepared = lambda: None
         #: The last grab and the sliders it set: its numbers are shown while the document
         #: still holds those sliders.
         self.last: tuple[np.ndarray, Grab] | None = None
@@ -175,23 +182,68 @@ class DragTool:
     def follow(self, camera: Camera, mouse, state: PoseState, *, prior: str = "local",
                mirror: bool = False):  # fmt: skip
         """Move the handle with the cursor and solve (with the tool's ``prior`` and ``mirror``
-        settings): the weights for the document, or None when the handle did not move (nothing
-        to solve)."""
+        settings): the weights for the document, or None when there is nothing to show yet
+        (the handle did not move, or the drag is being prepared: :attr:`preparing`)."""
         grab = self.grab
         handle = grab.handle_under(camera, mouse)
         if handle is None or (grab.moved and np.array_equal(handle, grab.handle)):
             return None
         if grab.result is None and np.array_equal(handle, grab.start_point):
             return None  # a press that has not moved yet asks for nothing
-        grab.handle, grab.moved = handle, True
+        grab.handle = handle
+        return self.solve(state, prior=prior, mirror=mirror)
+
+    def solve(self, state: PoseState, *, prior: str = "local", mirror: bool = False):
+        """Solve for the handle where it is (once it moved): the weights, or None while the
+        drag is being prepared.  A drag whose preparation is more than a frame's work (a new
+        hold's ``S^T L S``, a big rig's factorisation) is prepared in a worker first: the
+        window keeps drawing and taking input, and the handle's last place is solved once it
+        is done."""
+        grab = self.grab
+        if self._failure is not None:
+            failure, self._failure = self._failure, None
+            raise failure
+        grab.moved = False
+        if self.preparing:
+            return None
         start = time.perf_counter()
         drags = grab.drags = self.drags(mirror)
         self.solver.configure(self.settings(state, {drag.vertex for drag in drags}, prior))
+        work = self.solver.preparation_work(grab.start_weights, drags)
+        if work and work > edits.BACKGROUND_WORK:
+            self._prepare(grab.start_weights, drags)
+            return None
         grab.result = self.solver.solve(
             grab.start_weights, drags, compare=bool(state.engaged and state.selection)
         )
+        grab.moved = True
         self.solve_seconds = time.perf_counter() - start
         return grab.result.weights
+
+    @property
+    def preparing(self) -> bool:
+        """A drag is being prepared in the worker (the solver is its until it ends)."""
+        return self._worker is not None and self._worker.is_alive()
+
+    def _prepare(self, w_start: np.ndarray, drags: list[DragTarget]) -> None:
+        def work() -> None:
+            try:
+                self.solver.prepare(w_start, drags)
+            except MemoryError:
+                self._failure = ValueError("out of memory preparing the drag")
+            except (ValueError, np.linalg.LinAlgError) as error:
+                self._failure = error
+            finally:
+                self.on_prepared()
+
+        self._worker = threading.Thread(target=work, name="drag preparation", daemon=True)
+        self._worker.start()
+
+    def wait_until_prepared(self, timeout: float | None = None) -> bool:
+        """Wait for the worker (tests, benchmarks); whether it is done."""
+        if self._worker is not None:
+            self._worker.join(timeout)
+        return not self.preparing
 
     def finish(self, sliders: np.ndarray | None) -> None:
         """The grab is over; ``sliders`` are the document's sliders it left (None: it changed

@@ -486,6 +486,12 @@ def status_bar(app: PanelApp, imgui) -> None:
             if fraction is not None:  # a big rig's Gram matrix, in the background
                 imgui.same_line()
                 imgui.progress_bar(fraction, (180, 0), f"preparing {100 * fraction:.0f}%")
+            for busy, what in ((app.drag_preparing, "the drag"),
+                               (posing.selection_preparing, "the selection")):  # fmt: skip
+                if busy:  # a new hold's S^T L S and modes, a big rig's factorisation
+                    imgui.same_line()
+                    # (a negative fraction animates: imgui's bar for work of unknown length)
+                    imgui.progress_bar(-imgui.get_time(), (180, 0), f"preparing {what}")
             if app.message:  # what the last action did, or why it did nothing
                 imgui.text(f"   {app.message}")
             if app.files.warning:

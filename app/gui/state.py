@@ -33,6 +33,9 @@ FREE_MODES = ("all", "used")
 #: Rigs with at least this many non-zero deltas prepare their solvers in the background (the
 #: 24,000 x 669 MetaHuman-size rig has 2.9 million; its Gram matrix takes about a second here).
 BACKGROUND_NONZEROS = 2_000_000
+#: A solve whose first step is more floating-point work than this (about a frame's: a new
+#: selection's S^T L S and modes, a drag's preparation) runs in a worker, the window live.
+BACKGROUND_WORK = 1e7
 
 
 @dataclass(frozen=True)
@@ -241,6 +244,7 @@ class Posing:
         self.clip = ClipSolve(AttenuationSolver(model))
         self.progress: float | None = None  # preparing in the background: how far (0..1)
         self._preparing: threading.Thread | None = None
+        self._selecting: threading.Thread | None = None  # a new selection's first solve
         if background is None:
             background = model.deltas.nnz >= BACKGROUND_NONZEROS
         if background:
@@ -283,13 +287,47 @@ class Posing:
 
     @property
     def ready(self) -> bool:
-        """The solvers can solve at once (a big rig's preparation has finished)."""
-        return self.progress is None
+        """The solvers can solve at once (a big rig's preparation, and a new selection's, has
+        finished)."""
+        return self.progress is None and not self.selection_preparing
+
+    @property
+    def selection_preparing(self) -> bool:
+        """A new selection's products and modes are being made in the worker (a big hold on a
+        big rig: more than a frame's work); the face shows the sliders until it ends."""
+        return self._selecting is not None and self._selecting.is_alive()
 
     def wait_until_ready(self, timeout: float | None = None) -> bool:
-        if self._preparing is not None:
-            self._preparing.join(timeout)
+        for worker in (self._preparing, self._selecting):
+            if worker is not None:
+                worker.join(timeout)
         return self.ready
+
+    def _selection_work(self, settings: SolverSettings) -> float:
+        """Roughly the floating-point work a solve with ``settings`` does first when their
+        selection is new to the solver (its ``S^T L S`` and modes): 0 when it is not."""
+        held = self.solver.settings.selection if self.solver.settings is not None else None
+        if held is settings.selection or held == settings.selection:
+            return 0.0
+        m, k = self.model.n_targets, len(settings.selection.coordinates)
+        return float(k) * m * m + float(m) ** 3
+
+    def _prepare_selection(self, settings: SolverSettings, sliders, reference) -> None:
+        """The new selection's first solve in the worker (what it leaves, the solver keeps):
+        the next frame's solve with it costs a frame's."""
+
+        def work() -> None:
+            try:
+                self.solver.configure(settings)
+                self.solver.solve(sliders, reference)
+            except (MemoryError, ValueError, np.linalg.LinAlgError) as error:
+                self.failure = f"preparing the selection for attenuation failed: {error}"
+            finally:
+                if self.on_ready is not None:
+                    self.on_ready()
+
+        self._selecting = threading.Thread(target=work, name="selection", daemon=True)
+        self._selecting.start()
 
     @property
     def current(self) -> PoseState:
@@ -336,7 +374,13 @@ class Posing:
             self.clip.update(state.animation, self.policy)
             self._applied = self.clip.applied(state.animation.clamp(self.frame))
         else:
-            self.policy = self.solver.configure(self.solver_settings(state))
+            settings = self.solver_settings(state)
+            work = self._selection_work(settings)
+            if work and work > BACKGROUND_WORK:
+                self._prepare_selection(settings, state.sliders, state.reference)
+                self._applied, self.policy = current.sliders, None
+                return self._applied  # solved again once it is done
+            self.policy = self.solver.configure(settings)
             self._result = self.solver.solve(state.sliders, state.reference)
             self._applied = self._result.weights
         self.solve_seconds = time.perf_counter() - start
