@@ -492,8 +492,7 @@ class BlendshapeModel:
         span = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
         tree = cKDTree(points)
         for _ in range(2):
-            reflected = points - 2.0 * (points @ normal - offset)[:, None] * normal
-            distance, nearest = tree.query(reflected, k=1)
+            distance, nearest = tree.query(_reflected(points, normal, offset), k=1)
             matched = distance <= 1e-2 * span
             between = points[matched] - points[nearest[matched]]
             between *= np.where(between @ normal < 0.0, -1.0, 1.0)[:, None]
@@ -528,15 +527,11 @@ class BlendshapeModel:
 
     def mirrored_points(self, points: np.ndarray) -> np.ndarray:
         """``points`` ((k, 3)) reflected across :attr:`symmetry_plane`."""
-        normal, offset = self.symmetry_plane
-        points = np.asarray(points, dtype=np.float64)
-        return points - 2.0 * (points @ normal - offset)[..., None] * normal
+        return _reflected(np.asarray(points, dtype=np.float64), *self.symmetry_plane)
 
     def mirrored_vectors(self, vectors: np.ndarray) -> np.ndarray:
         """Directions or displacements ((k, 3)) reflected across :attr:`symmetry_plane`."""
-        normal, _ = self.symmetry_plane
-        vectors = np.asarray(vectors, dtype=np.float64)
-        return vectors - 2.0 * (vectors @ normal)[..., None] * normal
+        return _reflected(np.asarray(vectors, dtype=np.float64), self.symmetry_plane[0], 0.0)
 
     def mirror_map(self, *, tolerance: float | None = None) -> np.ndarray:
         """(n,) int: for each vertex, its mirror image across :attr:`symmetry_plane`, or -1.
@@ -729,3 +724,8 @@ def _check_ranges(ranges, names: Sequence[str]) -> np.ndarray:
     if bad.size:
         raise ValueError(f"range of {names[bad[0]]!r} is empty: {out[bad[0]].tolist()}")
     return out
+
+
+def _reflected(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    """``points`` ((..., 3)) mirrored across the plane ``normal . p = offset``."""
+    return points - 2.0 * (points @ normal - offset)[..., None] * normal

@@ -556,6 +556,8 @@ def dragging_points_moves_the_sliders(driver, face):
     dragged = app.posing.state
     driver.frames(1)
     driver.click(*driver.centre_of("Attenuation/for 90%"))
+    assert app.drag_tool.wait_until_prepared(60)  # the search runs in the worker
+    driver.frames(1)
     assert app.posing.state.alpha is not None, (app.message, app.error)
     result = app.last_grab().result
     assert result.held_motion == pytest.approx(0.1 * result.held_motion_unheld, rel=1e-5)

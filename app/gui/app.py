@@ -106,6 +106,7 @@ class PosingApp:
         self.reframe = False  # frame the face again once the view's area has changed
         self.camera_restored = False  # the camera is a session's: no reframing
         self.frame_rate = FrameRate()
+        self._alpha_share = HOLD_SHARE  # what the last "a for the hold" asked for
         self._problems_reported = 0  # of the look's problems, printed on stderr
         self._gesture = False  # a mouse button is down (the frames follow the hand)
         self._show(model)
@@ -165,6 +166,7 @@ class PosingApp:
             self.reframe = False
             if not self.camera_restored:
                 self.frame("face")
+        self._found_alpha()  # (a search the "for 90%" button started)
         for window in WINDOWS:
             window.build(self, imgui, implot, window.title)
         panels.dialogs(self, imgui)
@@ -753,32 +755,46 @@ class PosingApp:
         if not current.engaged or not current.selection:
             self.message = "engage with points selected: a is the weight of their hold"
             return
-        if not posing.ready:
+        if not posing.ready or self.drag_tool.preparing:
             self.message = "a for the hold is found once the rig is prepared (the status bar)"
             return
         grab = self.last_grab()
+        if grab is not None and grab.result.held_motion_unheld:
+            self.drag_tool.find_alpha(grab, fraction)  # in the worker: see _found_alpha
+            self._alpha_share = fraction
+            self.message = f"finding the a that removes {100 * fraction:g}% of the drag's motion"
+            return
         try:
-            if grab is not None and grab.result.held_motion_unheld:
-                solver = self.drag_tool.solver
-                alpha = solver.alpha_removing(grab.start_weights, grab.drags, fraction)
-                grab.result = solver.solve(grab.start_weights, grab.drags, compare=True)
-                after, before = grab.result.held_motion, grab.result.held_motion_unheld
-                removed = 1.0 - after / before
-                self.edit(edits.set_alpha, alpha, merge="alpha for the hold")
-                self._set_drag_pose(grab.result.weights, grab, "alpha for the hold")
-                self.drag_tool.last = (self.posing.current.sliders, grab)
-            else:
-                solver = posing.solver
-                solver.configure(posing.solver_settings(posing.state))
-                alpha = alpha_removing(solver, current.sliders, current.reference, fraction)
-                removed = solver.solve(current.sliders, current.reference).metrics
-                removed = removed.selected_motion_removed
-                self.edit(edits.set_alpha, alpha, merge="alpha for the hold")
+            solver = posing.solver
+            solver.configure(posing.solver_settings(posing.state))
+            alpha = alpha_removing(solver, current.sliders, current.reference, fraction)
+            metrics = solver.solve(current.sliders, current.reference).metrics
         except (ValueError, np.linalg.LinAlgError) as error:
             self.error = f"no a could be found for the hold: {error}"
             return
-        finally:
-            self.history.end_gesture()
+        self.edit(edits.set_alpha, alpha)
+        self._say_alpha_found(alpha, metrics.selected_motion_removed, fraction)
+
+    def _found_alpha(self) -> None:
+        """The drag tool's search for the a of the last drag's hold has ended: the a and the
+        drag solved with it, one undo step."""
+        try:
+            found = self.drag_tool.take_alpha()
+        except (ValueError, np.linalg.LinAlgError) as error:
+            self.error = f"no a could be found for the hold: {error}"
+            return
+        if found is None:
+            return
+        grab, alpha = found
+        result = grab.result
+        self.edit(edits.set_alpha, alpha, merge="alpha for the hold")
+        self._set_drag_pose(result.weights, grab, "alpha for the hold")
+        self.history.end_gesture()
+        self.drag_tool.last = (self.posing.current.sliders, grab)
+        removed = 1.0 - result.held_motion / result.held_motion_unheld
+        self._say_alpha_found(alpha, removed, self._alpha_share)
+
+    def _say_alpha_found(self, alpha: float, removed: float, fraction: float) -> None:
         if removed < fraction * (1.0 - 1e-6):
             self.message = (f"no a removes {100 * fraction:g}% of this move's selected motion "
                             f"within the slider ranges: a = {alpha:.4g} removes "

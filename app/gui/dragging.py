@@ -127,6 +127,8 @@ class DragTool:
         self.solve_seconds = 0.0
         self._worker: threading.Thread | None = None
         self._failure: Exception | None = None  # the worker's, raised by the next solve
+        self._found: tuple[Grab, float] | None = None  # find_alpha's answer
+        self._searching = False  # find_alpha has not been answered yet
         #: called (in the worker) when a preparation ends: the window wakes to solve
         self.on_prepared = lambda: None
         #: The last grab and the sliders it set: its numbers are shown while the document
@@ -226,17 +228,46 @@ class DragTool:
         return self._worker is not None and self._worker.is_alive()
 
     def _prepare(self, w_start: np.ndarray, drags: list[DragTarget]) -> None:
-        def work() -> None:
+        self._in_worker(lambda: self.solver.prepare(w_start, drags))
+
+    def find_alpha(self, grab: Grab, fraction: float) -> None:
+        """In the worker: the ``a`` whose hold removes ``fraction`` of the held motion of the
+        ``grab`` (a finished one, its pose shown), and the grab solved again with it; then
+        :meth:`take_alpha` has them.  Dozens of solves, each its own factorisation: seconds on
+        a big rig, which the window does not wait for."""
+
+        def search() -> None:
+            alpha = self.solver.alpha_removing(grab.start_weights, grab.drags, fraction)
+            grab.result = self.solver.solve(grab.start_weights, grab.drags, compare=True)
+            self._found = (grab, alpha)
+
+        self._found, self._searching = None, True
+        self._in_worker(search)
+
+    def take_alpha(self) -> tuple[Grab, float] | None:
+        """What :meth:`find_alpha` found, once (None: nothing, or still searching); its failure
+        raised."""
+        if not self._searching or self.preparing:
+            return None
+        self._searching = False
+        if self._failure is not None:
+            failure, self._failure = self._failure, None
+            raise failure
+        found, self._found = self._found, None
+        return found
+
+    def _in_worker(self, work) -> None:
+        def run() -> None:
             try:
-                self.solver.prepare(w_start, drags)
+                work()
             except MemoryError:
-                self._failure = ValueError("out of memory preparing the drag")
+                self._failure = ValueError("out of memory")
             except (ValueError, np.linalg.LinAlgError) as error:
                 self._failure = error
             finally:
                 self.on_prepared()
 
-        self._worker = threading.Thread(target=work, name="drag preparation", daemon=True)
+        self._worker = threading.Thread(target=run, name="drag solver", daemon=True)
         self._worker.start()
 
     def wait_until_prepared(self, timeout: float | None = None) -> bool:
