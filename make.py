@@ -120,6 +120,9 @@ def ensure_validator() -> Path | None:
 #: own environment (it pins its numpy), only where its wheels exist (CPython 3.11).
 BLENDER = "bpy==5.0.1"
 BLENDER_VENV = ROOT / ".venv-blender"
+#: What blendatten_core needs beside bpy's numpy (the Blender extension's tests).
+BLENDER_EXTRAS = ("scipy", "threadpoolctl")
+BLENDER_STAMP = " ".join((BLENDER, *BLENDER_EXTRAS, "blendatten editable"))
 
 
 def ensure_blender() -> Path | None:
@@ -127,7 +130,7 @@ def ensure_blender() -> Path | None:
     it call this); None where no wheel of it exists for this Python."""
     python = BLENDER_VENV / "bin" / "python"
     stamp = BLENDER_VENV / ".installed"
-    if stamp.exists() and stamp.read_text() == BLENDER:
+    if stamp.exists() and stamp.read_text() == BLENDER_STAMP:
         return python
     if sys.version_info[:2] != (3, 11):
         return None
@@ -136,7 +139,15 @@ def ensure_blender() -> Path | None:
         subprocess.run([sys.executable, "-m", "venv", str(BLENDER_VENV)], check=True)
     pip = [str(python), "-m", "pip", "--disable-pip-version-check", "-q"]
     subprocess.run([*pip, "install", BLENDER], check=True, stdout=subprocess.DEVNULL)
-    stamp.write_text(BLENDER)
+    # The extension's own needs beside it (numpy stays the one bpy brought), and the project
+    # itself, live from the checkout, as Blender's Python imports it.
+    numpy = subprocess.run([str(python), "-c", "import numpy; print(numpy.__version__)"],
+                           check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    subprocess.run([*pip, "install", *BLENDER_EXTRAS, f"numpy=={numpy}"], check=True,
+                   stdout=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run([*pip, "install", "--no-deps", "-e", str(ROOT)], check=True,
+                   stdout=subprocess.DEVNULL)  # fmt: skip
+    stamp.write_text(BLENDER_STAMP)
     return python
 
 

@@ -305,3 +305,17 @@ def test_the_architecture_page_names_every_module_and_folder():
                if not path.name.startswith(("test_", "conftest"))]  # fmt: skip
     missing += [name for name in helpers if name not in layout]
     assert missing == []
+
+
+def test_the_blender_extension_imports_only_the_core_and_bpy():
+    """``blendatten_app.blender`` runs in Blender's Python: the core's modules and its own, never
+    the posing tool's GL or GUI modules (whose packages Blender does not have)."""
+    graph = _import_graph()
+    extension = [name for name in graph if name.startswith("blendatten_app.blender")]
+    assert len(extension) == 3
+    reached = set()
+    for name in extension:
+        reached |= graph[name]
+    outside = {name for name in reached if not name.startswith(
+        ("blendatten_core", "blendatten_app.blender"))}  # fmt: skip
+    assert outside == set()

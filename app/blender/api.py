@@ -1,0 +1,275 @@
+"""The scripting API of blendatten inside Blender: hold points of a mesh object while its shape
+keys move, and drag points so that the keys follow (``blendatten_core``'s solvers).
+
+The object keeps the *requested* values (``obj.blendatten.requested``, one item per shape key:
+saved in the .blend and keyframable) and the shape keys' own ``value`` s are the *applied* ones,
+which this module writes: renders and exports see the corrected pose.  Not engaged, they are
+equal; engaged, the applied values are the correction of the requested ones that keeps the held
+coordinates where the pose at engage put them (the paper's attenuation, with its ``a``).
+
+Call :func:`blendatten_app.blender.register` first.  Lengths are the object's local units.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from blendatten_core import AttenuationSolver, Selection
+from blendatten_core.manipulation import DragTarget, ManipulationSettings, ManipulationSolver
+from blendatten_core.solver import default_alpha
+
+from .rig import RigError, key_names, model_of
+
+#: Blender's hard limits of a shape key's value.
+VALUE_LIMIT = 10.0
+#: Corrections kept per object (a clip scrubbed back solves nothing).
+KEPT_SOLVES = 4096
+HELD = "blendatten_held"  # id-properties: the held coordinates and their weights,
+HELD_WEIGHTS = "blendatten_held_weights"
+REFERENCE = "blendatten_reference"  # and the applied values at engage
+
+
+class _Rig:
+    """What is kept per object: its model, solver and corrections, while its keys stay."""
+
+    def __init__(self, obj):
+        self.signature = _signature(obj)
+        self.model = model_of(obj)
+        self.solver = AttenuationSolver(self.model)
+        self.solved: OrderedDict[bytes, np.ndarray] = OrderedDict()
+
+
+_rigs: dict[int, _Rig] = {}
+
+
+def rig(obj) -> _Rig:
+    """The object's kept model and solver, made again when its keys changed."""
+    kept = _rigs.get(obj.as_pointer())
+    if kept is None or kept.signature != _signature(obj):
+        kept = _rigs[obj.as_pointer()] = _Rig(obj)
+    return kept
+
+
+def forget(obj=None) -> None:
+    """Drop what is kept for ``obj`` (all objects: None), after its mesh was edited."""
+    if obj is None:
+        _rigs.clear()
+    else:
+        _rigs.pop(obj.as_pointer(), None)
+
+
+def hold(obj, vertices: Iterable[int], axes: str = "xyz", weights=None) -> Selection:
+    """Hold ``axes`` of ``vertices`` (replacing what was held), with soft ``weights`` (one per
+    vertex, in (0, 1]; default 1).  Engaged, the correction holds them from the next move."""
+    model = rig(obj).model
+    vertices = np.asarray(list(vertices), dtype=np.int64)
+    selection = Selection.from_vertices(vertices, axes)
+    if weights is not None:
+        per_vertex = dict(zip(vertices.tolist(), np.asarray(weights, dtype=float), strict=True))
+        selection = Selection(
+            selection.coordinates, [per_vertex[c // 3] for c in selection.coordinates.tolist()]
+        )
+    try:
+        selection.check(model.n_vertices)
+    except ValueError as error:
+        raise RigError(f"{obj.name}: {error}") from None
+    obj[HELD] = selection.coordinates.tolist()
+    obj[HELD_WEIGHTS] = selection.weights.tolist()
+    if obj.blendatten.engaged:
+        apply(obj)
+    return selection
+
+
+def held(obj) -> Selection:
+    """What is held (empty: nothing)."""
+    if HELD not in obj:
+        return Selection()
+    return Selection(list(obj[HELD]), list(obj[HELD_WEIGHTS]))
+
+
+def engage(obj, alpha: float | None = None, bounds: bool = True) -> None:
+    """Hold the held points from the pose the keys show now (the reference): later requested
+    values are corrected.  ``alpha``: the trade-off (None: the unselected-to-selected ratio,
+    following the held set); ``bounds``: keep the keys within their slider ranges."""
+    kept = rig(obj)
+    selection = held(obj)
+    if not selection:
+        raise RigError(f"{obj.name}: hold some vertices before engaging")
+    if alpha is not None and not alpha >= 0.0:
+        raise RigError(f"{obj.name}: a must be >= 0, got {alpha}")
+    state = obj.blendatten
+    values = _values(obj, kept.model.names)
+    _sync_requested(obj, kept.model.names, values if not state.engaged else None)
+    obj[REFERENCE] = values.tolist()
+    state.alpha = 0.0 if alpha is None else float(alpha)
+    state.alpha_set = alpha is not None
+    state.bounds = bool(bounds)
+    state.engaged = True
+    apply(obj)
+
+
+def release(obj) -> None:
+    """Stop correcting: the applied values become the requested ones."""
+    names = rig(obj).model.names
+    state = obj.blendatten
+    if state.engaged:
+        _sync_requested(obj, names, _values(obj, names))
+    state.engaged = False
+    if REFERENCE in obj:
+        del obj[REFERENCE]
+
+
+def set_requested(obj, values: Mapping[str, float]) -> None:
+    """Ask for these key values (by name; the others stay); corrected at once while engaged."""
+    names = rig(obj).model.names
+    _sync_requested(obj, names)
+    items = {item.name: item for item in obj.blendatten.requested}
+    for name, value in values.items():
+        if name not in items:
+            raise RigError(f"{obj.name}: no shape key named {name!r}")
+        if not np.isfinite(value):
+            raise RigError(f"{obj.name}: the value of {name} must be finite, got {value}")
+        items[name].value = float(value)
+    apply(obj)
+
+
+def requested(obj) -> dict[str, float]:
+    """The requested values, by key name."""
+    _sync_requested(obj, rig(obj).model.names)
+    return {item.name: float(item.value) for item in obj.blendatten.requested}
+
+
+def applied(obj) -> dict[str, float]:
+    """The keys' own values: what Blender shows and renders."""
+    names = rig(obj).model.names
+    return dict(zip(names, _values(obj, names).tolist(), strict=True))
+
+
+def alpha(obj) -> float:
+    """The ``a`` in force: the one set at engage, else the unselected-to-selected ratio."""
+    state = obj.blendatten
+    if state.alpha_set:
+        return float(state.alpha)
+    selection = held(obj)
+    return default_alpha(rig(obj).model, selection) if selection else 0.0
+
+
+def keyframe(obj, frame: int) -> None:
+    """Key the requested values at ``frame`` (the animation the correction follows)."""
+    _sync_requested(obj, rig(obj).model.names)
+    for index in range(len(obj.blendatten.requested)):
+        obj.keyframe_insert(f"blendatten.requested[{index}].value", frame=frame,
+                            group="blendatten requested")  # fmt: skip
+
+
+def manipulate(obj, drags: Mapping[int, tuple[float, float, float]], pins: Iterable[int] = ()):
+    """Move each dragged vertex by its displacement (local units) from the pose shown: the
+    requested values follow as ``blendatten manipulate`` finds them, pins staying and, while
+    engaged, the held points held.  Returns the solve's result
+    (:class:`~blendatten_core.manipulation.ManipulationResult`)."""
+    kept = rig(obj)
+    model, state = kept.model, obj.blendatten
+    start = _values(obj, model.names)
+    settings = ManipulationSettings(
+        pins=tuple(int(p) for p in pins),
+        held=held(obj) if state.engaged else Selection(),
+        alpha=float(state.alpha) if state.alpha_set else None,
+        bounds=state.bounds if state.engaged else True,
+    )
+    targets = [DragTarget.along(int(v), tuple(map(float, d))) for v, d in drags.items()]
+    try:
+        result = ManipulationSolver(model, settings).solve(start, targets)
+    except ValueError as error:
+        raise RigError(f"{obj.name}: {error}") from None
+    _sync_requested(obj, model.names, result.weights)
+    if state.engaged:  # the drag held the points itself: its pose is the new reference
+        obj[REFERENCE] = result.weights.tolist()
+    apply(obj)
+    return result
+
+
+def apply(obj) -> np.ndarray:
+    """Write the applied values: the correction of the requested ones while engaged (kept per
+    requested values, so a clip played again solves nothing), else the requested ones."""
+    kept = rig(obj)
+    model, state = kept.model, obj.blendatten
+    _sync_requested(obj, model.names)
+    wanted = np.array([item.value for item in state.requested], dtype=np.float64)
+    if state.engaged:
+        reference = np.asarray(obj[REFERENCE], dtype=np.float64)
+        selection = held(obj)
+        alpha_value = float(state.alpha) if state.alpha_set else None
+        key = b"".join((
+            wanted.tobytes(), reference.tobytes(), selection.coordinates.tobytes(),
+            selection.weights.tobytes(), repr((alpha_value, state.bounds)).encode(),
+        ))  # fmt: skip
+        weights = kept.solved.get(key)
+        if weights is None:
+            kept.solver.configure(selection=selection, alpha=alpha_value, bounds=state.bounds)
+            weights = kept.solver.solve(wanted, reference).weights
+            kept.solved[key] = weights
+            if len(kept.solved) > KEPT_SOLVES:
+                kept.solved.popitem(last=False)
+        else:
+            kept.solved.move_to_end(key)
+    else:
+        weights = wanted
+    _write_values(obj, model.names, weights)
+    return weights
+
+
+def _sync_requested(obj, names, values=None) -> None:
+    """The requested collection with one item per key, in the keys' order (new keys at their
+    values); ``values``: set them all."""
+    collection = obj.blendatten.requested
+    if [item.name for item in collection] != list(names):
+        old = {item.name: item.value for item in collection}
+        current = _values(obj, names)
+        collection.clear()
+        for name, value in zip(names, current, strict=True):
+            item = collection.add()
+            item.name = name
+            item.value = old.get(name, float(value))
+    if values is not None:
+        for item, value in zip(collection, values, strict=True):
+            item.value = float(value)
+
+
+def _values(obj, names) -> np.ndarray:
+    blocks = obj.data.shape_keys.key_blocks
+    return np.array([blocks[name].value for name in names], dtype=np.float64)
+
+
+def _write_values(obj, names, weights) -> None:
+    """Each key's value; a range that does not hold it is widened (within Blender's -10..10),
+    as unbounded corrections may leave 0..1."""
+    blocks = obj.data.shape_keys.key_blocks
+    for name, value in zip(names, weights, strict=True):
+        block = blocks[name]
+        value = float(np.clip(value, -VALUE_LIMIT, VALUE_LIMIT))
+        if value < block.slider_min:
+            block.slider_min = value
+        if value > block.slider_max:
+            block.slider_max = value
+        if block.value != value:
+            block.value = value
+
+
+def _signature(obj) -> tuple:
+    """What the kept model depends on: the keys (names, relations, mutes, groups) and the
+    vertex count.  The slider ranges are the model's as first read (a correction widens the
+    keys' own); editing a key's shape or range keeps the signature: call :func:`forget`."""
+    keys = obj.data.shape_keys
+    blocks = tuple(
+        (b.name, b.relative_key.name, b.mute, b.vertex_group) for b in keys.key_blocks
+    ) if keys is not None else ()  # fmt: skip
+    return len(obj.data.vertices), blocks, keys is not None and keys.use_relative
+
+
+__all__ = [
+    "RigError", "alpha", "applied", "apply", "engage", "forget", "held", "hold", "key_names",
+    "keyframe", "manipulate", "release", "requested", "rig", "set_requested",
+]  # fmt: skip

@@ -1,0 +1,175 @@
+"""blendatten inside Blender (``app/blender``), run headless with Blender as a module: the
+embedded face imported by Blender's own glTF importer, held and engaged through the scripting
+API, against references computed from the shape keys' own data in the same Blender."""
+
+from __future__ import annotations
+
+import pytest
+
+#: Imports the embedded face, registers the extension; ``head`` and its keys' data (``basis``
+#: (n, 3) and ``D`` (3n, m) as Blender evaluates relative keys), read here, not by the
+#: extension.
+SETUP = """
+import json, sys
+import numpy as np
+import bpy
+from blendatten_core.resources import default_face_path
+import blendatten_app.blender as extension
+from blendatten_app.blender import api
+
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.import_scene.gltf(filepath=str(default_face_path()))
+extension.register()
+head = bpy.data.objects["head"]
+blocks = head.data.shape_keys.key_blocks
+n = len(head.data.vertices)
+
+def coordinates(block):
+    out = np.empty(3 * n, dtype=np.float32)
+    block.data.foreach_get("co", out)
+    return out.astype(np.float64)
+
+basis = coordinates(blocks[0])
+names = [b.name for b in blocks[1:]]
+D = np.column_stack([coordinates(b) - coordinates(b.relative_key) for b in blocks[1:]])
+
+def values():
+    return np.array([blocks[name].value for name in names])
+
+def evaluated():
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    mesh = head.evaluated_get(depsgraph).to_mesh()
+    out = np.empty(3 * n, dtype=np.float32)
+    mesh.vertices.foreach_get("co", out)
+    head.evaluated_get(depsgraph).to_mesh_clear()
+    return out.astype(np.float64)
+
+# the eyelid: the vertices the left blink moves most, all three axes
+blink = names.index("eyeBlinkLeft")
+motion = np.linalg.norm(D[:, blink].reshape(-1, 3), axis=1)
+lid = [int(v) for v in np.argsort(motion)[::-1][:6]]
+coordinates_held = np.sort(np.concatenate([3 * np.array(lid) + k for k in range(3)]))
+"""
+
+ATTENUATION = (
+    SETUP
+    + """
+out = {}
+api.hold(head, lid, "xyz")
+api.set_requested(head, {"eyeBlinkLeft": 0.5})
+api.engage(head, alpha=None, bounds=False)
+a = api.alpha(head)
+reference = values()
+api.set_requested(head, {"browInnerUp": 0.8, "browOuterUpLeft": 0.6, "cheekSquintLeft": 0.7})
+asked = np.array([api.requested(head)[name] for name in names])
+applied = api.apply(head)  # the solve, float64 (the keys hold it in float32, Blender's own)
+out["stored"] = float(np.abs(values() - applied.astype(np.float32)).max())
+# The paper's formula (Lewis et al. 2005, eq. 5), taken literally from the keys' data.
+s = np.zeros(3 * n)
+s[coordinates_held] = 1.0
+P = D.T @ (D * (1.0 - s)[:, None])
+Q = D.T @ (D * s[:, None])
+literal = reference + np.linalg.lstsq(P + a * Q, P @ (asked - reference), rcond=None)[0]
+out["exact"] = float(np.linalg.norm(D @ (applied - literal)) / np.linalg.norm(D @ (asked - reference)))
+out["held_before"] = float(np.abs(D[coordinates_held] @ (asked - reference)).max())
+out["held_after"] = float(np.abs(D[coordinates_held] @ (applied - reference)).max())
+out["evaluated"] = float(np.abs(evaluated() - (basis + D @ applied)).max())
+
+# Bounded: the box-constrained least squares of the same objective (scipy's BVLS).
+import scipy.optimize
+api.release(head)
+api.set_requested(head, {name: 0.0 for name in names} | {"eyeBlinkLeft": 0.5})
+api.engage(head, alpha=a, bounds=True)
+reference = values()
+api.set_requested(head, {"browInnerUp": 0.8, "browOuterUpLeft": 0.6, "cheekSquintLeft": 0.7})
+asked = np.array([api.requested(head)[name] for name in names])
+bounded = values()
+rows = np.vstack([np.sqrt(1.0 - s)[:, None] * D, np.sqrt(a * s)[:, None] * D])
+rhs = np.concatenate([np.sqrt(1.0 - s) * (D @ asked), np.sqrt(a * s) * (D @ reference)])
+low, high = api.rig(head).model.ranges.T  # the keys' ranges as first read (the unbounded
+# correction above widened the keys' own to hold its values)
+box = scipy.optimize.lsq_linear(rows, rhs, bounds=(low, high), method="bvls", tol=1e-14).x
+cost = lambda w: float(np.sum((rows @ w - rhs) ** 2))
+out["bounded_cost"], out["box_cost"] = cost(bounded), cost(box)
+out["bounded_in_range"] = bool(np.all(bounded >= low - 1e-9) and np.all(bounded <= high + 1e-9))
+out["bounded_gap"] = float(np.abs(bounded - box).max())
+
+# Keyframed requested values: a frame between two keys is corrected, as its own pose.
+api.set_requested(head, {"browInnerUp": 0.0, "browOuterUpLeft": 0.0, "cheekSquintLeft": 0.0})
+api.keyframe(head, 1)
+api.set_requested(head, {"browInnerUp": 1.0, "cheekSquintLeft": 0.9})
+api.keyframe(head, 11)
+bpy.context.scene.frame_set(6)
+asked = np.array([api.requested(head)[name] for name in names])
+solver = api.rig(head).solver
+out["between"] = float(asked[names.index("browInnerUp")])
+from blendatten_core import AttenuationSolver, Selection
+expected = AttenuationSolver(api.rig(head).model, Selection.from_vertices(lid, "xyz"), alpha=a,
+                             bounds=True).solve(asked, reference).weights
+out["frame_gap"] = float(np.abs(values() - expected).max())
+out["frame_evaluated"] = float(np.abs(evaluated() - (basis + D @ values())).max())
+api.release(head)
+out["released"] = float(np.abs(np.array([api.requested(head)[k] for k in names]) - values()).max())
+out["motion"] = float(np.abs(D).max())
+print(json.dumps(out))
+"""
+)
+
+MANIPULATION = (
+    SETUP
+    + """
+from blendatten_core import BlendshapeModel
+from blendatten_core.io import write_npz
+smile = names.index("mouthSmileLeft")
+corner = int(np.argmax(np.linalg.norm(D[:, smile].reshape(-1, 3), axis=1)))
+result = api.manipulate(head, {corner: (0.0, 0.005, 0.0)})
+# The same rig for the command: Blender's head, from its keys' data as read here.
+ranges = [(blocks[name].slider_min, blocks[name].slider_max) for name in names]
+write_npz(sys.argv[1], BlendshapeModel(basis.reshape(-1, 3), D.T.reshape(len(names), n, 3),
+                                       names, ranges=ranges))
+out = {
+    "corner": corner,
+    "reach": float(result.reach_errors[0]),
+    "requested": api.requested(head),
+    "moved": float((D[3 * corner : 3 * corner + 3] @ values())[1]),
+}
+print(json.dumps(out))
+"""
+)
+
+
+def test_engaged_keys_are_the_papers_correction_of_the_requested_ones(blender):
+    out = blender(ATTENUATION)
+    assert out["exact"] < 1e-9  # unbounded: the paper's formula, to 1e-9 of the motion
+    assert out["stored"] == 0.0  # the keys hold exactly that, in their float32
+    assert out["held_after"] < out["held_before"]  # (the default a: a gentle hold)
+    assert out["evaluated"] < 1e-6  # Blender's evaluated mesh is the pose (to 0.001 mm: its
+    # float32 sum of the keys)
+    # bounded: the box-constrained least squares, as cheap or cheaper, within the ranges
+    assert out["bounded_in_range"]
+    assert out["bounded_cost"] <= out["box_cost"] * (1 + 1e-9) + 1e-18
+    assert out["bounded_gap"] < 1e-5
+    assert out["between"] == pytest.approx(0.5, abs=1e-6)  # frame 6 of keys at 1 and 11
+    assert out["frame_gap"] < 1e-6  # corrected at the frame, as its own pose
+    assert out["frame_evaluated"] < 1e-6
+    assert out["released"] == 0.0  # released: the requested values are the applied ones
+
+
+def test_a_drag_in_blender_reaches_as_the_command_does(blender, tmp_path):
+    """``api.manipulate`` and ``blendatten manipulate`` on the same rig (Blender's head, its
+    keys' data written to an NPZ): the same weights, the corner where it was asked to go."""
+    import json
+
+    from cli_runner import run
+
+    out = blender(MANIPULATION, tmp_path / "head.npz")
+    assert out["reach"] < 0.0005
+    assert out["moved"] == pytest.approx(0.005, abs=0.0005)
+    command = run("manipulate", tmp_path / "head.npz", "--drag", f"{out['corner']}:0,0.005,0",
+                  "--out", tmp_path / "drag.json")  # fmt: skip
+    assert command.returncode == 0, command.stderr
+    weights = json.loads((tmp_path / "drag.json").read_text())["weights"]
+    mine = out["requested"]  # (float32 in Blender's properties)
+    assert max(abs(mine[name] - weights[name]) for name in weights) < 1e-6
+    reached = json.loads((tmp_path / "drag.json").read_text())["metrics"]["reach_errors_mm"][0]
+    assert 1000 * out["reach"] == pytest.approx(reached, rel=1e-6)
