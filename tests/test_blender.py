@@ -173,3 +173,80 @@ def test_a_drag_in_blender_reaches_as_the_command_does(blender, tmp_path):
     assert max(abs(mine[name] - weights[name]) for name in weights) < 1e-6
     reached = json.loads((tmp_path / "drag.json").read_text())["metrics"]["reach_errors_mm"][0]
     assert 1000 * out["reach"] == pytest.approx(reached, rel=1e-6)
+
+
+OPERATORS = (
+    SETUP
+    + """
+out = {}
+bpy.context.view_layer.objects.active = head
+head.data.vertices.foreach_set("select", np.isin(np.arange(n), lid))
+head.blendatten.hold_axes = (False, True, False)  # y only
+out["hold"] = sorted(bpy.ops.blendatten.hold_selected())
+out["held"] = api.held(head).coordinates.tolist()
+out["lid"] = lid
+api.set_requested(head, {"eyeBlinkLeft": 0.5, "eyeSquintLeft": 0.4, "cheekSquintLeft": 0.4})
+bpy.ops.ed.undo_push(message="held")
+bpy.ops.blendatten.engage()
+bpy.ops.ed.undo_push(message="engaged")
+reference = values()
+head.blendatten.requested["browDownLeft"].value = 0.8  # the panel's slider
+asked = np.array([api.requested(head)[name] for name in names])
+from blendatten_core import AttenuationSolver, Selection
+expected = AttenuationSolver(api.rig(head).model, api.held(head), bounds=True).solve(
+    asked, reference).weights
+out["slider_gap"] = float(np.abs(values() - expected).max())
+out["corrected"] = float(np.abs(values() - asked).max())
+bpy.ops.ed.undo_push(message="moved")
+bpy.ops.ed.undo()
+head = bpy.data.objects["head"]
+blocks = head.data.shape_keys.key_blocks
+out["undone"] = [head.blendatten.engaged, float(head.blendatten.requested["browDownLeft"].value),
+                 float(blocks["browDownLeft"].value)]
+# Correct action: the corrected values keyed at every frame of the range, one undo step.
+head.blendatten.requested["browInnerUp"].value = 0.0
+api.keyframe(head, 1)
+head.blendatten.requested["browInnerUp"].value = 1.0
+api.keyframe(head, 5)
+scene = bpy.context.scene
+scene.frame_start, scene.frame_end = 1, 5
+bpy.ops.blendatten.correct_action()
+from bpy_extras import anim_utils  # Blender 4.4+: layered actions, curves per slot
+animation = head.data.shape_keys.animation_data
+bag = anim_utils.action_get_channelbag_for_slot(animation.action, animation.action_slot)
+fcurves = {c.data_path: c for c in bag.fcurves}
+keyed = []
+for frame in range(1, 6):
+    scene.frame_set(frame)
+    curve = fcurves['key_blocks["browInnerUp"].value']
+    keyed.append(abs(curve.evaluate(frame) - blocks["browInnerUp"].value))
+out["keyed_gap"] = float(max(keyed))
+out["keyed_frames"] = len(fcurves['key_blocks["browInnerUp"].value'].keyframe_points)
+# Keys removed while engaged: one report line, disengaged, nothing half applied.
+bpy.context.view_layer.objects.active = head
+head.shape_key_clear()
+try:
+    bpy.ops.blendatten.engage()
+except RuntimeError as error:
+    out["removed"] = str(error).strip()
+out["removed_engaged"] = head.blendatten.engaged
+bpy.ops.mesh.primitive_cube_add()
+try:
+    bpy.ops.blendatten.engage()
+except RuntimeError as error:
+    out["no_keys"] = str(error).strip()
+print(json.dumps(out))
+"""
+)
+
+
+def test_the_operators_hold_engage_correct_an_action_and_undo(blender):
+    out = blender(OPERATORS)
+    assert out["hold"] == ["FINISHED"]
+    assert out["held"] == sorted(3 * v + 1 for v in out["lid"])  # y of the six lid vertices
+    assert out["slider_gap"] < 1e-6 and out["corrected"] > 1e-4  # the slider is corrected
+    assert out["undone"] == [True, 0.0, 0.0]  # undo: engaged, the slider as before the move
+    assert out["keyed_frames"] == 5 and out["keyed_gap"] < 1e-6
+    assert out["removed"].endswith("the mesh has no shape keys to pose; disengaged")
+    assert out["removed_engaged"] is False
+    assert "no shape keys to pose" in out["no_keys"]

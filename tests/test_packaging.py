@@ -312,7 +312,7 @@ def test_the_blender_extension_imports_only_the_core_and_bpy():
     the posing tool's GL or GUI modules (whose packages Blender does not have)."""
     graph = _import_graph()
     extension = [name for name in graph if name.startswith("blendatten_app.blender")]
-    assert len(extension) == 3
+    assert len(extension) == 4
     reached = set()
     for name in extension:
         reached |= graph[name]

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import bpy
 
-from . import api
+from . import api, operators
 
 
 class RequestedValue(bpy.types.PropertyGroup):
     """One shape key's requested value (``name`` is the key's)."""
 
     value: bpy.props.FloatProperty(name="Requested", soft_min=0.0, soft_max=1.0,
-                                   min=-api.VALUE_LIMIT, max=api.VALUE_LIMIT)  # fmt: skip
+                                   min=-api.VALUE_LIMIT, max=api.VALUE_LIMIT,
+                                   update=api.requested_changed)  # fmt: skip
 
 
 class BlendattenSettings(bpy.types.PropertyGroup):
@@ -27,9 +28,11 @@ class BlendattenSettings(bpy.types.PropertyGroup):
     alpha: bpy.props.FloatProperty(name="a", default=0.0, min=0.0)
     alpha_set: bpy.props.BoolProperty(name="a set by hand", default=False)
     bounds: bpy.props.BoolProperty(name="Keep within slider ranges", default=True)
+    hold_axes: bpy.props.BoolVectorProperty(name="Held axes", size=3, default=(True, True, True),
+                                            subtype="XYZ")  # fmt: skip
 
 
-CLASSES = (RequestedValue, BlendattenSettings)
+CLASSES = (RequestedValue, BlendattenSettings, *operators.CLASSES)
 
 
 @bpy.app.handlers.persistent

@@ -43,6 +43,19 @@ class _Rig:
 
 
 _rigs: dict[int, _Rig] = {}
+_writing = False  # this module is setting requested values: their update callback waits
+
+
+def requested_changed(item, context) -> None:
+    """A requested value changed in the UI (the property's update callback): apply it."""
+    if _writing:
+        return
+    obj = item.id_data
+    try:
+        apply(obj)
+    except RigError as error:
+        obj.blendatten.engaged = False
+        print(f"blendatten: {error}; disengaged")
 
 
 def rig(obj) -> _Rig:
@@ -61,26 +74,38 @@ def forget(obj=None) -> None:
         _rigs.pop(obj.as_pointer(), None)
 
 
+def set_held(obj, selection: Selection) -> Selection:
+    """Hold exactly ``selection`` (coordinates and soft weights; empty: nothing)."""
+    try:
+        selection.check(rig(obj).model.n_vertices)
+    except ValueError as error:
+        raise RigError(f"{obj.name}: {error}") from None
+    obj[HELD] = selection.coordinates.tolist()
+    obj[HELD_WEIGHTS] = selection.weights.tolist()
+    if obj.blendatten.engaged:
+        if not selection:
+            release(obj)
+        else:
+            apply(obj)
+    return selection
+
+
 def hold(obj, vertices: Iterable[int], axes: str = "xyz", weights=None) -> Selection:
     """Hold ``axes`` of ``vertices`` (replacing what was held), with soft ``weights`` (one per
     vertex, in (0, 1]; default 1).  Engaged, the correction holds them from the next move."""
     model = rig(obj).model
     vertices = np.asarray(list(vertices), dtype=np.int64)
+    if vertices.size and (vertices.min() < 0 or vertices.max() >= model.n_vertices):
+        bad = int(vertices[(vertices < 0) | (vertices >= model.n_vertices)][0])
+        raise RigError(f"{obj.name}: vertex {bad} is out of range (0..{model.n_vertices - 1})")
     selection = Selection.from_vertices(vertices, axes)
     if weights is not None:
         per_vertex = dict(zip(vertices.tolist(), np.asarray(weights, dtype=float), strict=True))
         selection = Selection(
             selection.coordinates, [per_vertex[c // 3] for c in selection.coordinates.tolist()]
         )
-    try:
-        selection.check(model.n_vertices)
-    except ValueError as error:
-        raise RigError(f"{obj.name}: {error}") from None
-    obj[HELD] = selection.coordinates.tolist()
-    obj[HELD_WEIGHTS] = selection.weights.tolist()
-    if obj.blendatten.engaged:
-        apply(obj)
-    return selection
+    del model
+    return set_held(obj, selection)
 
 
 def held(obj) -> Selection:
@@ -165,6 +190,25 @@ def keyframe(obj, frame: int) -> None:
                             group="blendatten requested")  # fmt: skip
 
 
+def correct_action(obj, scene, frames) -> int:
+    """Key the corrected (applied) values of every shape key at each of ``frames`` on the keys'
+    own action (each frame set, so the requested animation is the frame's); the scene returns
+    to its frame.  Returns how many keys were keyed."""
+    keys = obj.data.shape_keys
+    names = rig(obj).model.names
+    here = scene.frame_current
+    try:
+        for frame in frames:
+            scene.frame_set(frame)
+            apply(obj)
+            for name in names:
+                keys.keyframe_insert(f'key_blocks["{name}"].value', frame=frame,
+                                     group="blendatten corrected")  # fmt: skip
+    finally:
+        scene.frame_set(here)
+    return len(names)
+
+
 def manipulate(obj, drags: Mapping[int, tuple[float, float, float]], pins: Iterable[int] = ()):
     """Move each dragged vertex by its displacement (local units) from the pose shown: the
     requested values follow as ``blendatten manipulate`` finds them, pins staying and, while
@@ -223,19 +267,27 @@ def apply(obj) -> np.ndarray:
 
 def _sync_requested(obj, names, values=None) -> None:
     """The requested collection with one item per key, in the keys' order (new keys at their
-    values); ``values``: set them all."""
+    values); ``values``: set them all.  The items' update callback waits meanwhile."""
+    global _writing
     collection = obj.blendatten.requested
-    if [item.name for item in collection] != list(names):
-        old = {item.name: item.value for item in collection}
-        current = _values(obj, names)
-        collection.clear()
-        for name, value in zip(names, current, strict=True):
-            item = collection.add()
-            item.name = name
-            item.value = old.get(name, float(value))
-    if values is not None:
-        for item, value in zip(collection, values, strict=True):
-            item.value = float(value)
+    rebuild = [item.name for item in collection] != list(names)
+    if not rebuild and values is None:
+        return
+    _writing = True
+    try:
+        if rebuild:
+            old = {item.name: item.value for item in collection}
+            current = _values(obj, names)
+            collection.clear()
+            for name, value in zip(names, current, strict=True):
+                item = collection.add()
+                item.name = name
+                item.value = old.get(name, float(value))
+        if values is not None:
+            for item, value in zip(collection, values, strict=True):
+                item.value = float(value)
+    finally:
+        _writing = False
 
 
 def _values(obj, names) -> np.ndarray:
@@ -270,6 +322,7 @@ def _signature(obj) -> tuple:
 
 
 __all__ = [
-    "RigError", "alpha", "applied", "apply", "engage", "forget", "held", "hold", "key_names",
-    "keyframe", "manipulate", "release", "requested", "rig", "set_requested",
+    "RigError", "alpha", "applied", "apply", "correct_action", "engage", "forget", "held",
+    "hold", "key_names", "keyframe", "manipulate", "release", "requested", "rig", "set_held",
+    "set_requested",
 ]  # fmt: skip
