@@ -157,7 +157,13 @@ def set_requested(obj, values: Mapping[str, float]) -> None:
             raise RigError(f"{obj.name}: no shape key named {name!r}")
         if not np.isfinite(value):
             raise RigError(f"{obj.name}: the value of {name} must be finite, got {value}")
-        items[name].value = float(value)
+    global _writing
+    _writing = True  # one apply for them all, not one per item (their update callback)
+    try:
+        for name, value in values.items():
+            items[name].value = float(value)
+    finally:
+        _writing = False
     apply(obj)
 
 
@@ -291,23 +297,40 @@ def _sync_requested(obj, names, values=None) -> None:
 
 
 def _values(obj, names) -> np.ndarray:
+    """The keys' values in the model's order (one read of every key's value)."""
     blocks = obj.data.shape_keys.key_blocks
-    return np.array([blocks[name].value for name in names], dtype=np.float64)
+    every = np.empty(len(blocks), dtype=np.float32)
+    blocks.foreach_get("value", every)
+    return every[_positions(blocks, names)].astype(np.float64)
 
 
 def _write_values(obj, names, weights) -> None:
     """Each key's value; a range that does not hold it is widened (within Blender's -10..10),
-    as unbounded corrections may leave 0..1."""
+    as unbounded corrections may leave 0..1.  One write of all values (and of the ranges, when
+    one widens)."""
     blocks = obj.data.shape_keys.key_blocks
-    for name, value in zip(names, weights, strict=True):
-        block = blocks[name]
-        value = float(np.clip(value, -VALUE_LIMIT, VALUE_LIMIT))
-        if value < block.slider_min:
-            block.slider_min = value
-        if value > block.slider_max:
-            block.slider_max = value
-        if block.value != value:
-            block.value = value
+    positions = _positions(blocks, names)
+    count = len(blocks)
+    values, low, high = (np.empty(count, dtype=np.float32) for _ in range(3))
+    blocks.foreach_get("value", values)
+    blocks.foreach_get("slider_min", low)
+    blocks.foreach_get("slider_max", high)
+    wanted = np.clip(np.asarray(weights, dtype=np.float64), -VALUE_LIMIT, VALUE_LIMIT)
+    wanted = wanted.astype(np.float32)
+    if np.any(wanted < low[positions]) or np.any(wanted > high[positions]):
+        low[positions] = np.minimum(low[positions], wanted)
+        high[positions] = np.maximum(high[positions], wanted)
+        blocks.foreach_set("slider_min", low)
+        blocks.foreach_set("slider_max", high)
+    if not np.array_equal(values[positions], wanted):
+        values[positions] = wanted
+        blocks.foreach_set("value", values)
+
+
+def _positions(blocks, names) -> np.ndarray:
+    """Where each of ``names`` is among the key blocks."""
+    index = {name: position for position, name in enumerate(blocks.keys())}
+    return np.array([index[name] for name in names], dtype=np.int64)
 
 
 def _signature(obj) -> tuple:
