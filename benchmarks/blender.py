@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +36,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import blendatten_app.blender as extension  # noqa: E402
 import bpy  # noqa: E402
 from blendatten_app.blender import api  # noqa: E402
-from solver import synthetic_rig  # noqa: E402
+from solver import grid_quads, synthetic_rig  # noqa: E402
+from timing import timed  # noqa: E402
 
 RIGS = {"24k": (24_000, 669), "26k": (26_719, 57), "100k": (100_000, 1000)}
 
@@ -46,11 +45,7 @@ RIGS = {"24k": (24_000, 669), "26k": (26_719, 57), "100k": (100_000, 1000)}
 def build(n: int, m: int):
     """The synthetic rig as a Blender mesh object with shape keys (grid triangles)."""
     model = synthetic_rig(n, m)
-    side = int(np.ceil(np.sqrt(n)))
-    y, x = np.mgrid[0 : side - 1, 0 : side - 1]
-    a = (y * side + x).ravel()
-    quads = np.column_stack([a, a + 1, a + side + 1, a + side])
-    quads = quads[(quads < n).all(axis=1)]
+    quads = grid_quads(n)
     mesh = bpy.data.meshes.new(f"grid {n}")
     mesh.from_pydata(model.neutral.tolist(), [], quads.tolist())
     obj = bpy.data.objects.new(f"grid {n}", mesh)
@@ -69,12 +64,7 @@ def build(n: int, m: int):
 
 
 def median_ms(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+    return 1000.0 * timed(function, repeat)
 
 
 def measure(label: str, n: int, m: int, repeat: int) -> dict:

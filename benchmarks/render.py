@@ -45,7 +45,7 @@ from blendatten_app.renderer import (  # noqa: E402
     RenderOptions,
     create_offscreen_context,
 )
-from solver import synthetic_rig  # noqa: E402
+from solver import grid_quads, synthetic_rig  # noqa: E402
 
 from blendatten_core import BlendshapeModel, Selection  # noqa: E402
 from blendatten_core.resources import default_model  # noqa: E402
@@ -54,11 +54,7 @@ from blendatten_core.resources import default_model  # noqa: E402
 def grid_rig(n: int, m: int) -> BlendshapeModel:
     """The solver benchmark's synthetic rig, with the triangles of its grid."""
     rig = synthetic_rig(n, m)
-    side = int(np.ceil(np.sqrt(n)))
-    y, x = np.mgrid[0 : side - 1, 0 : side - 1]
-    a = (y * side + x).ravel()
-    quads = np.column_stack([a, a + 1, a + side + 1, a + side])
-    quads = quads[(quads < n).all(axis=1)]
+    quads = grid_quads(n)
     faces = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
     return BlendshapeModel(rig.neutral, rig.deltas, rig.names, faces=faces)
 

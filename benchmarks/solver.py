@@ -74,6 +74,15 @@ QUICK = {"n": (5_000, 50_000), "m": (52, 300), "k": (18, 300)}
 HELD_ROWS = {(26_719, 57): (10, 1000, 3500, 5000), (24_000, 669): (10, 2000)}
 
 
+def grid_quads(n: int) -> np.ndarray:
+    """(q, 4) the quads of :func:`synthetic_rig`'s square grid of ``n`` vertices."""
+    side = int(np.ceil(np.sqrt(n)))
+    y, x = np.mgrid[0 : side - 1, 0 : side - 1]
+    a = (y * side + x).ravel()
+    quads = np.column_stack([a, a + 1, a + side + 1, a + side])
+    return quads[(quads < n).all(axis=1)]
+
+
 def synthetic_rig(n: int, m: int, seed: int = 0) -> BlendshapeModel:
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
