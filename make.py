@@ -121,7 +121,7 @@ def ensure_validator() -> Path | None:
 BLENDER = "bpy==5.0.1"
 BLENDER_VENV = ROOT / ".venv-blender"
 #: What blendatten_core needs beside bpy's numpy (the Blender extension's tests).
-BLENDER_EXTRAS = ("scipy", "threadpoolctl")
+BLENDER_EXTRAS = ("scipy==1.13.1", "threadpoolctl==3.5.0")  # as app/extension.py bundles
 BLENDER_STAMP = " ".join((BLENDER, *BLENDER_EXTRAS, "blendatten editable"))
 
 

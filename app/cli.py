@@ -20,6 +20,7 @@ from blendatten_core.errors import InputError, SetupError
 COMMANDS = {
     "render": "render a pose, or every frame of a clip, offscreen to PNGs (EGL, no display)",
     "demo": "reproduce the paper's figures (interference before and after) as PNGs",
+    "blender-extension": "build the Blender extension zip (Blender 4.2 and newer)",
 }
 
 
@@ -79,6 +80,9 @@ def add_commands(commands) -> None:
         "--size", default="400x400", type=core.parse_size, metavar="WxH", help="of each panel"
     )
     demo.set_defaults(handler=_gl_command("demo_command"))
+    from .extension import add_command as add_blender_extension
+
+    add_blender_extension(commands)
 
 
 def _look_options() -> argparse.ArgumentParser:

@@ -152,18 +152,26 @@ def validate():
 
 
 @pytest.fixture(scope="session")
-def blender():
-    """Blender as a module, installed on first use into .venv-blender where its wheels exist
-    (CPython 3.11): ``blender(script, *args)`` runs a Python script there and returns what it
-    prints as JSON on its last line."""
-    import json
-    import subprocess
+def blender_python():
+    """The Python of Blender as a module, installed on first use into .venv-blender where its
+    wheels exist (CPython 3.11), with the project and scipy beside it."""
     import sys
 
     python = _make().ensure_blender()
     if python is None:
         _missing(f"Blender as a module has no wheel for Python {sys.version_info[0]}."
                  f"{sys.version_info[1]} (bpy 5.0.1 is for 3.11)", expected=False)  # fmt: skip
+    return python
+
+
+@pytest.fixture(scope="session")
+def blender(blender_python):
+    """``blender(script, *args)`` runs a Python script with Blender as a module and returns what
+    it prints as JSON on its last line."""
+    import json
+    import subprocess
+
+    python = blender_python
 
     def run(script: str, *args) -> object:
         result = subprocess.run(

@@ -250,3 +250,63 @@ def test_the_operators_hold_engage_correct_an_action_and_undo(blender):
     assert out["removed"].endswith("the mesh has no shape keys to pose; disengaged")
     assert out["removed_engaged"] is False
     assert "no shape keys to pose" in out["no_keys"]
+
+
+INSTALL = """
+import json, sys
+sys.path.append(sys.argv[2])  # Blender's own modules, without the checkout's editable install
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+installed = bpy.ops.extensions.package_install_files(
+    filepath=sys.argv[1], repo="user_default", enable_on_install=True)
+import blendatten_core
+from blendatten_core.resources import default_face_path
+from blendatten_app.blender import api
+bpy.ops.import_scene.gltf(filepath=str(default_face_path()))
+head = bpy.data.objects["head"]
+api.hold(head, [100, 101, 102])
+api.engage(head)
+api.set_requested(head, {"browDownLeft": 0.6})
+print(json.dumps({"installed": sorted(installed), "core": blendatten_core.__file__,
+                  "registered": hasattr(bpy.types.Object, "blendatten"),
+                  "engaged": head.blendatten.engaged,
+                  "brow": head.data.shape_keys.key_blocks["browDownLeft"].value}))
+"""
+
+
+def test_the_extension_zip_installs_into_a_fresh_blender_and_registers(blender_python, tmp_path):
+    """``blendatten blender-extension`` builds the zip (scipy downloaded for Blender's Python);
+    a fresh Blender installs it from disk, enables it, and its own copy of the core poses."""
+    import json
+    import os
+    import subprocess
+    import zipfile
+
+    from blendatten_app import extension
+    from cli_runner import run
+    from conftest import _make
+
+    assert _make().BLENDER_EXTRAS == (extension.SCIPY, extension.THREADPOOLCTL)  # one scipy
+    out = tmp_path / "blendatten.zip"
+    built = run("blender-extension", out)
+    assert built.returncode == 0, built.stderr
+    names = zipfile.ZipFile(out).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names
+    assert any(name.startswith("wheels/scipy-1.13.1-cp311") for name in names)
+    site = subprocess.run([str(blender_python), "-c", "import sysconfig; print(sysconfig."
+                           "get_paths()['purelib'])"], capture_output=True, text=True,
+                          check=True).stdout.strip()  # fmt: skip
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "user")}
+    result = subprocess.run(
+        [str(blender_python), "-S", "-c", INSTALL, str(out), site],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=tmp_path,
+    )  # fmt: skip  (not the checkout's folder)
+    assert result.returncode == 0, result.stderr[-3000:]
+    out = json.loads(result.stdout.strip().splitlines()[-1])
+    assert out["installed"] == ["FINISHED"] and out["registered"] and out["engaged"]
+    assert str(tmp_path / "user") in out["core"]  # the extension's own copy, not the checkout
+    assert 0.0 < out["brow"] <= 0.6 + 1e-6  # (float32)
