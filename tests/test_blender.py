@@ -310,3 +310,64 @@ def test_the_extension_zip_installs_into_a_fresh_blender_and_registers(blender_p
     assert out["installed"] == ["FINISHED"] and out["registered"] and out["engaged"]
     assert str(tmp_path / "user") in out["core"]  # the extension's own copy, not the checkout
     assert 0.0 < out["brow"] <= 0.6 + 1e-6  # (float32)
+
+
+DRAG = (
+    SETUP
+    + """
+from blendatten_app.blender import operators
+from blendatten_core import Selection
+out = {}
+smile = names.index("mouthSmileLeft")
+corner = int(np.argmax(np.linalg.norm(D[:, smile].reshape(-1, 3), axis=1)))
+before = values()
+session = api.DragSession(head, [corner])
+plane = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+session.move({corner: (0.0, 0.002, 0.0)}, plane)
+result = session.move({corner: (0.0, 0.004, 0.0)}, plane)
+out["reach"] = float(result.reach_errors[0])
+out["moved"] = float((D[3 * corner : 3 * corner + 3] @ values())[1])
+session.cancel()
+out["cancelled"] = float(np.abs(values() - before).max())
+# Engaged: the held lid stays, the drag's pose becomes the reference; a cancel restores it.
+api.hold(head, lid, "xyz")
+api.engage(head)
+reference = list(head["blendatten_reference"])
+session = api.DragSession(head, [corner])
+session.move({corner: (0.0, 0.004, 0.0)})
+out["held_motion"] = float(np.abs(D[coordinates_held] @ (values() - before)).max())
+session.cancel()
+out["reference_back"] = list(head["blendatten_reference"]) == reference
+session = api.DragSession(head, [corner])
+session.move({corner: (0.0, 0.004, 0.0)})
+session.finish()
+out["reference_is_pose"] = float(np.abs(np.array(head["blendatten_reference"]) - values()).max())
+# The overlay's points: one group per held axis set, where the view shows them.
+api.set_held(head, Selection(np.concatenate([3 * np.array(lid[:3]) + 1,
+                                              np.sort(np.concatenate([3 * np.array(lid[3:]) + k
+                                                                      for k in range(3)]))])))
+groups = operators.held_points(head, bpy.context.evaluated_depsgraph_get())
+out["groups"] = sorted((len(points), colour) for colour, points in groups)
+out["colours"] = operators.AXIS_COLOURS
+world = np.array(head.matrix_world)
+shown = evaluated().reshape(-1, 3)
+expected = shown[lid[:3]] @ world[:3, :3].T + world[:3, 3]
+green = [points for colour, points in groups if colour == operators.AXIS_COLOURS["y"]][0]
+out["overlay_gap"] = float(np.abs(np.sort(np.array(green), axis=0) - np.sort(expected, axis=0)).max())
+print(json.dumps(out))
+"""
+)
+
+
+def test_a_drag_session_follows_cancels_and_holds(blender):
+    """The drag operator's session: moves solve from the press, Esc restores the pose; engaged,
+    the held lid stays and the drag's pose becomes the reference.  The overlay's dots: one
+    colour per held axis set, at the points the view shows."""
+    out = blender(DRAG)
+    colours = out["colours"]
+    assert out["reach"] < 0.0005 and out["moved"] == pytest.approx(0.004, abs=0.0005)
+    assert out["cancelled"] == 0.0
+    assert out["held_motion"] < 1e-4  # 0.1 mm
+    assert out["reference_back"] and out["reference_is_pose"] < 1e-6
+    assert out["groups"] == sorted([[3, colours["y"]], [3, colours["xyz"]]])
+    assert out["overlay_gap"] < 1e-6

@@ -49,15 +49,37 @@ def correct_frame(scene, depsgraph=None) -> None:
             print(f"blendatten: {error}; disengaged")
 
 
+_overlay = None  # the 3D view's draw handler of the held points (not in background mode)
+_keymaps: list = []  # (keymap, item) of "Drag point"
+
+
 def register() -> None:
+    global _overlay
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Object.blendatten = bpy.props.PointerProperty(type=BlendattenSettings)
     if correct_frame not in bpy.app.handlers.frame_change_post:
         bpy.app.handlers.frame_change_post.append(correct_frame)
+    if not bpy.app.background:
+        _overlay = bpy.types.SpaceView3D.draw_handler_add(
+            operators.draw_held_points, (), "WINDOW", "POST_VIEW"
+        )
+    keyconfig = bpy.context.window_manager.keyconfigs.addon
+    if keyconfig is not None:  # (none in background mode)
+        keymap = keyconfig.keymaps.new(name="3D View", space_type="VIEW_3D")
+        item = keymap.keymap_items.new(operators.DragPoint.bl_idname, "D", "PRESS", shift=True,
+                                       alt=True)  # fmt: skip
+        _keymaps.append((keymap, item))
 
 
 def unregister() -> None:
+    global _overlay
+    for keymap, item in _keymaps:
+        keymap.keymap_items.remove(item)
+    _keymaps.clear()
+    if _overlay is not None:
+        bpy.types.SpaceView3D.draw_handler_remove(_overlay, "WINDOW")
+        _overlay = None
     if correct_frame in bpy.app.handlers.frame_change_post:
         bpy.app.handlers.frame_change_post.remove(correct_frame)
     del bpy.types.Object.blendatten

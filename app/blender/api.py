@@ -220,25 +220,72 @@ def manipulate(obj, drags: Mapping[int, tuple[float, float, float]], pins: Itera
     requested values follow as ``blendatten manipulate`` finds them, pins staying and, while
     engaged, the held points held.  Returns the solve's result
     (:class:`~blendatten_core.manipulation.ManipulationResult`)."""
-    kept = rig(obj)
-    model, state = kept.model, obj.blendatten
-    start = _values(obj, model.names)
-    settings = ManipulationSettings(
-        pins=tuple(int(p) for p in pins),
-        held=held(obj) if state.engaged else Selection(),
-        alpha=float(state.alpha) if state.alpha_set else None,
-        bounds=state.bounds if state.engaged else True,
-    )
-    targets = [DragTarget.along(int(v), tuple(map(float, d))) for v, d in drags.items()]
-    try:
-        result = ManipulationSolver(model, settings).solve(start, targets)
-    except ValueError as error:
-        raise RigError(f"{obj.name}: {error}") from None
-    _sync_requested(obj, model.names, result.weights)
-    if state.engaged:  # the drag held the points itself: its pose is the new reference
-        obj[REFERENCE] = result.weights.tolist()
-    apply(obj)
+    session = DragSession(obj, list(drags), pins)
+    result = session.move({int(v): d for v, d in drags.items()})
+    session.finish()
     return result
+
+
+class DragSession:
+    """One drag of ``vertices`` of ``obj`` (the modal operator's, or :func:`manipulate`'s): each
+    :meth:`move` solves from the pose at the start, so the pose depends on where the cursor is,
+    not on its path; :meth:`cancel` puts the requested values back, :meth:`finish` keeps the
+    last move's (engaged, its pose becomes the reference: the drag held the points itself)."""
+
+    def __init__(self, obj, vertices: Iterable[int], pins: Iterable[int] = ()):
+        kept = rig(obj)
+        self.obj, self.model = obj, kept.model
+        state = obj.blendatten
+        self.vertices = [int(v) for v in vertices]
+        n = self.model.n_vertices
+        for vertex in [*self.vertices, *pins]:
+            if not 0 <= int(vertex) < n:
+                raise RigError(f"{obj.name}: vertex {vertex} is out of range (0..{n - 1})")
+        self.start = _values(obj, self.model.names)  # the applied pose: what the view shows
+        _sync_requested(obj, self.model.names)
+        self.requested_before = np.array([item.value for item in state.requested])
+        self.reference_before = list(obj[REFERENCE]) if state.engaged else None
+        settings = ManipulationSettings(
+            pins=tuple(int(p) for p in pins if int(p) not in self.vertices),
+            held=held(obj) if state.engaged else Selection(),
+            alpha=float(state.alpha) if state.alpha_set else None,
+            bounds=state.bounds if state.engaged else True,
+        )
+        self.solver = ManipulationSolver(self.model, settings)
+        self.result = None
+
+    def move(self, displacements: Mapping[int, tuple[float, float, float]], directions=None):
+        """Ask each dragged vertex to move by its displacement from the start (local units;
+        ``directions``: the orthonormal directions that count, all three by default) and pose
+        the requested values as the solve finds them."""
+        targets = []
+        for vertex, displacement in displacements.items():
+            if directions is None:
+                targets.append(DragTarget.along(int(vertex), tuple(map(float, displacement))))
+            else:
+                along = tuple(tuple(map(float, d)) for d in directions)
+                targets.append(DragTarget(int(vertex), tuple(map(float, displacement)), along))
+        try:
+            self.result = self.solver.solve(self.start, targets)
+        except ValueError as error:
+            raise RigError(f"{self.obj.name}: {error}") from None
+        _sync_requested(self.obj, self.model.names, self.result.weights)
+        if self.obj.blendatten.engaged:
+            self.obj[REFERENCE] = self.result.weights.tolist()
+        apply(self.obj)
+        return self.result
+
+    def cancel(self) -> None:
+        """The pose before the drag, requested and applied."""
+        obj = self.obj
+        _sync_requested(obj, self.model.names, self.requested_before)
+        if self.reference_before is not None:
+            obj[REFERENCE] = self.reference_before
+        apply(obj)
+
+    def finish(self):
+        """The drag is over: its last move stays.  Returns it."""
+        return self.result
 
 
 def apply(obj) -> np.ndarray:
@@ -345,7 +392,8 @@ def _signature(obj) -> tuple:
 
 
 __all__ = [
-    "RigError", "alpha", "applied", "apply", "correct_action", "engage", "forget", "held",
+    "DragSession", "RigError", "alpha", "applied", "apply", "correct_action", "engage", "forget",
+    "held",
     "hold", "key_names", "keyframe", "manipulate", "release", "requested", "rig", "set_held",
     "set_requested",
 ]  # fmt: skip

@@ -215,6 +215,7 @@ class BLENDATTEN_PT_panel(bpy.types.Panel):  # noqa: N801 (Blender's naming rule
             box.label(text=f"a follows the held set: {api.alpha(obj):.4g}")
         box.prop(state, "bounds")
         box.operator(CorrectAction.bl_idname)
+        box.label(text="Drag point: Shift+Alt+D over the mesh")
         box = layout.box()
         box.label(text="Requested" + ("  /  applied" if state.engaged else ""))
         blocks = obj.data.shape_keys.key_blocks
@@ -227,3 +228,151 @@ class BLENDATTEN_PT_panel(bpy.types.Panel):  # noqa: N801 (Blender's naming rule
 
 CLASSES = (HoldSelected, ClearHold, GrowHold, MirrorHold, HoldVertexGroup, Engage, CorrectAction,
            BLENDATTEN_PT_panel)  # fmt: skip
+
+
+def pick_vertex(context, obj, mouse) -> int | None:
+    """The vertex of ``obj`` nearest where the ray under ``mouse`` (region pixels) meets its
+    evaluated surface, or None where it misses."""
+    from bpy_extras import view3d_utils
+
+    region, view = context.region, context.region_data
+    origin = view3d_utils.region_2d_to_origin_3d(region, view, mouse)
+    direction = view3d_utils.region_2d_to_vector_3d(region, view, mouse)
+    to_local = obj.matrix_world.inverted()
+    start = to_local @ origin
+    towards = (to_local.to_3x3() @ direction).normalized()
+    depsgraph = context.evaluated_depsgraph_get()
+    hit, location, _, face = obj.ray_cast(start, towards, depsgraph=depsgraph)
+    if not hit:
+        return None
+    mesh = obj.evaluated_get(depsgraph).data
+    corners = mesh.polygons[face].vertices
+    return min(corners, key=lambda v: (mesh.vertices[v].co - location).length)
+
+
+class DragPoint(bpy.types.Operator):
+    """Drag a point of the mesh: the shape keys follow (X, Y, Z: along that axis; Esc or
+    right-click: cancel).  Engaged, the held points stay"""
+
+    bl_idname = "blendatten.drag_point"
+    bl_label = "Drag point"
+    bl_options = {"REGISTER", "UNDO", "BLOCKING"}  # noqa: RUF012 (Blender reads a set)
+
+    @classmethod
+    def poll(cls, context):
+        area = context.area
+        return area is not None and area.type == "VIEW_3D" and _active_mesh(context) is not None
+
+    def invoke(self, context, event):
+        obj = _active_mesh(context)
+        mouse = (event.mouse_region_x, event.mouse_region_y)
+        try:
+            vertex = pick_vertex(context, obj, mouse)
+            if vertex is None:
+                self.report({"WARNING"}, "press on the mesh to drag one of its points")
+                return {"CANCELLED"}
+            self.session = api.DragSession(obj, [vertex])
+        except RigError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.obj, self.vertex, self.press, self.axis = obj, vertex, mouse, None
+        depsgraph = context.evaluated_depsgraph_get()
+        self.start = obj.matrix_world @ obj.evaluated_get(depsgraph).data.vertices[vertex].co
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type in {"ESC", "RIGHTMOUSE"} and event.value == "PRESS":
+            self.session.cancel()
+            return {"CANCELLED"}
+        if event.type == "LEFTMOUSE" and event.value == "RELEASE":
+            self.session.finish()
+            return {"FINISHED"}
+        if event.type in {"X", "Y", "Z"} and event.value == "PRESS":
+            axis = "XYZ".index(event.type)
+            self.axis = None if self.axis == axis else axis
+        elif event.type != "MOUSEMOVE":
+            return {"RUNNING_MODAL"}
+        try:
+            self.session.move(*self._asked(context, (event.mouse_region_x, event.mouse_region_y)))
+        except RigError as error:
+            self.session.cancel()
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        return {"RUNNING_MODAL"}
+
+    def _asked(self, context, mouse):
+        """(displacement by vertex, directions) in the object's local space: the cursor's
+        motion in the view plane through the point, or along the chosen local axis."""
+        from bpy_extras import view3d_utils
+        from mathutils import Vector
+
+        region, view = context.region, context.region_data
+        now = view3d_utils.region_2d_to_location_3d(region, view, mouse, self.start)
+        then = view3d_utils.region_2d_to_location_3d(region, view, self.press, self.start)
+        to_local = self.obj.matrix_world.inverted().to_3x3()
+        moved = to_local @ (now - then)
+        if self.axis is not None:
+            along = Vector((0.0, 0.0, 0.0))
+            along[self.axis] = 1.0
+            return {self.vertex: tuple(moved[self.axis] * along)}, (tuple(along),)
+        right = (to_local @ view.view_rotation @ Vector((1.0, 0.0, 0.0))).normalized()
+        up = to_local @ view.view_rotation @ Vector((0.0, 1.0, 0.0))
+        up = (up - up.dot(right) * right).normalized()
+        return {self.vertex: tuple(moved)}, (tuple(right), tuple(up))
+
+
+#: x red, y green, z blue, all three amber (as in the posing tool), pairs their mixtures.
+AXIS_COLOURS = {
+    "x": (0.95, 0.25, 0.25, 1.0), "y": (0.3, 0.9, 0.3, 1.0), "z": (0.3, 0.5, 1.0, 1.0),
+    "xy": (0.95, 0.85, 0.2, 1.0), "xz": (0.85, 0.35, 0.95, 1.0), "yz": (0.25, 0.9, 0.9, 1.0),
+    "xyz": (1.0, 0.7, 0.15, 1.0),
+}  # fmt: skip
+
+
+def held_points(obj, depsgraph) -> list[tuple[tuple[float, ...], list]]:
+    """The held points of ``obj`` where the view shows them (world space), one group per held
+    axis set: [(colour, positions)]."""
+    selection = api.held(obj)
+    if not selection:
+        return []
+    vertex, axis = np.divmod(selection.coordinates, 3)
+    masks = np.zeros(len(obj.data.vertices), dtype=np.int64)
+    np.bitwise_or.at(masks, vertex, 1 << axis)
+    evaluated = obj.evaluated_get(depsgraph).data
+    count = len(evaluated.vertices)
+    points = np.empty(3 * count, dtype=np.float32)
+    evaluated.vertices.foreach_get("co", points)
+    points = points.reshape(-1, 3)
+    world = np.array(obj.matrix_world, dtype=np.float64)
+    groups = []
+    for mask in np.unique(masks[masks > 0]):
+        chosen = np.flatnonzero(masks == mask)
+        chosen = chosen[chosen < count]
+        located = points[chosen] @ world[:3, :3].T + world[:3, 3]
+        axes = "".join(a for bit, a in enumerate("xyz") if mask & (1 << bit))
+        groups.append((AXIS_COLOURS[axes], located.tolist()))
+    return groups
+
+
+def draw_held_points() -> None:
+    """The 3D view's overlay (a draw handler): each held point a dot of its axes' colour."""
+    import gpu
+    from gpu_extras.batch import batch_for_shader
+
+    context = bpy.context
+    depsgraph = context.evaluated_depsgraph_get()
+    shader = gpu.shader.from_builtin("POINT_UNIFORM_COLOR")
+    gpu.state.point_size_set(7.0)
+    gpu.state.depth_test_set("LESS_EQUAL")
+    for obj in context.visible_objects:
+        if obj.type != "MESH" or api.HELD not in obj:
+            continue
+        for colour, positions in held_points(obj, depsgraph):
+            batch = batch_for_shader(shader, "POINTS", {"pos": positions})
+            shader.uniform_float("color", colour)
+            batch.draw(shader)
+    gpu.state.depth_test_set("NONE")
+
+
+CLASSES = (*CLASSES, DragPoint)
