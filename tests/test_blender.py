@@ -354,6 +354,12 @@ shown = evaluated().reshape(-1, 3)
 expected = shown[lid[:3]] @ world[:3, :3].T + world[:3, 3]
 green = [points for colour, points in groups if colour == operators.AXIS_COLOURS["y"]][0]
 out["overlay_gap"] = float(np.abs(np.sort(np.array(green), axis=0) - np.sort(expected, axis=0)).max())
+# A key added while engaged: the next frame disengages cleanly, the keys as requested.
+head.shape_key_add(name="added", from_mix=False)
+bpy.context.scene.frame_set(3)
+out["added_engaged"] = head.blendatten.engaged
+asked = api.requested(head)
+out["added_gap"] = max(abs(asked[k] - api.applied(head)[k]) for k in asked)
 print(json.dumps(out))
 """
 )
@@ -371,3 +377,4 @@ def test_a_drag_session_follows_cancels_and_holds(blender):
     assert out["reference_back"] and out["reference_is_pose"] < 1e-6
     assert out["groups"] == sorted([[3, colours["y"]], [3, colours["xyz"]]])
     assert out["overlay_gap"] < 1e-6
+    assert out["added_engaged"] is False and out["added_gap"] == 0.0

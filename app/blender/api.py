@@ -296,8 +296,13 @@ def apply(obj) -> np.ndarray:
     _sync_requested(obj, model.names)
     wanted = np.array([item.value for item in state.requested], dtype=np.float64)
     if state.engaged:
-        reference = np.asarray(obj[REFERENCE], dtype=np.float64)
+        reference = np.asarray(obj.get(REFERENCE, ()), dtype=np.float64)
         selection = held(obj)
+        if reference.shape != (model.n_targets,) or not selection:
+            state.engaged = False  # nothing half applied: the keys keep the requested values
+            _write_values(obj, model.names, wanted)
+            why = "a shape key was added or removed" if selection else "nothing is held"
+            raise RigError(f"{obj.name}: {why} while engaged; disengaged (engage again)")
         alpha_value = float(state.alpha) if state.alpha_set else None
         key = b"".join((
             wanted.tobytes(), reference.tobytes(), selection.coordinates.tobytes(),
