@@ -199,6 +199,7 @@ out["slider_gap"] = float(np.abs(values() - expected).max())
 out["corrected"] = float(np.abs(values() - asked).max())
 bpy.ops.ed.undo_push(message="moved")
 bpy.ops.ed.undo()
+out["forgotten"] = api._rigs == {}  # an undo: the kept models are read again
 head = bpy.data.objects["head"]
 blocks = head.data.shape_keys.key_blocks
 out["undone"] = [head.blendatten.engaged, float(head.blendatten.requested["browDownLeft"].value),
@@ -246,6 +247,7 @@ def test_the_operators_hold_engage_correct_an_action_and_undo(blender):
     assert out["held"] == sorted(3 * v + 1 for v in out["lid"])  # y of the six lid vertices
     assert out["slider_gap"] < 1e-6 and out["corrected"] > 1e-4  # the slider is corrected
     assert out["undone"] == [True, 0.0, 0.0]  # undo: engaged, the slider as before the move
+    assert out["forgotten"]
     assert out["keyed_frames"] == 5 and out["keyed_gap"] < 1e-6
     assert out["removed"].endswith("the mesh has no shape keys to pose; disengaged")
     assert out["removed_engaged"] is False

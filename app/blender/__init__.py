@@ -3,8 +3,9 @@ follow, correct keyframed animation (:mod:`.api`).  Built on ``blendatten_core``
 the GL or GUI modules of the posing tool.
 
 ``register()`` adds the per-object settings (``obj.blendatten``: the requested values, engaged
-or not, ``a``, the slider-range policy) and the frame-change handler that corrects keyframed
-requested values at every frame; ``unregister()`` removes them.
+or not, ``a``, the slider-range policy), the operators and panel, the frame-change handler that
+corrects keyframed requested values at every frame, the held points' overlay and the drag's
+key; ``unregister()`` removes them.
 """
 
 from __future__ import annotations
@@ -49,6 +50,21 @@ def correct_frame(scene, depsgraph=None) -> None:
             print(f"blendatten: {error}; disengaged")
 
 
+@bpy.app.handlers.persistent
+def forget_rigs(*_) -> None:
+    """A file loaded, or an undo or redo: the objects' data may differ under the same names (a
+    key's shape edited and undone), so the kept models are read again."""
+    api.forget()
+
+
+#: The handlers the extension adds: (list, function).
+HANDLERS = (
+    (bpy.app.handlers.frame_change_post, correct_frame),
+    (bpy.app.handlers.load_post, forget_rigs),
+    (bpy.app.handlers.undo_post, forget_rigs),
+    (bpy.app.handlers.redo_post, forget_rigs),
+)
+
 _overlay = None  # the 3D view's draw handler of the held points (not in background mode)
 _keymaps: list = []  # (keymap, item) of "Drag point"
 
@@ -58,8 +74,9 @@ def register() -> None:
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Object.blendatten = bpy.props.PointerProperty(type=BlendattenSettings)
-    if correct_frame not in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.append(correct_frame)
+    for handlers, function in HANDLERS:
+        if function not in handlers:
+            handlers.append(function)
     if not bpy.app.background:
         _overlay = bpy.types.SpaceView3D.draw_handler_add(
             operators.draw_held_points, (), "WINDOW", "POST_VIEW"
@@ -80,8 +97,9 @@ def unregister() -> None:
     if _overlay is not None:
         bpy.types.SpaceView3D.draw_handler_remove(_overlay, "WINDOW")
         _overlay = None
-    if correct_frame in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.remove(correct_frame)
+    for handlers, function in HANDLERS:
+        if function in handlers:
+            handlers.remove(function)
     del bpy.types.Object.blendatten
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
