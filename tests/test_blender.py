@@ -110,6 +110,23 @@ out["frame_gap"] = float(np.abs(values() - expected).max())
 out["frame_evaluated"] = float(np.abs(evaluated() - (basis + D @ values())).max())
 api.release(head)
 out["released"] = float(np.abs(np.array([api.requested(head)[k] for k in names]) - values()).max())
+# Keys in use only, and few keys: the core's options, as attenuate's --free used, --few-sliders.
+changed = {}
+for free, few in (("all", False), ("used", False), ("all", True)):
+    api.release(head)
+    api.set_requested(head, {name: 0.0 for name in names} | {"eyeBlinkLeft": 0.5, "eyeWideLeft": 0.3})
+    api.engage(head, alpha=a, bounds=True, free=free, few_sliders=few)
+    start = values()
+    api.set_requested(head, {"browDownLeft": 0.8})
+    asked = np.array([api.requested(head)[name] for name in names])
+    moved = np.abs(values() - asked) > 0.01
+    changed[f"{free} {few}"] = [names[i] for i in np.flatnonzero(moved)]
+    reference_solver = AttenuationSolver(api.rig(head).model, Selection.from_vertices(lid, "xyz"),
+                                         alpha=a, bounds=True, free=free,
+                                         sparse=0.05 if few else 0.0)
+    expected = reference_solver.solve(asked, start).weights
+    changed[f"{free} {few} gap"] = float(np.abs(values() - expected).max())
+out["changed"] = changed
 out["motion"] = float(np.abs(D).max())
 print(json.dumps(out))
 """
@@ -153,6 +170,10 @@ def test_engaged_keys_are_the_papers_correction_of_the_requested_ones(blender):
     assert out["frame_gap"] < 1e-6  # corrected at the frame, as its own pose
     assert out["frame_evaluated"] < 1e-6
     assert out["released"] == 0.0  # released: the requested values are the applied ones
+    changed = out["changed"]
+    assert all(changed[f"{k} gap"] < 1e-6 for k in ("all False", "used False", "all True"))
+    assert set(changed["used False"]) <= {"eyeBlinkLeft", "eyeWideLeft", "browDownLeft"}
+    assert len(changed["all True"]) < len(changed["all False"])
 
 
 def test_a_drag_in_blender_reaches_as_the_command_does(blender, tmp_path):

@@ -29,6 +29,13 @@ class BlendattenSettings(bpy.types.PropertyGroup):
     alpha: bpy.props.FloatProperty(name="a", default=0.0, min=0.0)
     alpha_set: bpy.props.BoolProperty(name="a set by hand", default=False)
     bounds: bpy.props.BoolProperty(name="Keep within slider ranges", default=True)
+    free: bpy.props.EnumProperty(
+        name="Keys the correction may change",
+        items=(("ALL", "All", "every key"),
+               ("USED", "In use", "the keys away from 0 (requested or at engage)")),
+        default="ALL",
+    )  # fmt: skip
+    few_sliders: bpy.props.BoolProperty(name="Prefer few keys", default=False)
     hold_axes: bpy.props.BoolVectorProperty(name="Held axes", size=3, default=(True, True, True),
                                             subtype="XYZ")  # fmt: skip
 

@@ -19,10 +19,12 @@ import numpy as np
 
 from blendatten_core import AttenuationSolver, Selection
 from blendatten_core.manipulation import DragTarget, ManipulationSettings, ManipulationSolver
-from blendatten_core.solver import default_alpha
+from blendatten_core.solver import FEW_SLIDERS, FREE_ALL, FREE_USED, default_alpha
 
 from .rig import RigError, key_names, model_of
 
+#: Which keys a correction may change (``engage``'s ``free``).
+FREE_CHOICES = (FREE_ALL, FREE_USED)
 #: Blender's hard limits of a shape key's value.
 VALUE_LIMIT = 10.0
 #: Corrections kept per object (a clip scrubbed back solves nothing).
@@ -115,10 +117,15 @@ def held(obj) -> Selection:
     return Selection(list(obj[HELD]), list(obj[HELD_WEIGHTS]))
 
 
-def engage(obj, alpha: float | None = None, bounds: bool = True) -> None:
+def engage(obj, alpha: float | None = None, bounds: bool = True, free: str = "all",
+           few_sliders: bool = False) -> None:  # fmt: skip
     """Hold the held points from the pose the keys show now (the reference): later requested
     values are corrected.  ``alpha``: the trade-off (None: the unselected-to-selected ratio,
-    following the held set); ``bounds``: keep the keys within their slider ranges."""
+    following the held set); ``bounds``: keep the keys within their slider ranges; ``free``:
+    which keys the correction may change, "all" or "used" (away from 0 in the requested values
+    or the reference); ``few_sliders``: prefer corrections that change few keys."""
+    if free not in FREE_CHOICES:
+        raise RigError(f"{obj.name}: free must be one of {', '.join(FREE_CHOICES)}, got {free!r}")
     kept = rig(obj)
     selection = held(obj)
     if not selection:
@@ -132,6 +139,8 @@ def engage(obj, alpha: float | None = None, bounds: bool = True) -> None:
     state.alpha = 0.0 if alpha is None else float(alpha)
     state.alpha_set = alpha is not None
     state.bounds = bool(bounds)
+    state.free = free.upper()
+    state.few_sliders = bool(few_sliders)
     state.engaged = True
     apply(obj)
 
@@ -304,13 +313,15 @@ def apply(obj) -> np.ndarray:
             why = "a shape key was added or removed" if selection else "nothing is held"
             raise RigError(f"{obj.name}: {why} while engaged; disengaged (engage again)")
         alpha_value = float(state.alpha) if state.alpha_set else None
+        options = dict(alpha=alpha_value, bounds=state.bounds, free=state.free.lower(),
+                       sparse=FEW_SLIDERS if state.few_sliders else 0.0)  # fmt: skip
         key = b"".join((
             wanted.tobytes(), reference.tobytes(), selection.coordinates.tobytes(),
-            selection.weights.tobytes(), repr((alpha_value, state.bounds)).encode(),
+            selection.weights.tobytes(), repr(sorted(options.items())).encode(),
         ))  # fmt: skip
         weights = kept.solved.get(key)
         if weights is None:
-            kept.solver.configure(selection=selection, alpha=alpha_value, bounds=state.bounds)
+            kept.solver.configure(selection=selection, **options)
             weights = kept.solver.solve(wanted, reference).weights
             kept.solved[key] = weights
             if len(kept.solved) > KEPT_SOLVES:

@@ -155,7 +155,8 @@ class Engage(_ObjectOperator):
         if state.engaged:
             api.release(obj)
             return "released: the corrected values are now the requested ones"
-        api.engage(obj, alpha=state.alpha if state.alpha_set else None, bounds=state.bounds)
+        api.engage(obj, alpha=state.alpha if state.alpha_set else None, bounds=state.bounds,
+                   free=state.free.lower(), few_sliders=state.few_sliders)  # fmt: skip
         return f"engaged: holding {api.held(obj).vertices.size} vertices, a = {api.alpha(obj):.4g}"
 
 
@@ -214,6 +215,8 @@ class BLENDATTEN_PT_panel(bpy.types.Panel):  # noqa: N801 (Blender's naming rule
         if not state.alpha_set and held:
             box.label(text=f"a follows the held set: {api.alpha(obj):.4g}")
         box.prop(state, "bounds")
+        box.row().prop(state, "free", expand=True)
+        box.prop(state, "few_sliders")
         box.operator(CorrectAction.bl_idname)
         box.label(text="Drag point: Shift+Alt+D over the mesh")
         box = layout.box()
