@@ -555,7 +555,7 @@ def dragging_points_moves_the_sliders(driver, face):
     grab = grab_and_move(driver, corner, 5.0)
     dragged = app.posing.state
     driver.frames(1)
-    driver.click(*driver.centre_of("Attenuation/for 90%"))
+    driver.click(*driver.centre_of("Attenuation/a for 90%"))
     assert app.drag_tool.wait_until_prepared(60)  # the search runs in the worker
     driver.frames(1)
     assert app.posing.state.alpha is not None, (app.message, app.error)

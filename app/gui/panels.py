@@ -177,8 +177,7 @@ def attenuation_panel(app: PanelApp, imgui, implot, title: str) -> None:
     imgui.same_line()
     if imgui.small_button("default"):
         app.edit(edits.set_alpha, None)
-    imgui.same_line()
-    if imgui.small_button(f"for {100 * HOLD_SHARE:g}%"):
+    if imgui.small_button(f"a for {100 * HOLD_SHARE:g}%"):  # (its own line: the panel is narrow)
         app.set_alpha_for_hold()
     if imgui.is_item_hovered():
         imgui.set_tooltip(
